@@ -1,0 +1,141 @@
+//! Assembly into a fixed sparsity pattern.
+//!
+//! The pattern (compressed sparse columns, row indices sorted in each column) is built once from the degrees of
+//! freedom of each element; every operator of the problem then lives as a value array over that one pattern, so
+//! combining operators (`a0/dt M + S`) is a loop over values and the LU's symbolic analysis is done once.
+
+/// A square sparsity pattern in compressed-column form.
+#[derive(Clone, Debug)]
+pub struct SparsityPattern {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+}
+
+impl SparsityPattern {
+    /// The pattern of an `n x n` matrix where the dofs of each element couple to each other, except pairs that
+    /// `couples(row, col)` rejects (the zero pressure-pressure block). The diagonal is always kept.
+    pub fn from_elements<'a>(
+        n: usize,
+        element_dofs: impl Iterator<Item = &'a [usize]>,
+        couples: impl Fn(usize, usize) -> bool,
+    ) -> Self {
+        let mut columns: Vec<Vec<usize>> = (0..n).map(|c| vec![c]).collect();
+        for dofs in element_dofs {
+            for &c in dofs {
+                columns[c].extend(dofs.iter().copied().filter(|&r| couples(r, c)));
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        col_ptr.push(0);
+        for mut rows in columns {
+            rows.sort_unstable();
+            rows.dedup();
+            row_idx.extend_from_slice(&rows);
+            col_ptr.push(row_idx.len());
+        }
+        SparsityPattern { n, col_ptr, row_idx }
+    }
+
+    /// Matrix dimension.
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Column pointers (length `n + 1`).
+    pub fn col_ptr(&self) -> &[usize] {
+        &self.col_ptr
+    }
+
+    /// Row indices, sorted within each column.
+    pub fn row_idx(&self) -> &[usize] {
+        &self.row_idx
+    }
+
+    /// A zero value array over this pattern.
+    pub fn zeros(&self) -> Vec<f64> {
+        vec![0.0; self.nnz()]
+    }
+
+    /// The position of entry `(row, col)` in the value array.
+    ///
+    /// # Panics
+    /// If the entry is not in the pattern: assembling outside the pattern is a logic error.
+    #[inline]
+    pub fn position(&self, row: usize, col: usize) -> usize {
+        let (start, end) = (self.col_ptr[col], self.col_ptr[col + 1]);
+        match self.row_idx[start..end].binary_search(&row) {
+            Ok(k) => start + k,
+            Err(_) => panic!("entry ({row}, {col}) is not in the sparsity pattern"),
+        }
+    }
+
+    /// Adds the dense element matrix `local` (row-major, `dofs.len()` square) into `values`, skipping the rows
+    /// for which `skip_row` is true (Dirichlet rows, which hold the identity) and zero entries.
+    pub fn add_local(&self, values: &mut [f64], dofs: &[usize], local: &[f64], skip_row: impl Fn(usize) -> bool) {
+        let m = dofs.len();
+        for (j, &c) in dofs.iter().enumerate() {
+            for (i, &r) in dofs.iter().enumerate() {
+                let v = local[i * m + j];
+                if v != 0.0 && !skip_row(r) {
+                    values[self.position(r, c)] += v;
+                }
+            }
+        }
+    }
+
+    /// `y = A x` for the matrix with these values.
+    pub fn mul_vec(&self, values: &[f64], x: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..self.n {
+            let xc = x[c];
+            if xc == 0.0 {
+                continue;
+            }
+            for k in self.col_ptr[c]..self.col_ptr[c + 1] {
+                y[self.row_idx[k]] += values[k] * xc;
+            }
+        }
+    }
+
+    /// Sets every row for which `is_identity_row` holds to the corresponding identity row.
+    pub fn impose_identity_rows(&self, values: &mut [f64], is_identity_row: impl Fn(usize) -> bool) {
+        for c in 0..self.n {
+            for k in self.col_ptr[c]..self.col_ptr[c + 1] {
+                let r = self.row_idx[k];
+                if is_identity_row(r) {
+                    values[k] = if r == c { 1.0 } else { 0.0 };
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pattern_assembly_and_product() {
+        // Two 1D linear elements on three nodes: the stiffness matrix of -u'' with h = 1.
+        let elements = [vec![0usize, 1], vec![1, 2]];
+        let p = SparsityPattern::from_elements(3, elements.iter().map(|e| e.as_slice()), |_, _| true);
+        assert_eq!(p.nnz(), 7);
+        let mut a = p.zeros();
+        for e in &elements {
+            p.add_local(&mut a, e, &[1.0, -1.0, -1.0, 1.0], |_| false);
+        }
+        let mut y = vec![0.0; 3];
+        p.mul_vec(&a, &[1.0, 2.0, 4.0], &mut y);
+        assert_eq!(y, vec![-1.0, -1.0, 2.0]);
+        p.impose_identity_rows(&mut a, |r| r == 0);
+        p.mul_vec(&a, &[1.0, 2.0, 4.0], &mut y);
+        assert_eq!(y, vec![1.0, -1.0, 2.0]);
+    }
+}
