@@ -1,0 +1,466 @@
+//! The discrete incompressible flow problem: degrees of freedom, cached element geometry, and the operators
+//! of the weak form.
+//!
+//! Find `u` in Q2 (with the Dirichlet data) and `p` in P1disc such that for all test functions `v`, `q`
+//!
+//! ```text
+//! (rho du/dt, v) + (rho u . grad u, v) + (mu grad u, grad v) - (p, div v) = (f, v) + <F, v>_Gamma
+//!                                                         - (q, div u) = 0
+//! ```
+//!
+//! The matrix blocks are the velocity mass `M = (rho phi_a, phi_b)`, the viscous `K = (mu grad phi_a, grad
+//! phi_b)` (gradient form, so the outlet is do-nothing, see [`super::boundary`]), and `B = -(psi_k, div phi)`,
+//! forming the symmetric saddle point `S = [[K, B^T], [B, 0]]`. Each is assembled once into the value array of
+//! one [`SparsityPattern`]; the convective term depends on the velocity and is assembled when asked.
+//!
+//! Degrees of freedom: node `n` carries `u_x` at `2n` and `u_y` at `2n + 1`; the pressure modes of element `e`
+//! follow all velocity dofs, at `2 N + 3 e + k`. Dirichlet rows hold the identity, their right-hand side the
+//! prescribed value, so the data can change in time without touching the matrix.
+
+use super::boundary::BoundaryData;
+use crate::fem::{map_point, PressureBasis, SparsityPattern, SquareRule, P1_MODES, Q2_NODES};
+use crate::mesh::{Boundary, Mesh};
+use crate::plan::WorkCounters;
+
+/// Degrees of freedom per element: 9 nodes x 2 velocity components + 3 pressure modes.
+pub const ELEMENT_DOFS: usize = 2 * Q2_NODES + P1_MODES;
+
+/// Physical parameters of the fluid, SI.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FluidParameters {
+    /// Density `rho` (kg/m^3).
+    pub density: f64,
+    /// Dynamic viscosity `mu` (Pa s).
+    pub viscosity: f64,
+    /// Whether the convective term is part of the model (Navier-Stokes) or not (Stokes).
+    pub inertia: bool,
+}
+
+/// A body force per unit volume (N/m^3) as a function of position (m) and time (s).
+pub type BodyForce = Box<dyn Fn([f64; 2], f64) -> [f64; 2] + Send + Sync>;
+
+/// Geometric data of one quadrature point of one element, computed once.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct QuadraturePoint {
+    /// Quadrature weight times Jacobian determinant (m^2).
+    pub jxw: f64,
+    /// Physical position (m).
+    pub x: [f64; 2],
+    /// Physical gradients of the nine shape functions (1/m).
+    pub grad: [[f64; 2]; Q2_NODES],
+    /// The three pressure modes.
+    pub psi: [f64; P1_MODES],
+}
+
+/// How the convective term enters an assembly.
+#[derive(Clone, Copy, Debug)]
+pub enum Convection<'a> {
+    /// Newton's linearisation about `u`: `(rho (w . grad du + du . grad w), v)`.
+    Newton(&'a [f64]),
+    /// Oseen's (Picard's) with a given convecting field `w`: `(rho w . grad du, v)`.
+    Oseen(&'a [f64]),
+}
+
+/// The discrete flow problem on a mesh.
+pub struct FluidProblem {
+    /// The mesh.
+    pub mesh: Mesh,
+    /// Fluid parameters.
+    pub params: FluidParameters,
+    /// The Dirichlet data.
+    pub boundary: BoundaryData,
+    /// An optional body force (verification problems).
+    pub body_force: Option<BodyForce>,
+    /// An optional traction on the outlet (N/m^2, verification problems); `None` is do-nothing.
+    pub outlet_traction: Option<BodyForce>,
+    /// The common sparsity pattern of every operator.
+    pub pattern: SparsityPattern,
+    /// Work counters.
+    pub counters: WorkCounters,
+    pub(crate) rule: SquareRule,
+    pub(crate) phi: Vec<[f64; Q2_NODES]>,
+    pub(crate) qp: Vec<QuadraturePoint>,
+    pub(crate) pressure_bases: Vec<PressureBasis>,
+    /// The velocity mass matrix `M`, zero on Dirichlet rows.
+    pub(crate) mass: Vec<f64>,
+    /// The Stokes operator `S`, identity on Dirichlet rows.
+    pub(crate) stokes: Vec<f64>,
+    pub(crate) is_dirichlet: Vec<bool>,
+    /// Dirichlet dofs with their node and the boundaries the node lies on.
+    dirichlet_nodes: Vec<(usize, Vec<Boundary>)>,
+}
+
+impl FluidProblem {
+    /// Sets up the problem: dof layout, sparsity pattern, element geometry, and the linear operators.
+    pub fn new(mesh: Mesh, params: FluidParameters, boundary: BoundaryData) -> Self {
+        let n_nodes = mesh.nodes.len();
+        let n_dofs = 2 * n_nodes + P1_MODES * mesh.elements.len();
+        let element_dofs: Vec<[usize; ELEMENT_DOFS]> =
+            (0..mesh.elements.len()).map(|e| element_dofs(&mesh, e)).collect();
+        let first_pressure = 2 * n_nodes;
+        // The pressure-pressure block is zero. Without inertia the two velocity components do not couple either
+        // (gradient-form viscosity and mass are block diagonal); only Newton's `du . grad w` term couples them.
+        let inertia = params.inertia;
+        let pattern = SparsityPattern::from_elements(n_dofs, element_dofs.iter().map(|d| d.as_slice()), |r, c| {
+            let (rv, cv) = (r < first_pressure, c < first_pressure);
+            (rv || cv) && (inertia || !(rv && cv) || r % 2 == c % 2)
+        });
+
+        let rule = SquareRule::gauss(3);
+        let phi: Vec<[f64; Q2_NODES]> =
+            rule.points.iter().map(|p| crate::fem::element::q2_shape(p[0], p[1]).0).collect();
+        let mut qp = Vec::with_capacity(mesh.elements.len() * rule.points.len());
+        let mut pressure_bases = Vec::with_capacity(mesh.elements.len());
+        for e in 0..mesh.elements.len() {
+            let nodes = mesh.element_nodes(e);
+            let basis = PressureBasis::new(&nodes);
+            for (p, w) in rule.points.iter().zip(&rule.weights) {
+                let m = map_point(&nodes, *p);
+                qp.push(QuadraturePoint { jxw: w * m.det_j, x: m.x, grad: m.grad_phi, psi: basis.eval(m.x) });
+            }
+            pressure_bases.push(basis);
+        }
+
+        let mut is_dirichlet = vec![false; n_dofs];
+        let mut dirichlet_nodes = Vec::new();
+        for n in 0..n_nodes {
+            let on: Vec<Boundary> = mesh.node_boundaries(n).collect();
+            if on.iter().any(|b| *b != Boundary::Outlet) {
+                is_dirichlet[2 * n] = true;
+                is_dirichlet[2 * n + 1] = true;
+                dirichlet_nodes.push((n, on));
+            }
+        }
+
+        let mut problem = FluidProblem {
+            mesh,
+            params,
+            boundary,
+            body_force: None,
+            outlet_traction: None,
+            mass: pattern.zeros(),
+            stokes: pattern.zeros(),
+            pattern,
+            counters: WorkCounters::default(),
+            rule,
+            phi,
+            qp,
+            pressure_bases,
+            is_dirichlet,
+            dirichlet_nodes,
+        };
+        problem.assemble_linear_operators(&element_dofs);
+        problem
+    }
+
+    /// Total number of unknowns (velocity and pressure).
+    pub fn n_dofs(&self) -> usize {
+        self.pattern.dim()
+    }
+
+    /// Number of velocity unknowns; the pressure unknowns follow them.
+    pub fn n_velocity_dofs(&self) -> usize {
+        2 * self.mesh.nodes.len()
+    }
+
+    /// The global dofs of element `e` in local order `[u_x(9), u_y(9), p(3)]`.
+    pub fn element_dofs(&self, e: usize) -> [usize; ELEMENT_DOFS] {
+        element_dofs(&self.mesh, e)
+    }
+
+    /// True when dof `i` has a prescribed value.
+    pub fn is_dirichlet(&self, i: usize) -> bool {
+        self.is_dirichlet[i]
+    }
+
+    pub(crate) fn n_qp(&self) -> usize {
+        self.rule.points.len()
+    }
+
+    pub(crate) fn element_qp(&self, e: usize) -> &[QuadraturePoint] {
+        let n = self.n_qp();
+        &self.qp[e * n..(e + 1) * n]
+    }
+
+    fn assemble_linear_operators(&mut self, element_dofs: &[[usize; ELEMENT_DOFS]]) {
+        let (rho, mu) = (self.params.density, self.params.viscosity);
+        let mut m_loc = [0.0; ELEMENT_DOFS * ELEMENT_DOFS];
+        let mut s_loc = [0.0; ELEMENT_DOFS * ELEMENT_DOFS];
+        const N: usize = ELEMENT_DOFS;
+        for (e, dofs) in element_dofs.iter().enumerate() {
+            m_loc.fill(0.0);
+            s_loc.fill(0.0);
+            for (q, p) in self.element_qp(e).iter().enumerate() {
+                let phi = &self.phi[q];
+                for a in 0..Q2_NODES {
+                    for b in 0..Q2_NODES {
+                        let m = rho * phi[a] * phi[b] * p.jxw;
+                        let k = mu * (p.grad[a][0] * p.grad[b][0] + p.grad[a][1] * p.grad[b][1]) * p.jxw;
+                        for c in 0..2 {
+                            let (i, j) = (a + c * Q2_NODES, b + c * Q2_NODES);
+                            m_loc[i * N + j] += m;
+                            s_loc[i * N + j] += k;
+                        }
+                    }
+                    for k in 0..P1_MODES {
+                        let pk = 2 * Q2_NODES + k;
+                        for c in 0..2 {
+                            let b = -p.psi[k] * p.grad[a][c] * p.jxw;
+                            let i = a + c * Q2_NODES;
+                            s_loc[pk * N + i] += b;
+                            s_loc[i * N + pk] += b;
+                        }
+                    }
+                }
+            }
+            let d = &self.is_dirichlet;
+            self.pattern.add_local(&mut self.mass, dofs, &m_loc, |r| d[r]);
+            self.pattern.add_local(&mut self.stokes, dofs, &s_loc, |r| d[r]);
+        }
+        let d = &self.is_dirichlet;
+        self.pattern.impose_identity_rows(&mut self.stokes, |r| d[r]);
+        self.counters.matrix_assemblies += 2;
+    }
+
+    /// The values of `c M + S`: the linear part of the system at a time step with BDF coefficient `c = a0/dt`
+    /// (1/s), or of the steady problem with `c = 0`.
+    pub fn linear_operator(&self, c: f64) -> Vec<f64> {
+        self.mass.iter().zip(&self.stokes).map(|(m, s)| c * m + s).collect()
+    }
+
+    /// `y += M x`, the velocity mass matrix applied to `x` (zero on Dirichlet rows).
+    pub fn add_mass_times(&self, x: &[f64], scale: f64, y: &mut [f64]) {
+        let mut t = vec![0.0; y.len()];
+        self.pattern.mul_vec(&self.mass, x, &mut t);
+        y.iter_mut().zip(&t).for_each(|(y, t)| *y += scale * t);
+    }
+
+    /// Adds the convective term to a Jacobian (`jacobian`, values over the pattern) and, for Newton, its value
+    /// `(rho u . grad u, v)` to `residual`. Dirichlet rows are left alone.
+    pub fn add_convection(
+        &mut self,
+        mode: Convection,
+        mut jacobian: Option<&mut [f64]>,
+        mut residual: Option<&mut [f64]>,
+    ) {
+        if !self.params.inertia {
+            return;
+        }
+        let rho = self.params.density;
+        const N: usize = ELEMENT_DOFS;
+        let mut j_loc = [0.0; N * N];
+        let mut r_loc = [0.0; N];
+        let w_field = match mode {
+            Convection::Newton(u) | Convection::Oseen(u) => u,
+        };
+        let newton = matches!(mode, Convection::Newton(_));
+        for e in 0..self.mesh.elements.len() {
+            let dofs = self.element_dofs(e);
+            let mut wn = [[0.0; 2]; Q2_NODES];
+            for a in 0..Q2_NODES {
+                wn[a] = [w_field[dofs[a]], w_field[dofs[a + Q2_NODES]]];
+            }
+            j_loc.fill(0.0);
+            r_loc.fill(0.0);
+            for (q, p) in self.element_qp(e).iter().enumerate() {
+                let phi = &self.phi[q];
+                let mut w = [0.0; 2];
+                let mut gw = [[0.0; 2]; 2]; // gw[i][j] = d w_i / d x_j
+                for a in 0..Q2_NODES {
+                    for i in 0..2 {
+                        w[i] += phi[a] * wn[a][i];
+                        for j in 0..2 {
+                            gw[i][j] += wn[a][i] * p.grad[a][j];
+                        }
+                    }
+                }
+                let s = rho * p.jxw;
+                // w . grad phi_b at this point
+                let mut adv = [0.0; Q2_NODES];
+                for b in 0..Q2_NODES {
+                    adv[b] = w[0] * p.grad[b][0] + w[1] * p.grad[b][1];
+                }
+                for a in 0..Q2_NODES {
+                    let sa = s * phi[a];
+                    for b in 0..Q2_NODES {
+                        for i in 0..2 {
+                            j_loc[(a + i * Q2_NODES) * N + b + i * Q2_NODES] += sa * adv[b];
+                            if newton {
+                                for jc in 0..2 {
+                                    j_loc[(a + i * Q2_NODES) * N + b + jc * Q2_NODES] += sa * phi[b] * gw[i][jc];
+                                }
+                            }
+                        }
+                    }
+                    if newton {
+                        for i in 0..2 {
+                            r_loc[a + i * Q2_NODES] += sa * (w[0] * gw[i][0] + w[1] * gw[i][1]);
+                        }
+                    }
+                }
+            }
+            let d = &self.is_dirichlet;
+            if let Some(jac) = jacobian.as_deref_mut() {
+                self.pattern.add_local(jac, &dofs, &j_loc, |r| d[r]);
+            }
+            if let (true, Some(res)) = (newton, residual.as_deref_mut()) {
+                for (i, &g) in dofs.iter().enumerate() {
+                    if !d[g] {
+                        res[g] += r_loc[i];
+                    }
+                }
+            }
+        }
+        if jacobian.is_some() {
+            self.counters.matrix_assemblies += 1;
+        }
+    }
+
+    /// Adds the external loads at time `t_s` to `rhs`: the body force and the outlet traction, if any.
+    pub fn add_external_loads(&self, t_s: f64, rhs: &mut [f64]) {
+        if let Some(f) = &self.body_force {
+            for e in 0..self.mesh.elements.len() {
+                let dofs = self.element_dofs(e);
+                for (q, p) in self.element_qp(e).iter().enumerate() {
+                    let fv = f(p.x, t_s);
+                    for a in 0..Q2_NODES {
+                        for c in 0..2 {
+                            let g = dofs[a + c * Q2_NODES];
+                            if !self.is_dirichlet[g] {
+                                rhs[g] += fv[c] * self.phi[q][a] * p.jxw;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(traction) = &self.outlet_traction {
+            let (pts, wts) = crate::fem::quadrature::gauss_legendre(4);
+            for (e, _, axis, value) in self.mesh.boundary_edges(Boundary::Outlet) {
+                let nodes = self.mesh.element_nodes(e);
+                let dofs = self.element_dofs(e);
+                for (t, w) in pts.iter().zip(&wts) {
+                    let xi = if axis == 0 { [value, *t] } else { [*t, value] };
+                    let m = map_point(&nodes, xi);
+                    let ds = edge_length_element(&nodes, xi, axis);
+                    let g = traction(m.x, t_s);
+                    for a in 0..Q2_NODES {
+                        for c in 0..2 {
+                            let i = dofs[a + c * Q2_NODES];
+                            if !self.is_dirichlet[i] {
+                                rhs[i] += g[c] * m.phi[a] * w * ds;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Writes the Dirichlet values at time `t_s` into the Dirichlet entries of `x`.
+    pub fn set_dirichlet_values(&self, t_s: f64, x: &mut [f64]) {
+        for (n, on) in &self.dirichlet_nodes {
+            let v = self.boundary.velocity(&self.mesh.geometry, self.mesh.nodes[*n], on, t_s);
+            x[2 * n] = v[0];
+            x[2 * n + 1] = v[1];
+        }
+    }
+
+    /// The pressure of solution `x` at reference point `xi` of element `e` (Pa).
+    pub fn pressure_at(&self, x: &[f64], e: usize, point: [f64; 2]) -> f64 {
+        let psi = self.pressure_bases[e].eval(point);
+        let base = self.n_velocity_dofs() + P1_MODES * e;
+        (0..P1_MODES).map(|k| psi[k] * x[base + k]).sum()
+    }
+
+    /// The mean pressure over a boundary (Pa): `int p ds / int ds`.
+    pub fn mean_boundary_pressure(&self, x: &[f64], boundary: Boundary) -> f64 {
+        let (pts, wts) = crate::fem::quadrature::gauss_legendre(3);
+        let (mut int_p, mut length) = (0.0, 0.0);
+        for (e, _, axis, value) in self.mesh.boundary_edges(boundary) {
+            let nodes = self.mesh.element_nodes(e);
+            for (t, w) in pts.iter().zip(&wts) {
+                let xi = if axis == 0 { [value, *t] } else { [*t, value] };
+                let m = map_point(&nodes, xi);
+                let ds = w * edge_length_element(&nodes, xi, axis);
+                int_p += self.pressure_at(x, e, m.x) * ds;
+                length += ds;
+            }
+        }
+        int_p / length
+    }
+
+    /// The pressure drop `dp = mean inlet pressure - mean outlet pressure` (Pa), the headline output.
+    pub fn pressure_drop(&self, x: &[f64]) -> f64 {
+        self.mean_boundary_pressure(x, Boundary::Inlet) - self.mean_boundary_pressure(x, Boundary::Outlet)
+    }
+
+    /// The flow rate per unit width through the outlet (m^2/s): `int u . n ds`.
+    pub fn outlet_flow_rate(&self, x: &[f64]) -> f64 {
+        let (pts, wts) = crate::fem::quadrature::gauss_legendre(3);
+        let mut q = 0.0;
+        for (e, _, axis, value) in self.mesh.boundary_edges(Boundary::Outlet) {
+            let nodes = self.mesh.element_nodes(e);
+            let dofs = self.element_dofs(e);
+            for (t, w) in pts.iter().zip(&wts) {
+                let xi = if axis == 0 { [value, *t] } else { [*t, value] };
+                let m = map_point(&nodes, xi);
+                let u: f64 = (0..Q2_NODES).map(|a| m.phi[a] * x[dofs[a]]).sum();
+                q += u * w * edge_length_element(&nodes, xi, axis);
+            }
+        }
+        q
+    }
+
+    /// The element-wise divergence residuals `(psi_k, div u_h)_K` for every element and mode (m^2/s): zero to
+    /// round-off for a solution of the discrete problem, since these are exactly its continuity equations.
+    pub fn divergence_moments(&self, x: &[f64]) -> Vec<[f64; P1_MODES]> {
+        (0..self.mesh.elements.len())
+            .map(|e| {
+                let dofs = self.element_dofs(e);
+                let mut r = [0.0; P1_MODES];
+                for p in self.element_qp(e) {
+                    let mut div = 0.0;
+                    for a in 0..Q2_NODES {
+                        div += x[dofs[a]] * p.grad[a][0] + x[dofs[a + Q2_NODES]] * p.grad[a][1];
+                    }
+                    for k in 0..P1_MODES {
+                        r[k] += p.psi[k] * div * p.jxw;
+                    }
+                }
+                r
+            })
+            .collect()
+    }
+
+    /// The largest velocity magnitude at the nodes (m/s).
+    pub fn max_speed(&self, x: &[f64]) -> f64 {
+        (0..self.mesh.nodes.len()).map(|n| x[2 * n].hypot(x[2 * n + 1])).fold(0.0, f64::max)
+    }
+}
+
+/// The global dofs of element `e`: `[u_x(9), u_y(9), p(3)]`.
+fn element_dofs(mesh: &Mesh, e: usize) -> [usize; ELEMENT_DOFS] {
+    let nodes = &mesh.elements[e];
+    let mut d = [0; ELEMENT_DOFS];
+    for a in 0..Q2_NODES {
+        d[a] = 2 * nodes[a];
+        d[a + Q2_NODES] = 2 * nodes[a] + 1;
+    }
+    for k in 0..P1_MODES {
+        d[2 * Q2_NODES + k] = 2 * mesh.nodes.len() + P1_MODES * e + k;
+    }
+    d
+}
+
+/// `|dx/dt|` along the edge where reference coordinate `axis` is fixed, at reference point `xi`.
+fn edge_length_element(nodes: &[[f64; 2]; Q2_NODES], xi: [f64; 2], axis: usize) -> f64 {
+    let (_, g) = crate::fem::element::q2_shape(xi[0], xi[1]);
+    let along = 1 - axis;
+    let (mut dx, mut dy) = (0.0, 0.0);
+    for k in 0..Q2_NODES {
+        dx += nodes[k][0] * g[k][along];
+        dy += nodes[k][1] * g[k][along];
+    }
+    dx.hypot(dy)
+}

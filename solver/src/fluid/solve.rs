@@ -1,0 +1,209 @@
+//! One solve of the discrete flow equations: the steady problem or one implicit time step.
+//!
+//! Every case has the form `L u + N(u) = b`, with `L = c M + S` (`c = a0/dt` from the BDF formula, or 0 when
+//! steady) and `N` the convective term. What is solved depends on the plan:
+//!
+//! * Stokes (`N = 0`): one linear solve. `L` only changes with `c`, so with a fixed step the LU is reused for
+//!   the whole run.
+//! * Navier-Stokes, linearly implicit: `N(u) ~ (rho w . grad u, v)` with `w` extrapolated from the last two
+//!   steps (second order), one Oseen solve per step.
+//! * Navier-Stokes, Newton (the paper's choice): iterate `J du = -F(u)`, `J = L + N'(u)`, from the predictor;
+//!   one assembly, factorisation and solve per iteration, quadratic convergence near the solution.
+
+use super::problem::{Convection, FluidProblem};
+use crate::linalg::{LinalgError, SparseLu};
+use crate::scene::NonlinearScheme;
+
+/// Settings of the nonlinear solve.
+#[derive(Clone, Copy, Debug)]
+pub struct NonlinearSettings {
+    /// Newton or one linearly implicit solve.
+    pub scheme: NonlinearScheme,
+    /// Newton stops when the largest velocity update is below `tolerance` times the velocity scale.
+    pub tolerance: f64,
+    /// Newton fails after this many iterations.
+    pub max_iterations: u32,
+}
+
+/// What one solve did.
+#[derive(Clone, Debug, Default)]
+pub struct SolveReport {
+    /// Linear solves performed (Newton iterations, or 1).
+    pub iterations: u32,
+    /// Euclidean norm of the residual of the free rows at each Newton iterate (N/m per unit width); empty for
+    /// linear solves.
+    pub residuals: Vec<f64>,
+    /// Largest velocity update of the last Newton iteration (m/s).
+    pub last_update: f64,
+}
+
+/// Why a solve failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    /// The sparse LU failed.
+    #[error(transparent)]
+    Linalg(#[from] LinalgError),
+    /// Newton's method did not converge.
+    #[error("Newton's method did not converge in {iterations} iterations (last update {update:.3e} m/s)")]
+    NotConverged {
+        /// Iterations done.
+        iterations: u32,
+        /// The last velocity update (m/s).
+        update: f64,
+    },
+    /// The solution contains NaN or infinity.
+    #[error("the solution is not finite (the run diverged)")]
+    NotFinite,
+}
+
+/// One system to solve: `L u + N(u) = b` at time `t_s`.
+#[derive(Clone, Copy, Debug)]
+pub struct StepSystem<'a> {
+    /// The BDF coefficient `a0/dt` (1/s), or 0 for the steady problem.
+    pub c: f64,
+    /// The right-hand side without Dirichlet values (those of `t_s` are set here).
+    pub rhs: &'a [f64],
+    /// The time the system belongs to (s).
+    pub t_s: f64,
+    /// Newton's starting iterate (the predictor).
+    pub guess: &'a [f64],
+    /// The convecting field of the linearly implicit scheme.
+    pub extrapolated: &'a [f64],
+    /// Velocity scale of Newton's stopping test (m/s).
+    pub velocity_scale: f64,
+}
+
+/// Which matrix the LU currently holds, so an unchanged matrix is never factorised twice.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Factored {
+    Linear(f64),
+    Other,
+}
+
+/// The flow problem with its linear solver.
+pub struct FluidSolver {
+    /// The discrete problem.
+    pub problem: FluidProblem,
+    lu: SparseLu,
+    factored: Option<Factored>,
+    linear: Option<(f64, Vec<f64>)>,
+}
+
+impl FluidSolver {
+    /// Wraps a problem; nothing is factorised yet.
+    pub fn new(problem: FluidProblem) -> Self {
+        FluidSolver { problem, lu: SparseLu::new(), factored: None, linear: None }
+    }
+
+    /// The values of `c M + S`, cached for the last `c`.
+    fn linear_operator(&mut self, c: f64) -> &[f64] {
+        if self.linear.as_ref().is_none_or(|(cc, _)| *cc != c) {
+            self.linear = Some((c, self.problem.linear_operator(c)));
+        }
+        &self.linear.as_ref().expect("just set").1
+    }
+
+    /// Solves `L u + N(u) = b`, where `b` is the system's right-hand side with the Dirichlet values of its time.
+    ///
+    /// # Errors
+    /// [`SolveError`] when the LU fails, Newton does not converge, or the result is not finite.
+    pub fn solve(
+        &mut self,
+        system: StepSystem,
+        settings: &NonlinearSettings,
+    ) -> Result<(Vec<f64>, SolveReport), SolveError> {
+        let StepSystem { c, rhs, t_s, guess, extrapolated, velocity_scale } = system;
+        let mut b = rhs.to_vec();
+        self.problem.set_dirichlet_values(t_s, &mut b);
+        self.problem.counters.vector_assemblies += 1;
+        let result = if !self.problem.params.inertia {
+            self.linear_solve(c, b)
+        } else {
+            match settings.scheme {
+                NonlinearScheme::LinearlyImplicit => self.oseen_solve(c, b, extrapolated),
+                NonlinearScheme::Newton => self.newton_solve(c, b, guess, settings, velocity_scale),
+            }
+        }?;
+        if result.0.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::NotFinite);
+        }
+        Ok(result)
+    }
+
+    fn linear_solve(&mut self, c: f64, mut b: Vec<f64>) -> Result<(Vec<f64>, SolveReport), SolveError> {
+        if self.factored != Some(Factored::Linear(c)) {
+            self.linear_operator(c);
+            let values = &self.linear.as_ref().expect("cached").1;
+            self.lu.factorize(&self.problem.pattern, values, &mut self.problem.counters)?;
+            self.factored = Some(Factored::Linear(c));
+        }
+        self.lu.solve_in_place(&mut b, &mut self.problem.counters)?;
+        Ok((b, SolveReport { iterations: 1, ..Default::default() }))
+    }
+
+    fn oseen_solve(&mut self, c: f64, mut b: Vec<f64>, w: &[f64]) -> Result<(Vec<f64>, SolveReport), SolveError> {
+        let mut a = self.linear_operator(c).to_vec();
+        self.problem.add_convection(Convection::Oseen(w), Some(&mut a), None);
+        self.lu.factorize(&self.problem.pattern, &a, &mut self.problem.counters)?;
+        self.factored = Some(Factored::Other);
+        self.lu.solve_in_place(&mut b, &mut self.problem.counters)?;
+        self.problem.counters.newton_iterations += 1;
+        Ok((b, SolveReport { iterations: 1, ..Default::default() }))
+    }
+
+    fn newton_solve(
+        &mut self,
+        c: f64,
+        b: Vec<f64>,
+        guess: &[f64],
+        settings: &NonlinearSettings,
+        velocity_scale: f64,
+    ) -> Result<(Vec<f64>, SolveReport), SolveError> {
+        let n_vel = self.problem.n_velocity_dofs();
+        let mut u = guess.to_vec();
+        // The iterate satisfies the boundary data from the start, so every update is zero on Dirichlet rows.
+        for (i, bi) in b.iter().enumerate() {
+            if self.problem.is_dirichlet(i) {
+                u[i] = *bi;
+            }
+        }
+        let mut report = SolveReport::default();
+        let mut f = vec![0.0; u.len()];
+        loop {
+            // F(u) = L u + N(u) - b
+            let lin = self.linear_operator(c).to_vec();
+            self.problem.pattern.mul_vec(&lin, &u, &mut f);
+            self.problem.add_convection(Convection::Newton(&u), None, Some(&mut f));
+            self.problem.counters.vector_assemblies += 1;
+            f.iter_mut().zip(&b).for_each(|(f, b)| *f -= b);
+            let norm = f
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !self.problem.is_dirichlet(*i))
+                .map(|(_, v)| v * v)
+                .sum::<f64>()
+                .sqrt();
+            report.residuals.push(norm);
+            if !norm.is_finite() {
+                return Err(SolveError::NotFinite);
+            }
+            let scale = velocity_scale.max(self.problem.max_speed(&u));
+            if report.iterations > 0 && (report.last_update <= settings.tolerance * scale || norm == 0.0) {
+                return Ok((u, report));
+            }
+            if report.iterations >= settings.max_iterations {
+                return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
+            }
+            let mut jac = lin;
+            self.problem.add_convection(Convection::Newton(&u), Some(&mut jac), None);
+            self.lu.factorize(&self.problem.pattern, &jac, &mut self.problem.counters)?;
+            self.factored = Some(Factored::Other);
+            f.iter_mut().for_each(|v| *v = -*v);
+            self.lu.solve_in_place(&mut f, &mut self.problem.counters)?;
+            report.last_update = f[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            u.iter_mut().zip(&f).for_each(|(u, d)| *u += d);
+            report.iterations += 1;
+            self.problem.counters.newton_iterations += 1;
+        }
+    }
+}

@@ -1,0 +1,186 @@
+//! The run folder: `log.csv`, `summary.json`, `scene.json`, and optionally `vtk/`.
+//!
+//! The log is written and flushed row by row, and the summary is rewritten at the start and the end, so a run
+//! that is killed still leaves everything it computed, and a summary whose status says `running` tells that it
+//! was cut off. Users read millimetres and seconds; every column names its unit.
+
+use super::vtk::{write_vtu, Field, PvdSeries, QuadMesh};
+use crate::fem::Q2_NODES;
+use crate::plan::{Plan, WorkCounters};
+use crate::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord};
+use crate::scene::Scene;
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// The header of `log.csv`; units in every column name.
+pub const LOG_HEADER: &str = "time_s,step,dt_s,inflow_velocity_mm_per_s,pressure_drop_pa,newton_iterations,\
+residual_n_per_m,error_estimate,rejected_steps,wall_time_s";
+
+/// Sizes of the discrete problem, for the summary.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ProblemSize {
+    /// Elements along and across.
+    pub elements: [usize; 2],
+    /// Velocity unknowns.
+    pub velocity_dofs: usize,
+    /// Pressure unknowns.
+    pub pressure_dofs: usize,
+    /// Stored entries of the system matrix.
+    pub matrix_nonzeros: usize,
+}
+
+/// The content of `summary.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    /// `running`, `completed`, `stopped` or `failed`.
+    pub status: RunStatus,
+    /// Why the run ended (or "running").
+    pub reason: String,
+    /// The scene as run.
+    pub scene: Scene,
+    /// The plan derived from it.
+    pub plan: Plan,
+    /// Problem size.
+    pub problem: ProblemSize,
+    /// Time reached (s).
+    pub time_s: f64,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Largest pressure drop (Pa).
+    pub peak_pressure_drop_pa: f64,
+    /// Its time (s).
+    pub peak_time_s: f64,
+    /// Pressure drop at the end (Pa).
+    pub final_pressure_drop_pa: f64,
+    /// Wall-clock time (s).
+    pub wall_time_s: f64,
+    /// Work counters.
+    pub counters: WorkCounters,
+}
+
+/// The observer that writes a run folder.
+pub struct RunFolder {
+    dir: PathBuf,
+    log: Option<BufWriter<File>>,
+    vtk: Option<(PvdSeries, f64)>,
+    frame_interval_s: f64,
+}
+
+impl RunFolder {
+    /// A run folder at `dir` (created if needed); `vtk` adds a VTK series written every frame interval.
+    pub fn new(dir: impl Into<PathBuf>, vtk: bool, frame_interval_s: f64) -> Self {
+        let dir = dir.into();
+        let vtk = vtk.then(|| (PvdSeries::new(dir.join("vtk").join("series.pvd")), f64::NEG_INFINITY));
+        RunFolder { dir, log: None, vtk, frame_interval_s }
+    }
+
+    /// The folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    fn write_summary(&self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
+        let p = sim.problem();
+        let summary = Summary {
+            status: outcome.status,
+            reason: outcome.reason.clone(),
+            scene: sim.scene.clone(),
+            plan: sim.plan.clone(),
+            problem: ProblemSize {
+                elements: [p.mesh.nx, p.mesh.ny],
+                velocity_dofs: p.n_velocity_dofs(),
+                pressure_dofs: p.n_dofs() - p.n_velocity_dofs(),
+                matrix_nonzeros: p.pattern.nnz(),
+            },
+            time_s: outcome.time_s,
+            steps: outcome.steps,
+            peak_pressure_drop_pa: outcome.peak_pressure_drop_pa,
+            peak_time_s: outcome.peak_time_s,
+            final_pressure_drop_pa: outcome.final_pressure_drop_pa,
+            wall_time_s: outcome.wall_time_s,
+            counters: outcome.counters,
+        };
+        let text = serde_json::to_string_pretty(&summary).map_err(std::io::Error::other)?;
+        // Write then rename, so a reader never sees half a summary.
+        let tmp = self.dir.join("summary.json.tmp");
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(tmp, self.dir.join("summary.json"))
+    }
+
+    fn write_vtk_frame(&mut self, sim: &Simulation, time_s: f64) -> std::io::Result<()> {
+        let Some((series, last)) = self.vtk.as_mut() else { return Ok(()) };
+        if time_s < *last + self.frame_interval_s * (1.0 - 1e-9) && !sim.is_finished() {
+            return Ok(());
+        }
+        *last = time_s;
+        let p = sim.problem();
+        let x = sim.solution();
+        let n = p.mesh.nodes.len();
+        // VTK's biquadratic quad numbers corners, then edge midpoints, then the centre.
+        const VTK_ORDER: [usize; Q2_NODES] = [0, 2, 8, 6, 1, 5, 7, 3, 4];
+        let cells: Vec<[usize; 9]> = p.mesh.elements.iter().map(|e| VTK_ORDER.map(|k| e[k])).collect();
+        let velocity: Vec<f64> = x[..2 * n].to_vec();
+        // Pressure is discontinuous; at nodes we show the mean of the element values around each node.
+        let mut pressure = vec![0.0; n];
+        let mut count = vec![0.0; n];
+        for (e, nodes) in p.mesh.elements.iter().enumerate() {
+            for &node in nodes {
+                pressure[node] += p.pressure_at(x, e, p.mesh.nodes[node]);
+                count[node] += 1.0;
+            }
+        }
+        pressure.iter_mut().zip(&count).for_each(|(p, c)| *p /= c);
+        let dir = self.dir.join("vtk");
+        std::fs::create_dir_all(&dir)?;
+        let name = format!("frame-{:05}.vtu", series.len());
+        write_vtu(
+            &dir.join(&name),
+            &QuadMesh { points_m: &p.mesh.nodes, cells: &cells },
+            &[Field::vector2("velocity_m_per_s", &velocity), Field::scalar("pressure_pa", &pressure)],
+            &[],
+        )?;
+        series.push(time_s, &name, 0)
+    }
+}
+
+impl Observer for RunFolder {
+    fn started(&mut self, sim: &Simulation) -> std::io::Result<()> {
+        std::fs::create_dir_all(&self.dir)?;
+        std::fs::write(self.dir.join("scene.json"), sim.scene.to_json_pretty())?;
+        let mut log = BufWriter::new(File::create(self.dir.join("log.csv"))?);
+        writeln!(log, "{LOG_HEADER}")?;
+        log.flush()?;
+        self.log = Some(log);
+        self.write_summary(sim, &sim.outcome(RunStatus::Running, "running"))
+    }
+
+    fn step(&mut self, sim: &Simulation, r: &StepRecord) -> std::io::Result<()> {
+        if let Some(log) = self.log.as_mut() {
+            writeln!(
+                log,
+                "{:.9},{},{:.6e},{:.9},{:.9e},{},{:.3e},{},{},{:.4}",
+                r.time_s,
+                r.step,
+                r.dt_s,
+                r.inflow_velocity_m_per_s * 1e3,
+                r.pressure_drop_pa,
+                r.newton_iterations,
+                r.residual,
+                r.error_estimate.map(|e| format!("{e:.3e}")).unwrap_or_default(),
+                r.rejected,
+                r.wall_time_s
+            )?;
+            log.flush()?;
+        }
+        self.write_vtk_frame(sim, r.time_s)
+    }
+
+    fn finished(&mut self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
+        if let Some(log) = self.log.as_mut() {
+            log.flush()?;
+        }
+        self.write_summary(sim, outcome)
+    }
+}

@@ -1,0 +1,460 @@
+//! The simulation: a scene turned into a problem, advanced step by step, watched by observers.
+//!
+//! [`Simulation::new`] reads the plan and builds only what it names. [`Simulation::step`] is the algorithm of
+//! one time step, in order:
+//!
+//! 1. choose the step `h` (fixed, or from the controller) and the BDF coefficients;
+//! 2. assemble the right-hand side: the BDF history `-(1/h) M (a1 u_n + a2 u_{n-1})` and the loads;
+//! 3. solve the flow at `t + h` (Stokes, Oseen or Newton, see [`crate::fluid::solve`]) from the predictor;
+//! 4. estimate the local error from the predictor; reject and retry with a smaller step when too large, or
+//!    when the nonlinear solve failed;
+//! 5. accept: push the state into the history and report the step.
+//!
+//! A steady plan runs one solve instead. [`Simulation::run`] loops to the end time, hands every step to the
+//! [`Observer`]s, and ends with a [`RunOutcome`] that says why it stopped, whatever happened.
+
+use crate::fluid::time::{History, StepController};
+use crate::fluid::{
+    BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, StepSystem,
+};
+use crate::mesh::Mesh;
+use crate::plan::{Plan, TimeTreatment, WorkCounters};
+use crate::scene::{Scene, TimeStepSpec};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Why a run could not go on.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The time step fell below the smallest allowed one.
+    #[error("the time step fell to {dt_s:.3e} s at t = {t_s:.6} s, below the minimum {min_dt_s:.3e} s: {cause}")]
+    StepTooSmall {
+        /// Time reached (s).
+        t_s: f64,
+        /// The step that would be needed (s).
+        dt_s: f64,
+        /// The smallest allowed step (s).
+        min_dt_s: f64,
+        /// The last failure.
+        cause: String,
+    },
+    /// The solution blew up.
+    #[error("the run diverged at t = {t_s:.6} s: {cause}")]
+    Diverged {
+        /// Time reached (s).
+        t_s: f64,
+        /// What was seen.
+        cause: String,
+    },
+    /// A solve failed in a way a smaller step cannot fix.
+    #[error(transparent)]
+    Solve(#[from] crate::fluid::SolveError),
+}
+
+/// One accepted step, as written to the run log. SI units.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Step number (1 for the first step; the steady solve is step 1 at t = 0).
+    pub step: u64,
+    /// Time at the end of the step (s).
+    pub time_s: f64,
+    /// Step size (s); 0 for a steady solve.
+    pub dt_s: f64,
+    /// Mean inflow velocity `V(t)` (m/s).
+    pub inflow_velocity_m_per_s: f64,
+    /// Pressure drop `dp` (Pa).
+    pub pressure_drop_pa: f64,
+    /// Newton iterations (1 for a linear solve).
+    pub newton_iterations: u32,
+    /// Last Newton residual (N/m per unit width), 0 for a linear solve.
+    pub residual: f64,
+    /// Estimated relative local error of the step, if estimated.
+    pub error_estimate: Option<f64>,
+    /// Steps rejected before this one was accepted.
+    pub rejected: u32,
+    /// Wall-clock time since the run started (s).
+    pub wall_time_s: f64,
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunStatus {
+    /// Not finished yet.
+    Running,
+    /// Reached the end time (or the steady solution).
+    Completed,
+    /// Stopped on request.
+    Stopped,
+    /// Failed; the reason says why.
+    Failed,
+}
+
+/// The end of a run: status, reason, and the headline numbers.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunOutcome {
+    /// How it ended.
+    pub status: RunStatus,
+    /// Why, in words.
+    pub reason: String,
+    /// Time reached (s).
+    pub time_s: f64,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Largest pressure drop seen (Pa) and when (s).
+    pub peak_pressure_drop_pa: f64,
+    /// Time of the peak (s).
+    pub peak_time_s: f64,
+    /// Pressure drop at the last step (Pa).
+    pub final_pressure_drop_pa: f64,
+    /// Wall-clock time of the run (s).
+    pub wall_time_s: f64,
+    /// Work done.
+    pub counters: WorkCounters,
+}
+
+/// Something that watches a run: the run log, the VTK series, the server's frame publisher.
+pub trait Observer {
+    /// Called once before the first step.
+    fn started(&mut self, _sim: &Simulation) -> std::io::Result<()> {
+        Ok(())
+    }
+    /// Called after every accepted step.
+    fn step(&mut self, sim: &Simulation, record: &StepRecord) -> std::io::Result<()>;
+    /// Called once at the end, whatever the outcome.
+    fn finished(&mut self, _sim: &Simulation, _outcome: &RunOutcome) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// A running simulation of one scene.
+pub struct Simulation {
+    /// The scene, as given.
+    pub scene: Scene,
+    /// What the scene calls for.
+    pub plan: Plan,
+    /// The flow solver (problem, operators, LU).
+    pub fluid: FluidSolver,
+    /// The solution history (velocity and pressure dofs).
+    pub history: History,
+    controller: Option<StepController>,
+    dt_s: f64,
+    nonlinear: NonlinearSettings,
+    velocity_scale: f64,
+    step: u64,
+    started: Instant,
+    peak: (f64, f64),
+    last_dp: f64,
+}
+
+impl Simulation {
+    /// Builds the problem of a validated scene.
+    pub fn new(scene: Scene) -> Self {
+        let plan = Plan::from_scene(&scene);
+        let geometry = scene.channel.geometry();
+        let (nx, ny) = scene.numerics.mesh.elements();
+        let mesh = Mesh::channel(&geometry, nx, ny);
+        let params = FluidParameters {
+            density: scene.fluid.density_kg_per_m3,
+            viscosity: scene.fluid.viscosity_pa_s,
+            inertia: plan.inertia,
+        };
+        let flow = ChannelFlow {
+            mean_velocity_m_per_s: scene.inflow.mean_velocity_m_per_s(geometry.height_m),
+            ramp: scene.inflow.ramp.clone(),
+            top_wall_m_per_s: scene.walls.top_velocity_m_per_s(),
+            bottom_wall_m_per_s: scene.walls.bottom_velocity_m_per_s(),
+        };
+        let velocity_scale = (1.5 * flow.mean_velocity_m_per_s.abs())
+            .max(flow.top_wall_m_per_s.abs())
+            .max(flow.bottom_wall_m_per_s.abs())
+            .max(1e-12);
+        let problem = FluidProblem::new(mesh, params, BoundaryData::Channel(flow));
+        let n = problem.n_dofs();
+        let (controller, dt_s) = match scene.numerics.time_step {
+            TimeStepSpec::Fixed { dt_s } => (None, dt_s),
+            TimeStepSpec::Adaptive { tolerance, initial_dt_s, min_dt_s, max_dt_s } => {
+                (Some(StepController { tolerance, min_step_s: min_dt_s, max_step_s: max_dt_s }), initial_dt_s)
+            }
+        };
+        let nl = &scene.numerics.nonlinear;
+        let nonlinear =
+            NonlinearSettings { scheme: nl.scheme, tolerance: nl.tolerance, max_iterations: nl.max_iterations };
+        Simulation {
+            plan,
+            fluid: FluidSolver::new(problem),
+            history: History::new(0.0, vec![0.0; n]),
+            controller,
+            dt_s,
+            nonlinear,
+            velocity_scale,
+            step: 0,
+            started: Instant::now(),
+            peak: (f64::NEG_INFINITY, 0.0),
+            last_dp: 0.0,
+            scene,
+        }
+    }
+
+    /// The discrete problem.
+    pub fn problem(&self) -> &FluidProblem {
+        &self.fluid.problem
+    }
+
+    /// Current time (s).
+    pub fn time(&self) -> f64 {
+        self.history.time()
+    }
+
+    /// Current solution: velocity dofs then pressure dofs (SI).
+    pub fn solution(&self) -> &[f64] {
+        self.history.current()
+    }
+
+    /// The end time (s).
+    pub fn end_time(&self) -> f64 {
+        self.scene.numerics.end_time_s
+    }
+
+    /// The work counters so far.
+    pub fn counters(&self) -> WorkCounters {
+        self.fluid.problem.counters
+    }
+
+    /// True when there is nothing left to compute.
+    pub fn is_finished(&self) -> bool {
+        if self.plan.is_steady() {
+            self.step > 0
+        } else {
+            self.end_time() - self.time() <= 1e-6 * self.dt_s
+        }
+    }
+
+    /// The mean inflow velocity at `t_s` (m/s).
+    pub fn inflow_velocity(&self, t_s: f64) -> f64 {
+        match &self.fluid.problem.boundary {
+            BoundaryData::Channel(flow) => flow.mean_velocity_at(t_s),
+            BoundaryData::Exact(_) => f64::NAN,
+        }
+    }
+
+    /// Advances by one accepted step (or does the steady solve).
+    ///
+    /// # Errors
+    /// [`RunError`] when no acceptable step can be found or the solution diverges; the state is then the last
+    /// accepted one.
+    pub fn step(&mut self) -> Result<StepRecord, RunError> {
+        if self.plan.is_steady() {
+            return self.steady_solve();
+        }
+        let mut rejected = 0u32;
+        loop {
+            let t = self.time();
+            let remaining = self.end_time() - t;
+            // Stretch the step slightly rather than leave a sliver before the end time; a remainder equal to the
+            // step up to round-off keeps the step, so a fixed-step run never refactorises for its last step.
+            let keep = remaining > 1.05 * self.dt_s || (remaining - self.dt_s).abs() <= 1e-6 * self.dt_s;
+            let h = if keep { self.dt_s } else { remaining };
+            let [a0, a1, a2] = self.history.coefficients(h);
+            let problem = &self.fluid.problem;
+            let mut rhs = vec![0.0; problem.n_dofs()];
+            problem.add_mass_times(self.history.current(), -a1 / h, &mut rhs);
+            if let Some(prev) = self.history.previous() {
+                problem.add_mass_times(prev, -a2 / h, &mut rhs);
+            }
+            problem.add_external_loads(t + h, &mut rhs);
+            let predicted = self.history.predict(h);
+            let extrapolated = self.history.extrapolate_linear(h);
+            let result = self.fluid.solve(
+                StepSystem {
+                    c: a0 / h,
+                    rhs: &rhs,
+                    t_s: t + h,
+                    guess: &predicted,
+                    extrapolated: &extrapolated,
+                    velocity_scale: self.velocity_scale,
+                },
+                &self.nonlinear,
+            );
+            let (u, report) = match result {
+                Ok(r) => r,
+                Err(e) => {
+                    rejected += 1;
+                    self.fluid.problem.counters.steps_rejected += 1;
+                    let min = self.controller.map_or(h * 0.5, |c| c.min_step_s);
+                    self.dt_s = 0.5 * h;
+                    if self.dt_s < min || self.controller.is_none() {
+                        return Err(RunError::StepTooSmall {
+                            t_s: t,
+                            dt_s: self.dt_s,
+                            min_dt_s: min,
+                            cause: e.to_string(),
+                        });
+                    }
+                    continue;
+                }
+            };
+            let n_vel = self.fluid.problem.n_velocity_dofs();
+            let scale = self.velocity_scale.max(self.fluid.problem.max_speed(&u));
+            let error = self.history.error_factor(h).map(|f| {
+                let diff = u[..n_vel].iter().zip(&predicted[..n_vel]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                (f * diff).abs() / scale
+            });
+            if let (Some(ctrl), Some(err)) = (self.controller, error) {
+                let next = ctrl.next_step(h, err);
+                if !ctrl.accepts(err) {
+                    rejected += 1;
+                    self.fluid.problem.counters.steps_rejected += 1;
+                    if h <= ctrl.min_step_s * (1.0 + 1e-9) {
+                        return Err(RunError::StepTooSmall {
+                            t_s: t,
+                            dt_s: next,
+                            min_dt_s: ctrl.min_step_s,
+                            cause: format!("local error {err:.3e} above tolerance {:.3e}", ctrl.tolerance),
+                        });
+                    }
+                    self.dt_s = next;
+                    continue;
+                }
+                if h == self.dt_s || h >= remaining {
+                    self.dt_s = next;
+                }
+            }
+            if scale > 1e6 * self.velocity_scale.max(1e-9) {
+                return Err(RunError::Diverged { t_s: t + h, cause: format!("largest speed {scale:.3e} m/s") });
+            }
+            let dp = self.fluid.problem.pressure_drop(&u);
+            self.history.push(h, u);
+            return Ok(self.accept(
+                h,
+                dp,
+                report.iterations,
+                report.residuals.last().copied().unwrap_or(0.0),
+                error,
+                rejected,
+            ));
+        }
+    }
+
+    fn steady_solve(&mut self) -> Result<StepRecord, RunError> {
+        let problem = &self.fluid.problem;
+        let mut rhs = vec![0.0; problem.n_dofs()];
+        problem.add_external_loads(0.0, &mut rhs);
+        let guess = self.history.current().to_vec();
+        let system = StepSystem {
+            c: 0.0,
+            rhs: &rhs,
+            t_s: 0.0,
+            guess: &guess,
+            extrapolated: &guess,
+            velocity_scale: self.velocity_scale,
+        };
+        let (u, report) = self.fluid.solve(system, &self.nonlinear)?;
+        let dp = self.fluid.problem.pressure_drop(&u);
+        self.history = History::new(0.0, u);
+        Ok(self.accept(0.0, dp, report.iterations, report.residuals.last().copied().unwrap_or(0.0), None, 0))
+    }
+
+    fn accept(
+        &mut self,
+        h: f64,
+        dp: f64,
+        iterations: u32,
+        residual: f64,
+        error: Option<f64>,
+        rejected: u32,
+    ) -> StepRecord {
+        self.step += 1;
+        self.fluid.problem.counters.steps_accepted += 1;
+        let t = self.time();
+        if dp > self.peak.0 {
+            self.peak = (dp, t);
+        }
+        self.last_dp = dp;
+        StepRecord {
+            step: self.step,
+            time_s: t,
+            dt_s: h,
+            inflow_velocity_m_per_s: self.inflow_velocity(t),
+            pressure_drop_pa: dp,
+            newton_iterations: iterations,
+            residual,
+            error_estimate: error,
+            rejected,
+            wall_time_s: self.started.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// The outcome so far, with the given status and reason.
+    pub fn outcome(&self, status: RunStatus, reason: impl Into<String>) -> RunOutcome {
+        RunOutcome {
+            status,
+            reason: reason.into(),
+            time_s: self.time(),
+            steps: self.step,
+            peak_pressure_drop_pa: if self.step > 0 { self.peak.0 } else { 0.0 },
+            peak_time_s: self.peak.1,
+            final_pressure_drop_pa: self.last_dp,
+            wall_time_s: self.started.elapsed().as_secs_f64(),
+            counters: self.counters(),
+        }
+    }
+
+    /// Runs to the end, reporting every step to `observers`; `stop` (when set by another thread) ends the run
+    /// after the current step. Observer errors (a full disk) end the run too, with the reason.
+    pub fn run(&mut self, observers: &mut [&mut dyn Observer], stop: Option<&AtomicBool>) -> RunOutcome {
+        self.started = Instant::now();
+        for o in observers.iter_mut() {
+            if let Err(e) = o.started(self) {
+                return self.finish(observers, RunStatus::Failed, format!("could not start the output: {e}"));
+            }
+        }
+        while !self.is_finished() {
+            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                let reason = format!("stopped on request at t = {:.6} s", self.time());
+                return self.finish(observers, RunStatus::Stopped, reason);
+            }
+            match self.step() {
+                Ok(record) => {
+                    for o in observers.iter_mut() {
+                        if let Err(e) = o.step(self, &record) {
+                            return self.finish(
+                                observers,
+                                RunStatus::Failed,
+                                format!("could not write the output: {e}"),
+                            );
+                        }
+                    }
+                }
+                Err(e) => return self.finish(observers, RunStatus::Failed, e.to_string()),
+            }
+        }
+        let reason = if self.plan.is_steady() {
+            "steady solution computed".to_string()
+        } else {
+            format!("reached the end time {} s", self.end_time())
+        };
+        self.finish(observers, RunStatus::Completed, reason)
+    }
+
+    fn finish(&mut self, observers: &mut [&mut dyn Observer], status: RunStatus, reason: String) -> RunOutcome {
+        let outcome = self.outcome(status, reason);
+        for o in observers.iter_mut() {
+            // The run is over either way; a failure to write the summary is reported by the observer itself.
+            let _ = o.finished(self, &outcome);
+        }
+        outcome
+    }
+}
+
+impl TimeTreatment {
+    /// A short name for logs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            TimeTreatment::Steady => "steady",
+            TimeTreatment::FixedStep => "fixed-step",
+            TimeTreatment::AdaptiveStep => "adaptive-step",
+        }
+    }
+}
