@@ -1,0 +1,142 @@
+//! `capflow bench fluid`: what the flow solver costs on the paper mesh and its refinements.
+//!
+//! For each mesh: unknowns, matrix and LU sizes, the time of each phase of a steady Stokes solve (setup and
+//! assembly, symbolic analysis, numeric factorisation, triangular solves), one Navier-Stokes Jacobian assembly,
+//! the heap memory held, the steady Navier-Stokes pressure drop, and the wall time of one second of the ramped
+//! no-capsule flow. Ratios between meshes are measured in one run, so the machine's load affects them alike.
+
+use crate::alloc;
+use capflow_solver::fluid::problem::Convection;
+use capflow_solver::linalg::{LuKind, SparseLu};
+use capflow_solver::plan::WorkCounters;
+use capflow_solver::run::Simulation;
+use capflow_solver::scene::{Resolution, Scene};
+use std::process::ExitCode;
+use std::time::Instant;
+
+fn scene(refinement: usize, ramped: bool, stokes: bool) -> anyhow::Result<Scene> {
+    let mut s = Scene::from_json_str(super::DEFAULT_SCENE)?;
+    s.numerics.mesh.resolution = Some(match refinement {
+        1 => Resolution::Paper,
+        2 => Resolution::PaperX2,
+        4 => Resolution::PaperX4,
+        8 => Resolution::PaperX8,
+        r => anyhow::bail!("refinement {r}: the benchmark measures 1, 2, 4 or 8"),
+    });
+    if !ramped {
+        s.inflow.ramp.kind = capflow_solver::scene::RampKind::None;
+    }
+    if stokes {
+        s.fluid.model = capflow_solver::scene::FlowModel::Stokes;
+    }
+    s.validate()?;
+    Ok(s)
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn mib(bytes: usize) -> f64 {
+    bytes as f64 / (1024.0 * 1024.0)
+}
+
+pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result<ExitCode> {
+    faer::set_global_parallelism(faer::Par::Seq);
+    let refinements: Vec<usize> = [1, 2, 4, 8].into_iter().filter(|&r| r <= max_refinement).collect();
+    println!(
+        "capflow bench fluid: steady Stokes phases, one Navier-Stokes Jacobian, 1 s of the ramped flow (one core)\n"
+    );
+    println!(
+        "| mesh | unknowns | Stokes matrix nnz | LU MiB (~nnz) | setup+assembly ms | symbolic ms | numeric ms | solve ms | \
+         Stokes solve ms | NS Jacobian ms | peak MiB | steady NS dp (Pa) | 1 s ramped flow: wall s (steps) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut dps = Vec::new();
+    for &r in &refinements {
+        alloc::reset_peak();
+        let base = alloc::live_bytes();
+        let t = Instant::now();
+        let mut sim = Simulation::new(scene(r, false, true)?);
+        let t_setup = ms(t);
+        let p = &mut sim.fluid.problem;
+        let (n, nnz) = (p.n_dofs(), p.pattern.nnz());
+        let mut counters = WorkCounters::default();
+        let values = p.linear_operator(0.0);
+        let mut lu = SparseLu::new();
+        let t = Instant::now();
+        lu.analyze(&p.pattern, &mut counters)?;
+        let t_sym = ms(t);
+        let before = alloc::live_bytes();
+        let t = Instant::now();
+        lu.factorize(&p.pattern, &values, &mut counters)?;
+        let t_num = ms(t);
+        let lu_bytes = alloc::live_bytes().saturating_sub(before);
+        let mut rhs = vec![0.0; n];
+        p.set_dirichlet_values(1.0, &mut rhs);
+        let t = Instant::now();
+        lu.solve_in_place(&mut rhs, &mut counters)?;
+        let t_solve = ms(t);
+        let stokes_dp = p.pressure_drop(&rhs);
+        drop((lu, values));
+        let mut sim = Simulation::new(scene(r, false, false)?);
+        let p = &mut sim.fluid.problem;
+        let mut jac = p.linear_operator(0.0);
+        let t = Instant::now();
+        p.add_convection(Convection::Newton(&rhs), Some(&mut jac), None);
+        let t_jac = ms(t);
+        drop(jac);
+        let dp = sim.step()?.pressure_drop_pa;
+        let peak = alloc::peak_bytes().saturating_sub(base);
+        dps.push(dp);
+        let run = if r <= max_run_refinement {
+            let mut sim = Simulation::new(scene(r, true, false)?);
+            let t = Instant::now();
+            let outcome = sim.run(&mut [], None);
+            format!("{:.2} ({})", t.elapsed().as_secs_f64(), outcome.steps)
+        } else {
+            "-".to_string()
+        };
+        println!(
+            "| paper x{r} ({}x{}) | {n} | {nnz} | {:.1} (~{:.2e}) | {t_setup:.1} | {t_sym:.1} | {t_num:.1} | {t_solve:.2} | {:.1} | {t_jac:.1} | {:.0} | {dp:.7} | {run} |",
+            52 * r,
+            13 * r,
+            mib(lu_bytes),
+            lu_bytes as f64 / 12.0,
+            t_sym + t_num + t_solve,
+            mib(peak),
+        );
+        let _ = stokes_dp; // the Stokes dp is not the headline; the steady Navier-Stokes one is
+    }
+    println!("\nLU variants on the steady Stokes matrix (numeric factorisation ms / heap held by the factors MiB):\n");
+    println!("| mesh | auto | simplicial | supernodal |");
+    println!("|---|---|---|---|");
+    for &r in refinements.iter().filter(|&&r| r <= 4) {
+        let sim = Simulation::new(scene(r, false, true)?);
+        let p = &sim.fluid.problem;
+        let values = p.linear_operator(0.0);
+        let mut cells = Vec::new();
+        for kind in [LuKind::Auto, LuKind::Simplicial, LuKind::Supernodal] {
+            let mut counters = WorkCounters::default();
+            let mut lu = SparseLu::with_kind(kind);
+            lu.analyze(&p.pattern, &mut counters)?;
+            let before = alloc::live_bytes();
+            let t = Instant::now();
+            lu.factorize(&p.pattern, &values, &mut counters)?;
+            cells.push(format!("{:.1} / {:.1}", ms(t), mib(alloc::live_bytes().saturating_sub(before))));
+        }
+        println!("| paper x{r} | {} |", cells.join(" | "));
+    }
+    if dps.len() >= 3 {
+        let k = dps.len();
+        let (a, b, c) = (dps[k - 3], dps[k - 2], dps[k - 1]);
+        let order = ((a - b) / (b - c)).abs().log2();
+        let converged = c + (c - b) / (2f64.powf(order) - 1.0);
+        println!("\nObserved order of dp {order:.2}; Richardson-extrapolated dp {converged:.7} Pa.");
+        for (r, dp) in refinements.iter().zip(&dps) {
+            println!("  paper x{r}: dp error {:.3e} relative", (dp - converged).abs() / converged);
+        }
+    }
+    println!("\nLU MiB: heap held by the factors (values and indices); ~nnz assumes 12 bytes per entry.");
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,60 @@
+//! The subcommands.
+
+mod bench;
+mod run;
+
+use crate::cli::{Cli, Command, RunArgs};
+use anyhow::Context;
+use capflow_solver::scene::Scene;
+use std::path::Path;
+use std::process::ExitCode;
+
+/// The scene run when none is given: the paper's channel without a capsule.
+pub const DEFAULT_SCENE: &str = include_str!("../../../assets/scenes/no-capsule.json");
+
+/// Runs the command; `Ok` carries the exit code (a failed run is exit code 3, a bad scene 2).
+pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Some(Command::Run(args)) => run::run(args),
+        Some(Command::Check { scene }) => check(&scene),
+        Some(Command::Bench { what: crate::cli::BenchTarget::Fluid, max_refinement, max_run_refinement }) => {
+            bench::fluid(max_refinement, max_run_refinement)
+        }
+        None => run::run(RunArgs { scene: None, out: None, vtk: false, end_time_s: None, quiet: false }),
+    }
+}
+
+/// Reads and validates a scene, printing every problem found.
+pub fn load_scene(path: Option<&Path>) -> anyhow::Result<Result<Scene, ExitCode>> {
+    let (text, name) = match path {
+        Some(p) => (
+            std::fs::read_to_string(p).with_context(|| format!("cannot read the scene {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => (DEFAULT_SCENE.to_string(), "the embedded no-capsule scene".to_string()),
+    };
+    match Scene::from_json_str(&text) {
+        Ok(s) => Ok(Ok(s)),
+        Err(errors) => {
+            eprintln!(
+                "error: {name} is not a valid scene ({} problem{}):",
+                errors.0.len(),
+                if errors.0.len() == 1 { "" } else { "s" }
+            );
+            for e in errors.errors() {
+                eprintln!("  {e}");
+            }
+            Ok(Err(ExitCode::from(2)))
+        }
+    }
+}
+
+fn check(path: &Path) -> anyhow::Result<ExitCode> {
+    let scene = match load_scene(Some(path))? {
+        Ok(s) => s,
+        Err(code) => return Ok(code),
+    };
+    let plan = capflow_solver::plan::Plan::from_scene(&scene);
+    println!("{} is valid. Plan:\n{}", path.display(), serde_json::to_string_pretty(&plan)?);
+    Ok(ExitCode::SUCCESS)
+}
