@@ -1,0 +1,87 @@
+//! The plan simulates only what a scene calls for, and the work counters prove it: a steady scene solves
+//! once, a Stokes scene with a fixed step factorises once, a transient Navier-Stokes scene factorises once per
+//! Newton iteration, and operators the plan does not name are never assembled.
+
+mod common;
+
+use capflow_solver::plan::TimeTreatment;
+use capflow_solver::run::{RunStatus, Simulation};
+use serde_json::json;
+
+fn run(edit: impl Fn(&mut serde_json::Value)) -> (Simulation, capflow_solver::run::RunOutcome) {
+    let mut s = common::scene_json("no-capsule.json");
+    edit(&mut s);
+    let mut sim = Simulation::new(common::scene(&s));
+    let outcome = sim.run(&mut [], None);
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    (sim, outcome)
+}
+
+#[test]
+fn a_steady_stokes_scene_is_one_solve() {
+    let (sim, out) = run(|s| {
+        common::set(s, "inflow.ramp.kind", json!("none"));
+        common::set(s, "fluid.model", json!("stokes"));
+    });
+    assert_eq!(sim.plan.time, TimeTreatment::Steady);
+    let c = out.counters;
+    assert_eq!((c.symbolic_factorisations, c.numeric_factorisations, c.solves, c.steps_accepted), (1, 1, 1, 1));
+    // Mass and Stokes operators at set-up; no convective term was ever assembled.
+    assert_eq!(c.matrix_assemblies, 2);
+    assert_eq!(c.newton_iterations, 0);
+}
+
+#[test]
+fn a_steady_navier_stokes_scene_is_one_newton_solve() {
+    let (sim, out) = run(|s| common::set(s, "inflow.ramp.kind", json!("none")));
+    assert!(sim.plan.is_steady() && sim.plan.inertia);
+    let c = out.counters;
+    assert_eq!(c.steps_accepted, 1);
+    assert!(c.newton_iterations >= 2 && c.newton_iterations <= 6, "{c:?}");
+    assert_eq!(c.numeric_factorisations, c.newton_iterations);
+    assert_eq!(c.solves, c.newton_iterations);
+    assert_eq!(c.symbolic_factorisations, 1);
+}
+
+#[test]
+fn a_stokes_scene_with_a_fixed_step_factorises_once() {
+    let (sim, out) = run(|s| {
+        common::set(s, "fluid.model", json!("stokes"));
+        common::set(s, "numerics.time_step", json!({"kind": "fixed", "dt_s": 0.01}));
+        common::set(s, "numerics.end_time_s", json!(0.3));
+    });
+    assert_eq!(sim.plan.time, TimeTreatment::FixedStep);
+    let c = out.counters;
+    // One matrix per distinct BDF coefficient a0/dt, whatever the number of steps: the backward-Euler start
+    // (1/dt) and BDF2 (1.5/dt). Starting with BDF2 would save one factorisation but overestimates the first
+    // acceleration of the ramp by half (see `History::steady_before`).
+    assert_eq!(c.steps_accepted, 30);
+    assert_eq!(c.solves, 30);
+    assert_eq!(c.symbolic_factorisations, 1);
+    assert_eq!(c.numeric_factorisations, 2, "{c:?}");
+    assert_eq!(c.matrix_assemblies, 2);
+}
+
+#[test]
+fn transient_navier_stokes_factorises_once_per_newton_iteration() {
+    let (_, out) = run(|s| {
+        common::set(s, "numerics.end_time_s", json!(0.05));
+    });
+    let c = out.counters;
+    assert!(c.newton_iterations >= c.steps_accepted, "{c:?}");
+    assert_eq!(c.numeric_factorisations, c.newton_iterations);
+    assert_eq!(c.solves, c.newton_iterations);
+    assert_eq!(c.symbolic_factorisations, 1);
+}
+
+#[test]
+fn the_linearly_implicit_scheme_factorises_once_per_step() {
+    let (_, out) = run(|s| {
+        common::set(s, "numerics.end_time_s", json!(0.05));
+        common::set(s, "numerics.nonlinear.scheme", json!("linearly-implicit"));
+    });
+    let c = out.counters;
+    let attempts = c.steps_accepted + c.steps_rejected;
+    assert_eq!(c.numeric_factorisations, attempts, "{c:?}");
+    assert_eq!(c.solves, attempts);
+}
