@@ -1,0 +1,160 @@
+//! Plane-vector helpers and the geometry of a closed polygon `X_0 … X_{N-1}` (m), segment `i` joining `X_i`
+//! and `X_{i+1}` (indices cyclic).
+//!
+//! The enclosed region's moments come from Green's theorem, with `c_i = x_i y_{i+1} - x_{i+1} y_i`:
+//! `A = ½ Σ c_i`, `∫x dA = ⅙ Σ (x_i + x_{i+1}) c_i`, `∫x² dA = 1/12 Σ (x_i² + x_i x_{i+1} + x_{i+1}²) c_i`,
+//! `∫xy dA = 1/24 Σ (2x_i y_i + x_i y_{i+1} + x_{i+1} y_i + 2x_{i+1} y_{i+1}) c_i`. They are evaluated about the
+//! first point to keep the round-off relative to the capsule's size, not to its distance from the origin.
+
+/// A 2×2 matrix, row-major: `m[r][c]`.
+pub type Mat2 = [[f64; 2]; 2];
+
+/// `a - b`.
+#[inline]
+pub fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+/// `a + b`.
+#[inline]
+pub fn add(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] + b[0], a[1] + b[1]]
+}
+
+/// `s a`.
+#[inline]
+pub fn scale(s: f64, a: [f64; 2]) -> [f64; 2] {
+    [s * a[0], s * a[1]]
+}
+
+/// `a · b`.
+#[inline]
+pub fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+/// `a × b = a_x b_y - a_y b_x` (the z component).
+#[inline]
+pub fn cross(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+/// `|a|`.
+#[inline]
+pub fn norm(a: [f64; 2]) -> f64 {
+    a[0].hypot(a[1])
+}
+
+/// `a` turned a quarter counter-clockwise: `(-a_y, a_x)`.
+#[inline]
+pub fn perp(a: [f64; 2]) -> [f64; 2] {
+    [-a[1], a[0]]
+}
+
+/// The outer product `a bᵀ`.
+#[inline]
+pub fn outer(a: [f64; 2], b: [f64; 2]) -> Mat2 {
+    [[a[0] * b[0], a[0] * b[1]], [a[1] * b[0], a[1] * b[1]]]
+}
+
+/// `A + s B`.
+#[inline]
+pub fn mat_axpy(a: &mut Mat2, s: f64, b: &Mat2) {
+    for r in 0..2 {
+        for c in 0..2 {
+            a[r][c] += s * b[r][c];
+        }
+    }
+}
+
+/// The transpose of `m`.
+#[inline]
+pub fn transpose(m: &Mat2) -> Mat2 {
+    [[m[0][0], m[1][0]], [m[0][1], m[1][1]]]
+}
+
+/// The 2×2 identity.
+pub const IDENTITY: Mat2 = [[1.0, 0.0], [0.0, 1.0]];
+
+/// Lengths of the segments `|X_{i+1} - X_i|` (m).
+pub fn segment_lengths(points: &[[f64; 2]]) -> Vec<f64> {
+    let n = points.len();
+    (0..n).map(|i| norm(sub(points[(i + 1) % n], points[i]))).collect()
+}
+
+/// Perimeter of the closed polygon (m).
+pub fn perimeter(points: &[[f64; 2]]) -> f64 {
+    segment_lengths(points).iter().sum()
+}
+
+/// Area, first moments and second moments of the region enclosed by the polygon, about `origin`:
+/// `[A, ∫x dA, ∫y dA, ∫x² dA, ∫xy dA, ∫y² dA]` with `x, y` measured from `origin` (m², m³, m⁴).
+/// Signed: positive for a counter-clockwise polygon.
+pub fn moments(points: &[[f64; 2]], origin: [f64; 2]) -> [f64; 6] {
+    let n = points.len();
+    let mut m = [0.0; 6];
+    for i in 0..n {
+        let [x0, y0] = sub(points[i], origin);
+        let [x1, y1] = sub(points[(i + 1) % n], origin);
+        let c = x0 * y1 - x1 * y0;
+        m[0] += c;
+        m[1] += (x0 + x1) * c;
+        m[2] += (y0 + y1) * c;
+        m[3] += (x0 * x0 + x0 * x1 + x1 * x1) * c;
+        m[4] += (2.0 * x0 * y0 + x0 * y1 + x1 * y0 + 2.0 * x1 * y1) * c;
+        m[5] += (y0 * y0 + y0 * y1 + y1 * y1) * c;
+    }
+    [m[0] / 2.0, m[1] / 6.0, m[2] / 6.0, m[3] / 12.0, m[4] / 24.0, m[5] / 12.0]
+}
+
+/// Signed area enclosed by the polygon, by the shoelace formula (m²), positive counter-clockwise.
+pub fn signed_area(points: &[[f64; 2]]) -> f64 {
+    let Some(&origin) = points.first() else {
+        return 0.0;
+    };
+    let n = points.len();
+    (0..n).map(|i| cross(sub(points[i], origin), sub(points[(i + 1) % n], origin))).sum::<f64>() / 2.0
+}
+
+/// Whether `x` lies inside the closed polygon (even-odd crossing rule; either orientation). Points exactly on
+/// the outline may go either way.
+pub fn polygon_contains(points: &[[f64; 2]], x: [f64; 2]) -> bool {
+    let n = points.len();
+    let mut inside = false;
+    let mut j = n.wrapping_sub(1);
+    for i in 0..n {
+        let (a, b) = (points[i], points[j]);
+        if (a[1] > x[1]) != (b[1] > x[1]) {
+            let x_cross = a[0] + (x[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
+            if x[0] < x_cross {
+                inside = !inside;
+            }
+        }
+        j = i;
+    }
+    inside
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_square() {
+        let sq = [[1.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0]];
+        assert_eq!(signed_area(&sq), 1.0);
+        let m = moments(&sq, [1.0, 1.0]);
+        let expect = [1.0, 0.5, 0.5, 1.0 / 3.0, 0.25, 1.0 / 3.0];
+        for (a, b) in m.iter().zip(expect) {
+            assert!((a - b).abs() < 1e-15, "{m:?}");
+        }
+        assert_eq!(perimeter(&sq), 4.0);
+        assert!(polygon_contains(&sq, [1.5, 1.5]));
+        assert!(!polygon_contains(&sq, [2.5, 1.5]));
+        assert!(!polygon_contains(&sq, [1.5, 0.5]));
+        let mut cw = sq;
+        cw.reverse();
+        assert_eq!(signed_area(&cw), -1.0);
+        assert!(polygon_contains(&cw, [1.5, 1.5]));
+    }
+}
