@@ -159,6 +159,28 @@ fn a_failed_run_keeps_its_log_and_says_why() {
     assert_eq!(summary["status"], "failed");
     let reason = summary["reason"].as_str().unwrap();
     assert!(reason.contains("Newton") && reason.contains("did not converge"), "{reason}");
+    assert!(reason.contains("numerics.time_step.dt_s"), "the reason names the field to change: {reason}");
     let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
     assert_eq!(log.lines().count() as u64, summary["steps"].as_u64().unwrap() + 1, "every accepted step is logged");
+}
+
+#[test]
+fn vtk_output_is_a_series_paraview_can_open() {
+    let dir = temp_dir("vtk");
+    let mut s = scene();
+    s["numerics"]["end_time_s"] = json!(0.003);
+    s["output"]["frame_interval_s"] = json!(0.001);
+    let out = dir.join("run");
+    let o = capflow(&["run", &write(&dir, &s), "--out", out.to_str().unwrap(), "--quiet", "--vtk"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let pvd = std::fs::read_to_string(out.join("vtk/series.pvd")).unwrap();
+    let frames: Vec<&str> = pvd.lines().filter(|l| l.contains("<DataSet")).collect();
+    // One frame per millisecond at least (the first step is shorter than the interval), and the last time.
+    assert!(frames.len() >= 3, "{pvd}");
+    for f in &frames {
+        let file = f.split("file=\"").nth(1).unwrap().split('"').next().unwrap();
+        let vtu = std::fs::read_to_string(out.join("vtk").join(file)).unwrap();
+        assert!(vtu.contains("NumberOfPoints=\"2835\"") && vtu.contains("NumberOfCells=\"676\""), "{file}");
+        assert!(vtu.contains("Name=\"velocity_m_per_s\"") && vtu.contains("Name=\"pressure_pa\""));
+    }
 }

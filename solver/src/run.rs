@@ -39,6 +39,16 @@ pub enum RunError {
         /// The last failure.
         cause: String,
     },
+    /// A fixed step failed; a fixed step is never shortened.
+    #[error("the fixed step dt = {dt_s:.3e} s failed at t = {t_s:.6} s: {cause} (use a smaller numerics.time_step.dt_s, or an adaptive step)")]
+    FixedStepFailed {
+        /// Time reached (s).
+        t_s: f64,
+        /// The fixed step (s).
+        dt_s: f64,
+        /// What failed.
+        cause: String,
+    },
     /// The solution blew up.
     #[error("the run diverged at t = {t_s:.6} s: {cause}")]
     Diverged {
@@ -282,13 +292,15 @@ impl Simulation {
                 Err(e) => {
                     rejected += 1;
                     self.fluid.problem.counters.steps_rejected += 1;
-                    let min = self.controller.map_or(h * 0.5, |c| c.min_step_s);
+                    let Some(ctrl) = self.controller else {
+                        return Err(RunError::FixedStepFailed { t_s: t, dt_s: h, cause: e.to_string() });
+                    };
                     self.dt_s = 0.5 * h;
-                    if self.dt_s < min || self.controller.is_none() {
+                    if self.dt_s < ctrl.min_step_s {
                         return Err(RunError::StepTooSmall {
                             t_s: t,
                             dt_s: self.dt_s,
-                            min_dt_s: min,
+                            min_dt_s: ctrl.min_step_s,
                             cause: e.to_string(),
                         });
                     }
