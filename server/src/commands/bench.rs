@@ -109,8 +109,8 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
         let _ = stokes_dp; // the Stokes dp is not the headline; the steady Navier-Stokes one is
     }
     println!("\nLU variants on the steady Stokes matrix (numeric factorisation ms / heap held by the factors MiB):\n");
-    println!("| mesh | auto | simplicial | supernodal |");
-    println!("|---|---|---|---|");
+    println!("| mesh | auto | simplicial | supernodal | auto, Dirichlet dofs eliminated |");
+    println!("|---|---|---|---|---|");
     for &r in refinements.iter().filter(|&&r| r <= 4) {
         let sim = Simulation::new(scene(r, false, true)?);
         let p = &sim.fluid.problem;
@@ -125,6 +125,31 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
             lu.factorize(&p.pattern, &values, &mut counters)?;
             cells.push(format!("{:.1} / {:.1}", ms(t), mib(alloc::live_bytes().saturating_sub(before))));
         }
+        // The same matrix without the Dirichlet rows and columns (their values move to the right-hand side).
+        let free: Vec<usize> = (0..p.n_dofs()).filter(|&i| !p.is_dirichlet(i)).collect();
+        let mut index = vec![usize::MAX; p.n_dofs()];
+        free.iter().enumerate().for_each(|(k, &i)| index[i] = k);
+        let entries: Vec<(usize, usize, f64)> = (0..p.n_dofs())
+            .filter(|&c| index[c] != usize::MAX)
+            .flat_map(|c| {
+                let (a, b) = (p.pattern.col_ptr()[c], p.pattern.col_ptr()[c + 1]);
+                let index = &index;
+                let values = &values;
+                (a..b).filter_map(move |k| {
+                    let r = p.pattern.row_idx()[k];
+                    (index[r] != usize::MAX).then(|| (index[r], index[c], values[k]))
+                })
+            })
+            .collect();
+        let reduced = capflow_solver::fem::SparsityPattern::from_triplets(free.len(), &entries);
+        let rvalues: Vec<f64> = entries.iter().map(|e| e.2).collect();
+        let mut counters = WorkCounters::default();
+        let mut lu = SparseLu::new();
+        lu.analyze(&reduced.0, &mut counters)?;
+        let before = alloc::live_bytes();
+        let t = Instant::now();
+        lu.factorize(&reduced.0, &reduced.1(&rvalues), &mut counters)?;
+        cells.push(format!("{:.1} / {:.1}", ms(t), mib(alloc::live_bytes().saturating_sub(before))));
         println!("| paper x{r} | {} |", cells.join(" | "));
     }
     if dps.len() >= 3 {

@@ -38,6 +38,23 @@ impl SparsityPattern {
         SparsityPattern { n, col_ptr, row_idx }
     }
 
+    /// The pattern of the entries `(row, col, _)` and a function that orders values given in the same order
+    /// as `entries` into this pattern's value array (entries must be unique).
+    pub fn from_triplets(n: usize, entries: &[(usize, usize, f64)]) -> (Self, impl Fn(&[f64]) -> Vec<f64>) {
+        let mut order: Vec<usize> = (0..entries.len()).collect();
+        order.sort_unstable_by_key(|&k| (entries[k].1, entries[k].0));
+        let mut col_ptr = vec![0; n + 1];
+        let mut row_idx = Vec::with_capacity(entries.len());
+        for &k in &order {
+            col_ptr[entries[k].1 + 1] += 1;
+            row_idx.push(entries[k].0);
+        }
+        for c in 0..n {
+            col_ptr[c + 1] += col_ptr[c];
+        }
+        (SparsityPattern { n, col_ptr, row_idx }, move |v: &[f64]| order.iter().map(|&k| v[k]).collect())
+    }
+
     /// Matrix dimension.
     pub fn dim(&self) -> usize {
         self.n
@@ -120,6 +137,17 @@ impl SparsityPattern {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn triplets_build_the_same_matrix() {
+        let entries = [(2, 0, 3.0), (0, 0, 1.0), (1, 2, -2.0), (2, 2, 5.0)];
+        let (p, order) = SparsityPattern::from_triplets(3, &entries);
+        let v = order(&entries.map(|e| e.2));
+        let mut y = vec![0.0; 3];
+        p.mul_vec(&v, &[1.0, 10.0, 100.0], &mut y);
+        assert_eq!(y, vec![1.0, -200.0, 503.0]);
+        assert_eq!(p.position(2, 0), 1);
+    }
 
     #[test]
     fn pattern_assembly_and_product() {
