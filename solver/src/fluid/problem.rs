@@ -18,7 +18,7 @@
 //! prescribed value, so the data can change in time without touching the matrix.
 
 use super::boundary::BoundaryData;
-use crate::fem::{map_point, PressureBasis, SparsityPattern, SquareRule, P1_MODES, Q2_NODES};
+use crate::fem::{map_point, MappedPoint, PressureBasis, SparsityPattern, SquareRule, P1_MODES, Q2_NODES};
 use crate::mesh::{Boundary, Mesh};
 use crate::plan::WorkCounters;
 
@@ -335,24 +335,30 @@ impl FluidProblem {
             }
         }
         if let Some(traction) = &self.outlet_traction {
-            let (pts, wts) = crate::fem::quadrature::gauss_legendre(4);
-            for (e, _, axis, value) in self.mesh.boundary_edges(Boundary::Outlet) {
-                let nodes = self.mesh.element_nodes(e);
+            self.for_each_boundary_point(Boundary::Outlet, 4, |e, m, ds| {
                 let dofs = self.element_dofs(e);
-                for (t, w) in pts.iter().zip(&wts) {
-                    let xi = if axis == 0 { [value, *t] } else { [*t, value] };
-                    let m = map_point(&nodes, xi);
-                    let ds = edge_length_element(&nodes, xi, axis);
-                    let g = traction(m.x, t_s);
-                    for a in 0..Q2_NODES {
-                        for c in 0..2 {
-                            let i = dofs[a + c * Q2_NODES];
-                            if !self.is_dirichlet[i] {
-                                rhs[i] += g[c] * m.phi[a] * w * ds;
-                            }
+                let g = traction(m.x, t_s);
+                for a in 0..Q2_NODES {
+                    for c in 0..2 {
+                        let i = dofs[a + c * Q2_NODES];
+                        if !self.is_dirichlet[i] {
+                            rhs[i] += g[c] * m.phi[a] * ds;
                         }
                     }
                 }
+            });
+        }
+    }
+
+    /// Calls `f(element, point, weight)` at the points of an `n`-point Gauss rule on each edge of `boundary`,
+    /// with `weight` the quadrature weight times the edge's length element (m), so sums of `f` are integrals.
+    pub fn for_each_boundary_point(&self, boundary: Boundary, n: usize, mut f: impl FnMut(usize, &MappedPoint, f64)) {
+        let (pts, wts) = crate::fem::quadrature::gauss_legendre(n);
+        for (e, _, axis, value) in self.mesh.boundary_edges(boundary) {
+            let nodes = self.mesh.element_nodes(e);
+            for (t, w) in pts.iter().zip(&wts) {
+                let xi = if axis == 0 { [value, *t] } else { [*t, value] };
+                f(e, &map_point(&nodes, xi), w * edge_length_element(&nodes, xi, axis));
             }
         }
     }
@@ -375,18 +381,11 @@ impl FluidProblem {
 
     /// The mean pressure over a boundary (Pa): `int p ds / int ds`.
     pub fn mean_boundary_pressure(&self, x: &[f64], boundary: Boundary) -> f64 {
-        let (pts, wts) = crate::fem::quadrature::gauss_legendre(3);
         let (mut int_p, mut length) = (0.0, 0.0);
-        for (e, _, axis, value) in self.mesh.boundary_edges(boundary) {
-            let nodes = self.mesh.element_nodes(e);
-            for (t, w) in pts.iter().zip(&wts) {
-                let xi = if axis == 0 { [value, *t] } else { [*t, value] };
-                let m = map_point(&nodes, xi);
-                let ds = w * edge_length_element(&nodes, xi, axis);
-                int_p += self.pressure_at(x, e, m.x) * ds;
-                length += ds;
-            }
-        }
+        self.for_each_boundary_point(boundary, 3, |e, m, ds| {
+            int_p += self.pressure_at(x, e, m.x) * ds;
+            length += ds;
+        });
         int_p / length
     }
 
@@ -397,18 +396,11 @@ impl FluidProblem {
 
     /// The flow rate per unit width through the outlet (m^2/s): `int u . n ds`.
     pub fn outlet_flow_rate(&self, x: &[f64]) -> f64 {
-        let (pts, wts) = crate::fem::quadrature::gauss_legendre(3);
         let mut q = 0.0;
-        for (e, _, axis, value) in self.mesh.boundary_edges(Boundary::Outlet) {
-            let nodes = self.mesh.element_nodes(e);
+        self.for_each_boundary_point(Boundary::Outlet, 3, |e, m, ds| {
             let dofs = self.element_dofs(e);
-            for (t, w) in pts.iter().zip(&wts) {
-                let xi = if axis == 0 { [value, *t] } else { [*t, value] };
-                let m = map_point(&nodes, xi);
-                let u: f64 = (0..Q2_NODES).map(|a| m.phi[a] * x[dofs[a]]).sum();
-                q += u * w * edge_length_element(&nodes, xi, axis);
-            }
-        }
+            q += (0..Q2_NODES).map(|a| m.phi[a] * x[dofs[a]]).sum::<f64>() * ds;
+        });
         q
     }
 

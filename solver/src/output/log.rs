@@ -6,7 +6,7 @@
 
 use super::vtk::{write_vtu, Field, PvdSeries, QuadMesh};
 use crate::fem::Q2_NODES;
-use crate::plan::{Plan, WorkCounters};
+use crate::plan::Plan;
 use crate::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord};
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
@@ -31,33 +31,19 @@ pub struct ProblemSize {
     pub matrix_nonzeros: usize,
 }
 
-/// The content of `summary.json`.
+/// The content of `summary.json`: the outcome (status, reason, headline numbers, counters) at the top level,
+/// with the scene, the plan and the problem size beside it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Summary {
-    /// `running`, `completed`, `stopped` or `failed`.
-    pub status: RunStatus,
-    /// Why the run ended (or "running").
-    pub reason: String,
+    /// How the run ended (or `running`), why, and its headline numbers.
+    #[serde(flatten)]
+    pub outcome: RunOutcome,
     /// The scene as run.
     pub scene: Scene,
     /// The plan derived from it.
     pub plan: Plan,
     /// Problem size.
     pub problem: ProblemSize,
-    /// Time reached (s).
-    pub time_s: f64,
-    /// Accepted steps.
-    pub steps: u64,
-    /// Largest pressure drop (Pa).
-    pub peak_pressure_drop_pa: f64,
-    /// Its time (s).
-    pub peak_time_s: f64,
-    /// Pressure drop at the end (Pa).
-    pub final_pressure_drop_pa: f64,
-    /// Wall-clock time (s).
-    pub wall_time_s: f64,
-    /// Work counters.
-    pub counters: WorkCounters,
 }
 
 /// The observer that writes a run folder.
@@ -84,8 +70,7 @@ impl RunFolder {
     fn write_summary(&self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
         let p = sim.problem();
         let summary = Summary {
-            status: outcome.status,
-            reason: outcome.reason.clone(),
+            outcome: outcome.clone(),
             scene: sim.scene.clone(),
             plan: sim.plan.clone(),
             problem: ProblemSize {
@@ -94,13 +79,6 @@ impl RunFolder {
                 pressure_dofs: p.n_dofs() - p.n_velocity_dofs(),
                 matrix_nonzeros: p.pattern.nnz(),
             },
-            time_s: outcome.time_s,
-            steps: outcome.steps,
-            peak_pressure_drop_pa: outcome.peak_pressure_drop_pa,
-            peak_time_s: outcome.peak_time_s,
-            final_pressure_drop_pa: outcome.final_pressure_drop_pa,
-            wall_time_s: outcome.wall_time_s,
-            counters: outcome.counters,
         };
         let text = serde_json::to_string_pretty(&summary).map_err(std::io::Error::other)?;
         // Write then rename, so a reader never sees half a summary.
