@@ -97,10 +97,11 @@ impl ChannelGeometry {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn paper() -> ChannelGeometry {
+    /// The paper's channel with our throat, shared by the unit tests of the modules built on it.
+    pub(crate) fn paper() -> ChannelGeometry {
         ChannelGeometry {
             height_m: 1e-3,
             length_m: 4.5e-3,

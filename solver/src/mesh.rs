@@ -153,18 +153,7 @@ impl Mesh {
 mod tests {
     use super::*;
     use crate::fem::quadrature::SquareRule;
-    use crate::geometry::ThroatShape;
-
-    fn paper() -> ChannelGeometry {
-        ChannelGeometry {
-            height_m: 1e-3,
-            length_m: 4.5e-3,
-            constriction_ratio: 0.43,
-            throat_centre_m: 1.5e-3,
-            throat_length_m: 1e-3,
-            throat_shape: ThroatShape::Cosine,
-        }
-    }
+    use crate::geometry::tests::paper;
 
     #[test]
     fn mesh_counts_and_walls_at_nodes() {

@@ -77,7 +77,6 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
         let t = Instant::now();
         lu.solve_in_place(&mut rhs, &mut counters)?;
         let t_solve = ms(t);
-        let stokes_dp = p.pressure_drop(&rhs);
         drop((lu, values));
         let mut sim = Simulation::new(scene(r, false, false)?);
         let p = &mut sim.fluid.problem;
@@ -106,7 +105,6 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
             t_sym + t_num + t_solve,
             mib(peak),
         );
-        let _ = stokes_dp; // the Stokes dp is not the headline; the steady Navier-Stokes one is
     }
     println!("\nLU variants on the steady Stokes matrix (numeric factorisation ms / heap held by the factors MiB):\n");
     println!("| mesh | auto | simplicial | supernodal | auto, Dirichlet dofs eliminated |");
