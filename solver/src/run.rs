@@ -17,6 +17,7 @@ use crate::fluid::time::{History, StepController};
 use crate::fluid::{
     BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, StepSystem,
 };
+use crate::membrane::Membrane;
 use crate::mesh::Mesh;
 use crate::plan::{Plan, TimeTreatment, WorkCounters};
 use crate::scene::{Scene, TimeStepSpec};
@@ -156,6 +157,7 @@ pub struct Simulation {
     started: Instant,
     peak: (f64, f64),
     last_dp: f64,
+    membranes: Vec<Membrane>,
 }
 
 impl Simulation {
@@ -203,6 +205,7 @@ impl Simulation {
             started: Instant::now(),
             peak: (f64::NEG_INFINITY, 0.0),
             last_dp: 0.0,
+            membranes: scene.capsules.iter().map(Membrane::from_spec).collect(),
             scene,
         }
     }
@@ -220,6 +223,11 @@ impl Simulation {
     /// Current solution: velocity dofs then pressure dofs (SI).
     pub fn solution(&self) -> &[f64] {
         self.history.current()
+    }
+
+    /// The capsules' membranes, in the scene's order (positions in m).
+    pub fn membranes(&self) -> &[Membrane] {
+        &self.membranes
     }
 
     /// The end time (s).
