@@ -24,6 +24,7 @@
 // component number; iterator chains would hide the formulas.
 #![allow(clippy::needless_range_loop)]
 
+pub mod coupling;
 pub mod fem;
 pub mod fluid;
 pub mod geometry;

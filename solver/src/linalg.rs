@@ -111,6 +111,14 @@ impl SparseLu {
         Ok(())
     }
 
+    /// Forgets the symbolic analysis, for a matrix whose pattern has changed; the next
+    /// [`SparseLu::factorize`] analyses the new pattern.
+    pub fn forget_analysis(&mut self) {
+        self.symbolic = None;
+        self.factorised = false;
+        self.scratch = None;
+    }
+
     /// True once a numeric factorisation exists.
     pub fn is_factorised(&self) -> bool {
         self.factorised

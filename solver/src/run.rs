@@ -13,6 +13,8 @@
 //! A steady plan runs one solve instead. [`Simulation::run`] loops to the end time, hands every step to the
 //! [`Observer`]s, and ends with a [`RunOutcome`] that says why it stopped, whatever happened.
 
+use crate::coupling::implicit::MembraneStep;
+use crate::coupling::{confine, Capsule, CapsuleDiagnostics, ImplicitCoupling, Outside, Stencil};
 use crate::fluid::time::{History, StepController};
 use crate::fluid::{
     BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, StepSystem,
@@ -20,6 +22,7 @@ use crate::fluid::{
 use crate::membrane::Membrane;
 use crate::mesh::Mesh;
 use crate::plan::{Plan, TimeTreatment, WorkCounters};
+use crate::scene::CouplingKind;
 use crate::scene::{Scene, TimeStepSpec};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -58,13 +61,23 @@ pub enum RunError {
         /// What was seen.
         cause: String,
     },
+    /// A capsule left the channel through the inlet or the outlet.
+    #[error("capsule {capsule} left the channel at t = {t_s:.6} s: a membrane point is {cause}; shorten numerics.end_time_s or move the capsule upstream")]
+    CapsuleLeft {
+        /// Time reached (s).
+        t_s: f64,
+        /// Which capsule (1-based).
+        capsule: usize,
+        /// Where the point went.
+        cause: Outside,
+    },
     /// A solve failed in a way a smaller step cannot fix.
     #[error(transparent)]
     Solve(#[from] crate::fluid::SolveError),
 }
 
 /// One accepted step, as written to the run log. SI units.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize)]
 pub struct StepRecord {
     /// Step number (1 for the first step; the steady solve is step 1 at t = 0).
     pub step: u64,
@@ -86,6 +99,8 @@ pub struct StepRecord {
     pub rejected: u32,
     /// Wall-clock time since the run started (s).
     pub wall_time_s: f64,
+    /// Each capsule's diagnostics at the end of the step.
+    pub capsules: Vec<CapsuleDiagnostics>,
 }
 
 /// How a run ended.
@@ -123,6 +138,33 @@ pub struct RunOutcome {
     pub wall_time_s: f64,
     /// Work done.
     pub counters: WorkCounters,
+    /// The steady pressure drop of the same channel and flow without capsules (Pa), when there are capsules.
+    #[serde(default)]
+    pub reference_pressure_drop_pa: Option<f64>,
+    /// The extra pressure the capsules cost (Pa): the largest `dp - reference` after the inflow ramp has ended.
+    #[serde(default)]
+    pub extra_pressure_pa: Option<f64>,
+    /// Time of that largest extra pressure (s).
+    #[serde(default)]
+    pub extra_pressure_time_s: Option<f64>,
+    /// Each capsule's headline numbers.
+    #[serde(default)]
+    pub capsules: Vec<CapsuleSummary>,
+}
+
+/// The headline numbers of one capsule in a run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CapsuleSummary {
+    /// Area change since `t = 0` at the last step (percent).
+    pub final_area_change_pct: f64,
+    /// Largest `|area change|` over the run (percent).
+    pub max_abs_area_change_pct: f64,
+    /// Points at the last step.
+    pub final_points: usize,
+    /// Points moved back from a wall over the run.
+    pub wall_contacts: u64,
+    /// Largest Taylor deformation over the run.
+    pub max_taylor_deformation: f64,
 }
 
 /// Something that watches a run: the run log, the VTK series, the server's frame publisher.
@@ -157,7 +199,13 @@ pub struct Simulation {
     started: Instant,
     peak: (f64, f64),
     last_dp: f64,
-    membranes: Vec<Membrane>,
+    capsules: Vec<Capsule>,
+    coupling: CouplingKind,
+    implicit: ImplicitCoupling,
+    reference_dp: Option<f64>,
+    extra: Option<(f64, f64)>,
+    capsule_extremes: Vec<(f64, f64)>,
+    capsule_pressures: Vec<f64>,
 }
 
 impl Simulation {
@@ -182,8 +230,9 @@ impl Simulation {
             .max(flow.top_wall_m_per_s.abs())
             .max(flow.bottom_wall_m_per_s.abs())
             .max(1e-12);
-        let problem = FluidProblem::new(mesh, params, BoundaryData::Channel(flow));
+        let problem = FluidProblem::new(mesh.clone(), params, BoundaryData::Channel(flow.clone()));
         let n = problem.n_dofs();
+        let capsules: Vec<Capsule> = scene.capsules.iter().map(|c| Capsule::from_spec(c, &mesh)).collect();
         let (controller, dt_s) = match scene.numerics.time_step {
             TimeStepSpec::Fixed { dt_s } => (None, dt_s),
             TimeStepSpec::Adaptive { tolerance, initial_dt_s, min_dt_s, max_dt_s } => {
@@ -193,6 +242,12 @@ impl Simulation {
         let nl = &scene.numerics.nonlinear;
         let nonlinear =
             NonlinearSettings { scheme: nl.scheme, tolerance: nl.tolerance, max_iterations: nl.max_iterations };
+        let reference_dp = (!capsules.is_empty())
+            .then(|| {
+                let reference = FluidProblem::new(mesh, params, BoundaryData::Channel(flow));
+                Self::reference_pressure_drop(reference, &nonlinear, velocity_scale)
+            })
+            .flatten();
         Simulation {
             plan,
             fluid: FluidSolver::new(problem),
@@ -205,9 +260,30 @@ impl Simulation {
             started: Instant::now(),
             peak: (f64::NEG_INFINITY, 0.0),
             last_dp: 0.0,
-            membranes: scene.capsules.iter().map(Membrane::from_spec).collect(),
+            capsules,
+            coupling: scene.numerics.coupling,
+            implicit: ImplicitCoupling::new(),
+            reference_dp,
+            extra: None,
+            capsule_extremes: vec![(0.0, 0.0); scene.capsules.len()],
+            capsule_pressures: vec![0.0; scene.capsules.len()],
             scene,
         }
+    }
+
+    /// The steady pressure drop of the flow at full inflow without capsules (Pa): one steady solve on a
+    /// separate copy of the problem, so the run's own counters and factorisations are not touched.
+    fn reference_pressure_drop(problem: FluidProblem, nonlinear: &NonlinearSettings, scale: f64) -> Option<f64> {
+        let mut solver = FluidSolver::new(problem);
+        // Long after any ramp: the boundary data are at their full value.
+        let t = 1e6;
+        let mut rhs = vec![0.0; solver.problem.n_dofs()];
+        solver.problem.add_external_loads(t, &mut rhs);
+        let guess = vec![0.0; rhs.len()];
+        let system =
+            StepSystem { c: 0.0, rhs: &rhs, t_s: t, guess: &guess, extrapolated: &guess, velocity_scale: scale };
+        let (u, _) = solver.solve(system, nonlinear).ok()?;
+        Some(solver.problem.pressure_drop(&u))
     }
 
     /// The discrete problem.
@@ -226,8 +302,53 @@ impl Simulation {
     }
 
     /// The capsules' membranes, in the scene's order (positions in m).
-    pub fn membranes(&self) -> &[Membrane] {
-        &self.membranes
+    pub fn membranes(&self) -> Vec<&Membrane> {
+        self.capsules.iter().map(|c| &c.membrane).collect()
+    }
+
+    /// The capsules, in the scene's order.
+    pub fn capsules(&self) -> &[Capsule] {
+        &self.capsules
+    }
+
+    /// Each capsule's diagnostics now (SI units).
+    pub fn capsule_diagnostics(&self) -> Vec<CapsuleDiagnostics> {
+        self.capsules
+            .iter()
+            .zip(&self.capsule_pressures)
+            .map(|(c, &pc)| c.diagnostics(&self.fluid.problem, self.history.current(), pc))
+            .collect()
+    }
+
+    /// Each capsule's own pressure `p_c` (Pa): the constant the pressure jumps by across its membrane on top
+    /// of the element pressures (see [`crate::coupling::implicit`]).
+    pub fn capsule_pressures(&self) -> &[f64] {
+        &self.capsule_pressures
+    }
+
+    /// The pressure (Pa) at each mesh node: the mean of the discontinuous element pressures around the node,
+    /// plus the pressure `p_c` of a capsule that contains it.
+    pub fn nodal_pressure(&self) -> Vec<f64> {
+        let p = &self.fluid.problem;
+        let x = self.history.current();
+        let n = p.mesh.nodes.len();
+        let mut pressure = vec![0.0; n];
+        let mut count = vec![0.0; n];
+        for (e, nodes) in p.mesh.elements.iter().enumerate() {
+            for &node in nodes {
+                pressure[node] += p.pressure_at(x, e, p.mesh.nodes[node]);
+                count[node] += 1.0;
+            }
+        }
+        for (i, v) in pressure.iter_mut().enumerate() {
+            *v /= count[i];
+            for (c, pc) in self.capsules.iter().zip(&self.capsule_pressures) {
+                if c.membrane.contains(p.mesh.nodes[i]) {
+                    *v += pc;
+                }
+            }
+        }
+        pressure
     }
 
     /// The end time (s).
@@ -284,18 +405,20 @@ impl Simulation {
             problem.add_external_loads(t + h, &mut rhs);
             let predicted = self.history.predict(h);
             let extrapolated = self.history.extrapolate_linear(h);
-            let result = self.fluid.solve(
-                StepSystem {
-                    c: a0 / h,
-                    rhs: &rhs,
-                    t_s: t + h,
-                    guess: &predicted,
-                    extrapolated: &extrapolated,
-                    velocity_scale: self.velocity_scale,
-                },
-                &self.nonlinear,
-            );
-            let (u, report) = match result {
+            let system = StepSystem {
+                c: a0 / h,
+                rhs: &rhs,
+                t_s: t + h,
+                guess: &predicted,
+                extrapolated: &extrapolated,
+                velocity_scale: self.velocity_scale,
+            };
+            let result = if self.capsules.is_empty() {
+                self.fluid.solve(system, &self.nonlinear).map(|(u, r)| (u, r, Vec::new()))
+            } else {
+                self.coupled_solve(system, h, [a0, a1, a2])
+            };
+            let (u, report, positions) = match result {
                 Ok(r) => r,
                 Err(e) => {
                     rejected += 1;
@@ -341,8 +464,19 @@ impl Simulation {
                     self.dt_s = next;
                 }
             }
-            if scale > 1e6 * self.velocity_scale.max(1e-9) {
+            if scale > 1e6 * self.velocity_scale.max(1e-3) {
                 return Err(RunError::Diverged { t_s: t + h, cause: format!("largest speed {scale:.3e} m/s") });
+            }
+            if positions.iter().flatten().any(|p: &[f64; 2]| !p.iter().all(|v| v.is_finite())) {
+                return Err(RunError::Diverged { t_s: t + h, cause: "a membrane position is not finite".into() });
+            }
+            let mesh = &self.fluid.problem.mesh;
+            for (i, (capsule, new)) in self.capsules.iter_mut().zip(positions).enumerate() {
+                capsule.accept(mesh, new, h).map_err(|cause| RunError::CapsuleLeft {
+                    t_s: t + h,
+                    capsule: i + 1,
+                    cause,
+                })?;
             }
             let dp = self.fluid.problem.pressure_drop(&u);
             self.history.push(h, u);
@@ -392,6 +526,16 @@ impl Simulation {
             self.peak = (dp, t);
         }
         self.last_dp = dp;
+        if let Some(reference) = self.reference_dp {
+            if t >= self.scene.inflow.ramp.end_time_s() && self.extra.is_none_or(|(e, _)| dp - reference > e) {
+                self.extra = Some((dp - reference, t));
+            }
+        }
+        let capsules = self.capsule_diagnostics();
+        for (ext, d) in self.capsule_extremes.iter_mut().zip(&capsules) {
+            ext.0 = ext.0.max(d.area_change_pct.abs());
+            ext.1 = ext.1.max(d.membrane.taylor_deformation);
+        }
         StepRecord {
             step: self.step,
             time_s: t,
@@ -403,7 +547,56 @@ impl Simulation {
             error_estimate: error,
             rejected,
             wall_time_s: self.started.elapsed().as_secs_f64(),
+            capsules,
         }
+    }
+
+    /// Solves one step with the capsules: explicitly (the paper's: forces at `X_n`, then
+    /// `X_{n+1} = X_n + dt U(X_n)`) or implicitly in the positions, both with the capsules' pressures (see
+    /// [`crate::coupling::implicit`]). Returns
+    /// the fluid solution, the report, and each capsule's new positions (not yet accepted).
+    #[allow(clippy::type_complexity)]
+    fn coupled_solve(
+        &mut self,
+        system: StepSystem,
+        h: f64,
+        [a0, a1, a2]: [f64; 3],
+    ) -> Result<(Vec<f64>, crate::fluid::SolveReport, Vec<Vec<[f64; 2]>>), crate::fluid::SolveError> {
+        let mesh = &self.fluid.problem.mesh;
+        let explicit = self.coupling == CouplingKind::Explicit;
+        let h_prev = self.history.last_step();
+        let mut membranes = Vec::with_capacity(self.capsules.len());
+        let mut stencils = Vec::with_capacity(self.capsules.len());
+        let mut history = Vec::with_capacity(self.capsules.len());
+        for c in &self.capsules {
+            // The explicit coupling evaluates everything at X_n (always in the mesh: accepted positions are
+            // confined); the implicit one at the predicted X*, which may overshoot a wall and is confined too.
+            let at: Vec<[f64; 2]> = if explicit {
+                c.membrane.points().to_vec()
+            } else {
+                c.predict(h, h_prev).into_iter().map(|x| confine(mesh, x).map_or(x, |p| p.0)).collect()
+            };
+            let s: Vec<Stencil> = Stencil::of_points(mesh, &at).map_err(|_| crate::fluid::SolveError::NotFinite)?;
+            let mut m = c.membrane.clone();
+            m.replace_points(at);
+            membranes.push(m);
+            stencils.push(s);
+            history.push(if explicit {
+                c.membrane.points().iter().map(|x| [x[0] / h, x[1] / h]).collect()
+            } else {
+                c.history_term(a1, a2, h)
+            });
+        }
+        let step = MembraneStep {
+            membranes: &mut membranes,
+            stencils: &stencils,
+            history: &history,
+            c: if explicit { 1.0 / h } else { a0 / h },
+            explicit,
+        };
+        let (u, pc, report) = self.implicit.solve(&mut self.fluid, system, &self.nonlinear, step)?;
+        self.capsule_pressures = pc;
+        Ok((u, report, membranes.into_iter().map(|m| m.points().to_vec()).collect()))
     }
 
     /// The outcome so far, with the given status and reason.
@@ -418,6 +611,24 @@ impl Simulation {
             final_pressure_drop_pa: self.last_dp,
             wall_time_s: self.started.elapsed().as_secs_f64(),
             counters: self.counters(),
+            reference_pressure_drop_pa: self.reference_dp,
+            extra_pressure_pa: self.extra.map(|e| e.0),
+            extra_pressure_time_s: self.extra.map(|e| e.1),
+            capsules: self
+                .capsules
+                .iter()
+                .zip(&self.capsule_extremes)
+                .map(|(c, ext)| {
+                    let d = c.membrane.diagnostics();
+                    CapsuleSummary {
+                        final_area_change_pct: 100.0 * (d.area_m2 / c.initial_area_m2() - 1.0),
+                        max_abs_area_change_pct: ext.0,
+                        final_points: d.points,
+                        wall_contacts: c.diagnostics(&self.fluid.problem, self.history.current(), 0.0).wall_contacts,
+                        max_taylor_deformation: ext.1,
+                    }
+                })
+                .collect(),
         }
     }
 

@@ -415,6 +415,15 @@ impl RampSpec {
         }
     }
 
+    /// When the ramp is over (s): its time, or 0 for kind none.
+    pub fn end_time_s(&self) -> f64 {
+        if self.kind == RampKind::None {
+            0.0
+        } else {
+            self.time_s
+        }
+    }
+
     /// True unless the inflow is steady from the start (kind none).
     pub fn is_time_dependent(&self) -> bool {
         self.kind != RampKind::None
@@ -1244,15 +1253,21 @@ impl MembraneSpec {
 pub struct PointsSpec {
     /// Points on the outline at the start, 8 to 10000; 24 by default.
     pub initial: usize,
-    /// A segment longer than this fraction of the local element size is split (dimensionless), 0.5 by default.
+    /// A segment longer than this fraction of the local element size is split (dimensionless), 0.125 by default:
+    /// each membrane point is a point load on the fluid, and loads spaced by half an element stir spurious
+    /// currents of 14 mm/s around a still capsule with E = 0.01 N/m, an eighth of an element 0.13 mm/s.
     pub max_segment_fraction: f64,
-    /// A segment shorter than this fraction is merged with a neighbour (dimensionless), 0.1 by default.
+    /// A segment shorter than this fraction is merged with a neighbour (dimensionless), 0.025 by default.
     pub min_segment_fraction: f64,
+    /// Restore the enclosed area after every step by moving all points along their normals by the same
+    /// distance (true by default). The fluid inside an impermeable capsule is incompressible, so its area is
+    /// a constant of the motion; the discrete velocity only conserves it approximately (see the README).
+    pub conserve_area: bool,
 }
 
 impl Default for PointsSpec {
     fn default() -> Self {
-        PointsSpec { initial: 24, max_segment_fraction: 0.5, min_segment_fraction: 0.1 }
+        PointsSpec { initial: 24, max_segment_fraction: 0.125, min_segment_fraction: 0.025, conserve_area: true }
     }
 }
 

@@ -55,6 +55,47 @@ impl SparsityPattern {
         (SparsityPattern { n, col_ptr, row_idx }, move |v: &[f64]| order.iter().map(|&k| v[k]).collect())
     }
 
+    /// This `n x n` pattern bordered to `(n + m) x (n + m)`: column `c` of the result holds this pattern's rows
+    /// of column `c` (none for `c >= n`) and the rows `extra[c]` (any order, duplicates allowed), which must be
+    /// `>= n` for `c < n`. So the entries of an original column stay a prefix of the new column, and a value
+    /// array over this pattern copies into the bordered one column by column (see [`Self::copy_into_bordered`]).
+    ///
+    /// # Panics
+    /// If `extra.len() != n + m` or an extra row of an original column is below `n`.
+    pub fn bordered(&self, m: usize, mut extra: Vec<Vec<usize>>) -> SparsityPattern {
+        let n = self.n;
+        assert_eq!(extra.len(), n + m, "one list of extra rows per column");
+        let mut col_ptr = Vec::with_capacity(n + m + 1);
+        let mut row_idx = Vec::with_capacity(self.row_idx.len() + extra.iter().map(Vec::len).sum::<usize>());
+        col_ptr.push(0);
+        for (c, rows) in extra.iter_mut().enumerate() {
+            rows.sort_unstable();
+            rows.dedup();
+            if c < n {
+                assert!(rows.first().is_none_or(|&r| r >= n), "extra rows of an original column must be >= n");
+                row_idx.extend_from_slice(&self.row_idx[self.col_ptr[c]..self.col_ptr[c + 1]]);
+            }
+            row_idx.extend_from_slice(rows);
+            col_ptr.push(row_idx.len());
+        }
+        SparsityPattern { n: n + m, col_ptr, row_idx }
+    }
+
+    /// Copies `values` (over this pattern) into `bordered_values` (over `bordered`, made by [`Self::bordered`]
+    /// from this pattern), leaving the border's entries alone.
+    pub fn copy_into_bordered(&self, values: &[f64], bordered: &SparsityPattern, bordered_values: &mut [f64]) {
+        for c in 0..self.n {
+            let (s, e) = (self.col_ptr[c], self.col_ptr[c + 1]);
+            let t = bordered.col_ptr[c];
+            bordered_values[t..t + (e - s)].copy_from_slice(&values[s..e]);
+        }
+    }
+
+    /// True when both patterns have the same entries.
+    pub fn same_as(&self, other: &SparsityPattern) -> bool {
+        self.n == other.n && self.col_ptr == other.col_ptr && self.row_idx == other.row_idx
+    }
+
     /// Matrix dimension.
     pub fn dim(&self) -> usize {
         self.n
@@ -147,6 +188,24 @@ mod tests {
         p.mul_vec(&v, &[1.0, 10.0, 100.0], &mut y);
         assert_eq!(y, vec![1.0, -200.0, 503.0]);
         assert_eq!(p.position(2, 0), 1);
+    }
+
+    #[test]
+    fn bordered_pattern_keeps_the_original_entries_first() {
+        let entries = [(0, 0, 1.0), (1, 0, 2.0), (1, 1, 3.0)];
+        let (p, order) = SparsityPattern::from_triplets(2, &entries);
+        let v = order(&entries.map(|e| e.2));
+        let b = p.bordered(1, vec![vec![2], vec![], vec![2, 0, 0]]);
+        assert_eq!(b.dim(), 3);
+        assert_eq!(b.nnz(), 6);
+        let mut bv = b.zeros();
+        p.copy_into_bordered(&v, &b, &mut bv);
+        bv[b.position(2, 0)] = 4.0;
+        bv[b.position(0, 2)] = 5.0;
+        bv[b.position(2, 2)] = 6.0;
+        let mut y = vec![0.0; 3];
+        b.mul_vec(&bv, &[1.0, 10.0, 100.0], &mut y);
+        assert_eq!(y, vec![501.0, 32.0, 604.0]);
     }
 
     #[test]

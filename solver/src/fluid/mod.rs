@@ -14,5 +14,5 @@ pub mod solve;
 pub mod time;
 
 pub use boundary::{BoundaryData, ChannelFlow};
-pub use problem::{FluidParameters, FluidProblem};
+pub use problem::{Convection, FluidParameters, FluidProblem};
 pub use solve::{FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};

@@ -46,6 +46,12 @@ pub enum StretchLaw {
 }
 
 impl StretchLaw {
+    /// True when the nodal forces are linear in the positions: the paper's law, whose tension `E λ` makes each
+    /// segment a zero-rest-length spring.
+    pub fn is_linear(&self) -> bool {
+        matches!(self, StretchLaw::Paper { .. })
+    }
+
     /// The law of kind `kind` with modulus `modulus_n_per_m` (N/m).
     pub fn new(kind: LawKind, modulus_n_per_m: f64) -> StretchLaw {
         match kind {

@@ -169,6 +169,15 @@ impl Membrane {
         &mut self.points
     }
 
+    /// Replaces the positions by `points` (m), one per point, and returns the old ones.
+    ///
+    /// # Panics
+    /// When `points` does not have one entry per point.
+    pub fn replace_points(&mut self, points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+        assert_eq!(points.len(), self.points.len(), "one position per point");
+        std::mem::replace(&mut self.points, points)
+    }
+
     /// Number of points `N`.
     pub fn len(&self) -> usize {
         self.points.len()

@@ -33,9 +33,25 @@ impl Membrane {
     /// `(inserted, removed)`. Reference labels stay strictly increasing: a segment whose reference length can
     /// no longer be halved in floating point is left as it is.
     pub fn refine(&mut self, max_len: &dyn Fn([f64; 2]) -> f64, min_len: &dyn Fn([f64; 2]) -> f64) -> (usize, usize) {
+        self.refine_with(max_len, min_len, &mut [])
+    }
+
+    /// As [`Membrane::refine`], and applies the same insertions and removals to each of `companions`: other
+    /// positions of the same material points (the previous time step's, for the time scheme), one per point.
+    /// An inserted companion point is placed by the same 4-point rule on the companion's own points.
+    ///
+    /// # Panics
+    /// When a companion does not have one entry per point.
+    pub fn refine_with(
+        &mut self,
+        max_len: &dyn Fn([f64; 2]) -> f64,
+        min_len: &dyn Fn([f64; 2]) -> f64,
+        companions: &mut [&mut Vec<[f64; 2]>],
+    ) -> (usize, usize) {
+        assert!(companions.iter().all(|c| c.len() == self.len()), "one companion position per point");
         let mut inserted = 0;
         for _ in 0..MAX_PASSES {
-            let added = self.split_pass(max_len);
+            let added = self.split_pass(max_len, companions);
             inserted += added;
             if added == 0 {
                 break;
@@ -43,7 +59,7 @@ impl Membrane {
         }
         let mut removed = 0;
         for _ in 0..MAX_PASSES {
-            let gone = self.merge_pass(max_len, min_len);
+            let gone = self.merge_pass(max_len, min_len, companions);
             removed += gone;
             if gone == 0 {
                 break;
@@ -53,15 +69,19 @@ impl Membrane {
     }
 
     /// One pass of splitting; returns the number of points inserted.
-    fn split_pass(&mut self, max_len: &dyn Fn([f64; 2]) -> f64) -> usize {
+    fn split_pass(&mut self, max_len: &dyn Fn([f64; 2]) -> f64, companions: &mut [&mut Vec<[f64; 2]>]) -> usize {
         let n = self.len();
         let p = &self.points;
+        let mut others: Vec<Vec<[f64; 2]>> = companions.iter().map(|_| Vec::with_capacity(2 * n)).collect();
         let mut points = Vec::with_capacity(2 * n);
         let mut reference = Vec::with_capacity(2 * n);
         let mut added = 0;
         for i in 0..n {
             points.push(p[i]);
             reference.push(self.reference[i]);
+            for (o, c) in others.iter_mut().zip(companions.iter()) {
+                o.push(c[i]);
+            }
             let j = (i + 1) % n;
             if n + added >= MAX_POINTS || norm(sub(p[j], p[i])) <= max_len(midpoint(p[i], p[j])) {
                 continue;
@@ -76,18 +96,31 @@ impl Membrane {
                 continue;
             }
             let (h, k) = ((i + n - 1) % n, (i + 2) % n);
-            let x = std::array::from_fn(|c| (9.0 * (p[i][c] + p[j][c]) - p[h][c] - p[k][c]) / 16.0);
-            points.push(x);
+            let rule = |q: &[[f64; 2]]| -> [f64; 2] {
+                std::array::from_fn(|c| (9.0 * (q[i][c] + q[j][c]) - q[h][c] - q[k][c]) / 16.0)
+            };
+            points.push(rule(p));
+            for (o, c) in others.iter_mut().zip(companions.iter()) {
+                o.push(rule(c));
+            }
             reference.push(s);
             added += 1;
         }
         self.points = points;
         self.reference = reference;
+        for (o, c) in others.into_iter().zip(companions.iter_mut()) {
+            **c = o;
+        }
         added
     }
 
     /// One pass of merging; returns the number of points removed.
-    fn merge_pass(&mut self, max_len: &dyn Fn([f64; 2]) -> f64, min_len: &dyn Fn([f64; 2]) -> f64) -> usize {
+    fn merge_pass(
+        &mut self,
+        max_len: &dyn Fn([f64; 2]) -> f64,
+        min_len: &dyn Fn([f64; 2]) -> f64,
+        companions: &mut [&mut Vec<[f64; 2]>],
+    ) -> usize {
         let n = self.len();
         let p = &self.points;
         let mut remove = vec![false; n];
@@ -121,6 +154,13 @@ impl Membrane {
                 k += 1;
                 !remove[k - 1]
             });
+            for c in companions.iter_mut() {
+                let mut k = 0;
+                c.retain(|_| {
+                    k += 1;
+                    !remove[k - 1]
+                });
+            }
         }
         count
     }

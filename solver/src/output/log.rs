@@ -18,6 +18,37 @@ use std::path::{Path, PathBuf};
 pub const LOG_HEADER: &str = "time_s,step,dt_s,inflow_velocity_mm_per_s,pressure_drop_pa,newton_iterations,\
 residual_n_per_m,error_estimate,rejected_steps,wall_time_s";
 
+/// The columns of each capsule `i` (1-based) appended to [`LOG_HEADER`], `{i}` standing for the number.
+pub const CAPSULE_COLUMNS: [&str; 15] = [
+    "capsule{i}_area_mm2",
+    "capsule{i}_area_change_pct",
+    "capsule{i}_perimeter_mm",
+    "capsule{i}_centroid_x_mm",
+    "capsule{i}_centroid_y_mm",
+    "capsule{i}_velocity_x_mm_per_s",
+    "capsule{i}_velocity_y_mm_per_s",
+    "capsule{i}_taylor_deformation",
+    "capsule{i}_tension_max_n_per_m",
+    "capsule{i}_tension_min_n_per_m",
+    "capsule{i}_pressure_inside_pa",
+    "capsule{i}_pressure_outside_pa",
+    "capsule{i}_points",
+    "capsule{i}_wall_contacts",
+    "capsule{i}_restored_area_pct",
+];
+
+/// The header of the log of a run with `capsules` capsules.
+pub fn log_header(capsules: usize) -> String {
+    let mut h = LOG_HEADER.to_string();
+    for i in 1..=capsules {
+        for c in CAPSULE_COLUMNS {
+            h.push(',');
+            h.push_str(&c.replace("{i}", &i.to_string()));
+        }
+    }
+    h
+}
+
 /// Sizes of the discrete problem, for the summary.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ProblemSize {
@@ -128,7 +159,7 @@ impl Observer for RunFolder {
         std::fs::create_dir_all(&self.dir)?;
         std::fs::write(self.dir.join("scene.json"), sim.scene.to_json_pretty())?;
         let mut log = BufWriter::new(File::create(self.dir.join("log.csv"))?);
-        writeln!(log, "{LOG_HEADER}")?;
+        writeln!(log, "{}", log_header(sim.capsules().len()))?;
         log.flush()?;
         self.log = Some(log);
         self.write_summary(sim, &sim.outcome(RunStatus::Running, "running"))
@@ -136,7 +167,7 @@ impl Observer for RunFolder {
 
     fn step(&mut self, sim: &Simulation, r: &StepRecord) -> std::io::Result<()> {
         if let Some(log) = self.log.as_mut() {
-            writeln!(
+            write!(
                 log,
                 "{:.9},{},{:.6e},{:.9},{:.9e},{},{:.3e},{},{},{:.4}",
                 r.time_s,
@@ -150,6 +181,29 @@ impl Observer for RunFolder {
                 r.rejected,
                 r.wall_time_s
             )?;
+            for d in &r.capsules {
+                let m = &d.membrane;
+                write!(
+                    log,
+                    ",{:.9e},{:.6e},{:.9e},{:.9},{:.9},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{:.6e}",
+                    m.area_m2 * 1e6,
+                    d.area_change_pct,
+                    m.perimeter_m * 1e3,
+                    m.centroid_m[0] * 1e3,
+                    m.centroid_m[1] * 1e3,
+                    d.centroid_velocity_m_per_s[0] * 1e3,
+                    d.centroid_velocity_m_per_s[1] * 1e3,
+                    m.taylor_deformation,
+                    m.max_tension_n_per_m,
+                    m.min_tension_n_per_m,
+                    d.pressure_inside_pa,
+                    d.pressure_outside_pa,
+                    m.points,
+                    d.wall_contacts,
+                    d.restored_area_pct
+                )?;
+            }
+            writeln!(log)?;
             log.flush()?;
         }
         self.write_vtk_frame(sim, r.time_s)

@@ -1,0 +1,277 @@
+//! One capsule in time: its membrane, the previous positions the BDF formula needs, refinement and diagnostics.
+//!
+//! The time scheme of the membrane is the fluid's: variable-step BDF2, `(a0 X_{n+1} + a1 X_n + a2 X_{n-1}) / dt
+//! = U(X_{n+1})`, so a capsule keeps `X_{n-1}` beside `X_n`. Refinement inserts and removes points; it applies
+//! the same operations to `X_{n-1}` ([`Membrane::refine_with`]) so that every point keeps its own history.
+
+use super::location::{confine, Outside};
+use super::Stencil;
+use crate::fem::element::P1_MODES;
+use crate::fluid::FluidProblem;
+use crate::membrane::{Membrane, MembraneDiagnostics};
+use crate::mesh::Mesh;
+use crate::scene::CapsuleSpec;
+use serde::Serialize;
+
+/// One capsule and its time history.
+#[derive(Clone, Debug)]
+pub struct Capsule {
+    /// The membrane at `t_n` (points in m).
+    pub membrane: Membrane,
+    /// The positions at `t_{n-1}`, one per point; `None` before the first step.
+    previous: Option<Vec<[f64; 2]>>,
+    /// Enclosed area at `t = 0` (m^2).
+    initial_area_m2: f64,
+    /// Segments longer than this fraction of the local element size are split.
+    max_segment_fraction: f64,
+    /// Points whose segments are both shorter than this fraction are merged away.
+    min_segment_fraction: f64,
+    /// Velocity of the centroid over the last step (m/s).
+    centroid_velocity_m_per_s: [f64; 2],
+    /// Points moved back from a wall so far (see [`confine`]).
+    wall_contacts: u64,
+    /// Whether the area is restored after every step.
+    conserve_area: bool,
+    /// Sum of `|area restored|` over the run (m^2): what the discrete velocity lost (or gained).
+    restored_area_m2: f64,
+}
+
+/// The per-step diagnostics of one capsule, as logged. SI units.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CapsuleDiagnostics {
+    /// Shape and tensions.
+    #[serde(flatten)]
+    pub membrane: MembraneDiagnostics,
+    /// Area change since `t = 0`, in percent (negative when fluid has left the capsule).
+    pub area_change_pct: f64,
+    /// Velocity of the centroid over the last step (m/s).
+    pub centroid_velocity_m_per_s: [f64; 2],
+    /// Mean pressure inside the membrane (Pa).
+    pub pressure_inside_pa: f64,
+    /// Mean pressure in the fluid around it (Pa): outside the membrane, inside its bounding box grown by half its
+    /// size on every side.
+    pub pressure_outside_pa: f64,
+    /// Points moved back from a wall so far.
+    pub wall_contacts: u64,
+    /// Area restored by the area correction so far, summed in absolute value, in percent of the initial area:
+    /// the leak the correction hid (0 when it is off).
+    pub restored_area_pct: f64,
+}
+
+impl Capsule {
+    /// The capsule of a scene's capsule spec, at rest, refined for `mesh`; its initial area is that of the
+    /// refined outline.
+    pub fn from_spec(spec: &CapsuleSpec, mesh: &Mesh) -> Self {
+        let mut c =
+            Capsule::new(Membrane::from_spec(spec), spec.points.max_segment_fraction, spec.points.min_segment_fraction);
+        c.conserve_area = spec.points.conserve_area;
+        c.refine(mesh, None);
+        // The refined outline is the reference configuration: points inserted on the smooth curve would
+        // otherwise be stretched against the chords of the initial polygon (by 0.29% for 24 points, a 0.29%
+        // error in the Laplace pressure).
+        let m = &c.membrane;
+        c.membrane =
+            Membrane::with_law(m.points().to_vec(), m.law(), m.bending_modulus_n_m(), m.spontaneous_curvature_per_m());
+        c.initial_area_m2 = c.membrane.enclosed_area();
+        c
+    }
+
+    /// A capsule of `membrane`, refined so that segments stay between `min_fraction` and `max_fraction` of the
+    /// local element size.
+    pub fn new(membrane: Membrane, max_fraction: f64, min_fraction: f64) -> Self {
+        Capsule {
+            initial_area_m2: membrane.enclosed_area(),
+            membrane,
+            previous: None,
+            max_segment_fraction: max_fraction,
+            min_segment_fraction: min_fraction,
+            centroid_velocity_m_per_s: [0.0; 2],
+            wall_contacts: 0,
+            conserve_area: false,
+            restored_area_m2: 0.0,
+        }
+    }
+
+    /// The positions at `t_{n-1}`, if a step has been taken.
+    pub fn previous(&self) -> Option<&[[f64; 2]]> {
+        self.previous.as_deref()
+    }
+
+    /// Enclosed area at `t = 0` (m^2).
+    pub fn initial_area_m2(&self) -> f64 {
+        self.initial_area_m2
+    }
+
+    /// The predicted positions at `t_n + h`: linear extrapolation from `X_{n-1}` (a step of `h_prev` ago), or
+    /// `X_n` before the first step.
+    pub fn predict(&self, h: f64, h_prev: Option<f64>) -> Vec<[f64; 2]> {
+        let x = self.membrane.points();
+        match (&self.previous, h_prev) {
+            (Some(prev), Some(hp)) => {
+                let w = h / hp;
+                x.iter().zip(prev).map(|(x, p)| [x[0] + w * (x[0] - p[0]), x[1] + w * (x[1] - p[1])]).collect()
+            }
+            _ => x.to_vec(),
+        }
+    }
+
+    /// The BDF history term `-(a1 X_n + a2 X_{n-1}) / h` (m/s).
+    pub fn history_term(&self, a1: f64, a2: f64, h: f64) -> Vec<[f64; 2]> {
+        let x = self.membrane.points();
+        let prev = self.previous.as_deref().unwrap_or(x);
+        x.iter().zip(prev).map(|(x, p)| [-(a1 * x[0] + a2 * p[0]) / h, -(a1 * x[1] + a2 * p[1]) / h]).collect()
+    }
+
+    /// Accepts the positions `new` (m) at `t_n + h`: `X_n` becomes the previous positions, points too close to
+    /// a wall are moved back (and counted), and the membrane is refined for the mesh.
+    ///
+    /// # Errors
+    /// [`Outside`] when a point has left through the inlet or the outlet; the capsule is then unchanged.
+    pub fn accept(&mut self, mesh: &Mesh, new: Vec<[f64; 2]>, h: f64) -> Result<(), Outside> {
+        let mut confined = Vec::with_capacity(new.len());
+        let mut contacts = 0;
+        for x in new {
+            let (x, moved) = confine(mesh, x)?;
+            contacts += u64::from(moved);
+            confined.push(x);
+        }
+        let before = self.membrane.diagnostics().centroid_m;
+        let mut previous = self.membrane.replace_points(confined);
+        self.wall_contacts += contacts;
+        let after = self.membrane.diagnostics().centroid_m;
+        self.centroid_velocity_m_per_s = [(after[0] - before[0]) / h, (after[1] - before[1]) / h];
+        self.refine(mesh, Some(&mut previous));
+        if self.conserve_area {
+            self.restored_area_m2 += self.restore_area();
+            let pts: Vec<[f64; 2]> =
+                self.membrane.points().iter().map(|&x| confine(mesh, x).map_or(x, |c| c.0)).collect();
+            self.membrane.replace_points(pts);
+        }
+        self.previous = Some(previous);
+        Ok(())
+    }
+
+    /// Moves every point along its vertex normal by the same distance so that the enclosed area is the initial
+    /// one again (to 1e-12 relative); returns the area restored (m^2).
+    pub fn restore_area(&mut self) -> f64 {
+        let target = self.initial_area_m2;
+        let start = self.membrane.enclosed_area();
+        for _ in 0..4 {
+            let area = self.membrane.enclosed_area();
+            if (area - target).abs() <= 1e-12 * target.abs() {
+                break;
+            }
+            let delta = (target - area) / self.membrane.perimeter();
+            let p = self.membrane.points().to_vec();
+            let n = p.len();
+            let moved = (0..n)
+                .map(|k| {
+                    let (a, b) = (p[(k + n - 1) % n], p[(k + 1) % n]);
+                    let t = [b[0] - a[0], b[1] - a[1]];
+                    let l = (t[0] * t[0] + t[1] * t[1]).sqrt();
+                    // Outward normal of a counter-clockwise outline.
+                    [p[k][0] + delta * t[1] / l, p[k][1] - delta * t[0] / l]
+                })
+                .collect();
+            self.membrane.replace_points(moved);
+        }
+        (self.membrane.enclosed_area() - start).abs()
+    }
+
+    /// Sum of `|area restored|` over the run (m^2); zero when area conservation is off.
+    pub fn restored_area_m2(&self) -> f64 {
+        self.restored_area_m2
+    }
+
+    /// Splits and merges segments for the local element size, carrying `previous` along.
+    pub fn refine(&mut self, mesh: &Mesh, previous: Option<&mut Vec<[f64; 2]>>) -> (usize, usize) {
+        let size = |x: [f64; 2]| mesh.element_size(super::location::element_of(mesh, x));
+        let (hi, lo) = (self.max_segment_fraction, self.min_segment_fraction);
+        match previous {
+            Some(p) => self.membrane.refine_with(&|x| hi * size(x), &|x| lo * size(x), &mut [p]),
+            None => self.membrane.refine(&|x| hi * size(x), &|x| lo * size(x)),
+        }
+    }
+
+    /// The diagnostics now, with the pressures of the fluid solution `x` of `problem` and the capsule's own
+    /// pressure `p_c` (Pa, the constant added inside the membrane, see [`crate::coupling::implicit`]).
+    pub fn diagnostics(&self, problem: &FluidProblem, x: &[f64], p_c: f64) -> CapsuleDiagnostics {
+        let membrane = self.membrane.diagnostics();
+        let (inside, outside) = mean_pressures(problem, x, &self.membrane);
+        let inside = inside + p_c;
+        CapsuleDiagnostics {
+            area_change_pct: 100.0 * (membrane.area_m2 / self.initial_area_m2 - 1.0),
+            membrane,
+            centroid_velocity_m_per_s: self.centroid_velocity_m_per_s,
+            pressure_inside_pa: inside,
+            pressure_outside_pa: outside,
+            wall_contacts: self.wall_contacts,
+            restored_area_pct: 100.0 * self.restored_area_m2 / self.initial_area_m2,
+        }
+    }
+
+    /// The stencils of the current points.
+    ///
+    /// # Errors
+    /// [`Outside`] for a point outside the mesh.
+    pub fn stencils(&self, mesh: &Mesh) -> Result<Vec<Stencil>, Outside> {
+        Stencil::of_points(mesh, self.membrane.points())
+    }
+}
+
+/// Area-weighted mean pressures (Pa) at the quadrature points inside `membrane` and outside it, each counting
+/// only points at least one local element size away from the membrane (the discontinuous pressure smears the
+/// jump over the elements the membrane cuts), and outside only within the membrane's bounding box grown by half
+/// its size on every side. NaN when a region has no such point.
+fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f64, f64) {
+    let pts = membrane.points();
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in pts {
+        for c in 0..2 {
+            lo[c] = lo[c].min(p[c]);
+            hi[c] = hi[c].max(p[c]);
+        }
+    }
+    let grow = [0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])];
+    let (glo, ghi) = ([lo[0] - grow[0], lo[1] - grow[1]], [hi[0] + grow[0], hi[1] + grow[1]]);
+    let first_p = problem.n_velocity_dofs();
+    let (mut pin, mut ain, mut pout, mut aout) = (0.0, 0.0, 0.0, 0.0);
+    for e in 0..problem.mesh.elements.len() {
+        let qps = problem.element_qp(e);
+        let centre = qps[qps.len() / 2].x;
+        if centre[0] < glo[0] || centre[0] > ghi[0] || centre[1] < glo[1] || centre[1] > ghi[1] {
+            continue;
+        }
+        let size = problem.mesh.element_size(e);
+        for q in qps {
+            let y = q.x;
+            if distance_to_polygon(pts, y) < size {
+                continue;
+            }
+            let p: f64 = (0..P1_MODES).map(|k| q.psi[k] * x[first_p + P1_MODES * e + k]).sum();
+            if membrane.contains(y) {
+                pin += p * q.jxw;
+                ain += q.jxw;
+            } else {
+                pout += p * q.jxw;
+                aout += q.jxw;
+            }
+        }
+    }
+    (if ain > 0.0 { pin / ain } else { f64::NAN }, if aout > 0.0 { pout / aout } else { f64::NAN })
+}
+
+/// Distance (m) from `x` to the closed polygon `pts`.
+fn distance_to_polygon(pts: &[[f64; 2]], x: [f64; 2]) -> f64 {
+    let n = pts.len();
+    (0..n)
+        .map(|k| {
+            let (a, b) = (pts[k], pts[(k + 1) % n]);
+            let (d, w) = ([b[0] - a[0], b[1] - a[1]], [x[0] - a[0], x[1] - a[1]]);
+            let t = ((w[0] * d[0] + w[1] * d[1]) / (d[0] * d[0] + d[1] * d[1])).clamp(0.0, 1.0);
+            let (ex, ey) = (w[0] - t * d[0], w[1] - t * d[1]);
+            ex * ex + ey * ey
+        })
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+}

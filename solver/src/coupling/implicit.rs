@@ -1,0 +1,357 @@
+//! The coupling implicit in the membrane position: the fluid and the membrane points solved together.
+//!
+//! With the paper's explicit coupling the membrane force is taken at the start of the step, `F(X_n)`; a stiff
+//! membrane then overshoots unless `dt` is below a stability limit of order `mu h / E` (`h` the element size), far
+//! below what accuracy needs for `E = 0.1 N/m`. Here the positions at the end of the step are unknowns beside
+//! the fluid's, and both equations of the step hold at `t_{n+1}`:
+//!
+//! ```text
+//! momentum:    L u + N(u) - B F(X)                       = b          (rows of the fluid dofs)
+//! kinematics:  (a0 X + a1 X_n + a2 X_{n-1}) / dt - B^T u = 0          (two rows per membrane point)
+//! ```
+//!
+//! the kinematics being the same BDF formula as the fluid's. `B` (spreading) and `B^T` (interpolation) are
+//! evaluated at the predicted positions `X*` (linear extrapolation from `X_n`, `X_{n-1}`): freezing them
+//! there costs `O(dt^3)` per step, keeps second order, and keeps the system's sparsity fixed during the step.
+//! Newton's method on the whole system has the Jacobian
+//!
+//! ```text
+//! [ J_f      -B K(X) ]      J_f = c M + S + N'(u)   (the fluid's, as in crate::fluid::solve)
+//! [ -B^T     a0/dt I ]      K   = dF/dX             (Membrane::force_jacobian, symmetric, negative semi-definite)
+//! ```
+//!
+//! a sparse matrix: the fluid pattern bordered by two rows and columns per point. Its pattern changes whenever
+//! a point enters another element or the membrane is refined, so the symbolic analysis is redone then (and
+//! counted); the fluid-only explicit coupling never needs it.
+//!
+//! *The capsule's pressure.* Each capsule adds one more unknown, `p_c`, a pressure that is constant inside the
+//! membrane and zero outside, with its equation: no net flux of the fluid velocity through the membrane,
+//!
+//! ```text
+//! momentum:    ... - p_c G = ...          G_(a,c) = integral over the membrane of phi_a n_c ds
+//! constraint:  -G . u = 0                 (the area enclosed by the membrane does not change)
+//! ```
+//!
+//! the same pairing as the element pressures, `-(p, div v)`, for the pressure `p_c chi` (chi the indicator of
+//! the inside): `(chi, div v) = integral of v . n over the membrane`. Without it the discontinuous element
+//! pressure cannot represent the Laplace jump `E / R` across a membrane that cuts the elements; the unbalanced
+//! part of the membrane force drives spurious currents of about 1% of `E / mu` (100 mm/s for `E = 0.01 N/m`
+//! on the paper mesh, thirty times the flow) and the divergence of those currents inside the cut elements
+//! drains the capsule (measured: 9% of its area in the first millisecond). With `p_c` the jump is carried
+//! exactly and the flux through the membrane vanishes; see the README for the numbers.
+//!
+//! With Stokes flow and a membrane whose force is linear in `X` (the paper's law without bending) the system is
+//! linear and one solve is exact; with the linearly implicit scheme, one solve of the system linearised about
+//! the extrapolated velocity and `X*` keeps second order; otherwise Newton iterates to the tolerance.
+
+use super::{locate, Stencil};
+use crate::fem::element::Q2_NODES;
+use crate::fem::SparsityPattern;
+use crate::fluid::{Convection, FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
+use crate::linalg::SparseLu;
+use crate::membrane::Membrane;
+use crate::mesh::Mesh;
+use crate::scene::NonlinearScheme;
+use std::collections::BTreeMap;
+
+/// The membrane side of one step.
+pub struct MembraneStep<'a> {
+    /// Each capsule's membrane with its points at the positions where `B` is evaluated (m): `X*` for the
+    /// implicit coupling, `X_n` for the explicit one. On return they hold `X_{n+1}`.
+    pub membranes: &'a mut [Membrane],
+    /// Each point's stencil at those positions.
+    pub stencils: &'a [Vec<Stencil>],
+    /// Each point's history term (m/s): `-(a1 X_n + a2 X_{n-1}) / dt`, or `X_n / dt` for the explicit coupling.
+    pub history: &'a [Vec<[f64; 2]>],
+    /// `a0 / dt` (1/s), or `1 / dt` for the explicit coupling.
+    pub c: f64,
+    /// Forces taken at the given positions and kept (the paper's explicit coupling), instead of at the unknown
+    /// end-of-step positions.
+    pub explicit: bool,
+}
+
+/// The solver of the bordered fluid-membrane system, with the LU and the pattern it was analysed for.
+#[derive(Default)]
+pub struct ImplicitCoupling {
+    lu: SparseLu,
+    pattern: Option<SparsityPattern>,
+}
+
+/// The band half-width of a membrane's force Jacobian: neighbours for stretching, next neighbours for bending.
+fn band(m: &Membrane) -> usize {
+    if m.bending_modulus_n_m() > 0.0 {
+        2
+    } else {
+        1
+    }
+}
+
+/// Gauss-Legendre points and weights on [0, 1], four of them: exact for the degree-4 integrand `phi n` along a
+/// straight segment inside one element; a segment crossing an element edge is integrated to its length
+/// (at most half an element) to the fourth power.
+const SEGMENT_GAUSS: [(f64, f64); 4] = [
+    (0.069_431_844_202_973_71, 0.173_927_422_568_726_93),
+    (0.330_009_478_207_571_87, 0.326_072_577_431_273_07),
+    (0.669_990_521_792_428_1, 0.326_072_577_431_273_07),
+    (0.930_568_155_797_026_3, 0.173_927_422_568_726_93),
+];
+
+/// `G_(a,c) = integral over the closed polygon of phi_a n_c ds` (m), by velocity dof; `n` the outward normal
+/// of a counter-clockwise polygon. `G . u` is the flux of `u` out of the polygon.
+pub fn flux_weights(mesh: &Mesh, points: &[[f64; 2]]) -> Vec<(usize, f64)> {
+    let mut g: BTreeMap<usize, f64> = BTreeMap::new();
+    let n = points.len();
+    for k in 0..n {
+        let (a, b) = (points[k], points[(k + 1) % n]);
+        // Outward normal times segment length.
+        let nl = [b[1] - a[1], a[0] - b[0]];
+        for (t, w) in SEGMENT_GAUSS {
+            let x = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            let Ok(loc) = locate(mesh, x) else { continue };
+            let s = Stencil::new(mesh, loc);
+            for q in 0..Q2_NODES {
+                for c in 0..2 {
+                    *g.entry(s.dof(q, c)).or_insert(0.0) += w * s.phi[q] * nl[c];
+                }
+            }
+        }
+    }
+    g.into_iter().collect()
+}
+
+impl ImplicitCoupling {
+    /// A solver with nothing analysed yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The bordered pattern for these stencils, membranes and flux weights.
+    fn pattern_for(fluid: &FluidSolver, step: &MembraneStep, flux: &[Vec<(usize, f64)>]) -> SparsityPattern {
+        let problem = &fluid.problem;
+        let n_f = problem.n_dofs();
+        let n_m: usize = 2 * step.stencils.iter().map(Vec::len).sum::<usize>();
+        let n_c = flux.len();
+        let mut extra: Vec<Vec<usize>> = vec![Vec::new(); n_f + n_m + n_c];
+        let mut offset = 0;
+        for (membrane, stencils) in step.membranes.iter().zip(step.stencils) {
+            let m = stencils.len();
+            let w = if step.explicit { 0 } else { band(membrane).min(m / 2) };
+            for (i, s) in stencils.iter().enumerate() {
+                for c in 0..2 {
+                    let r = n_f + 2 * (offset + i) + c;
+                    extra[r].push(r);
+                    for a in 0..Q2_NODES {
+                        extra[s.dof(a, c)].push(r);
+                    }
+                }
+                if step.explicit {
+                    continue;
+                }
+                // Rows of point i's stencil, columns of the points its force depends on.
+                for d in 0..=2 * w {
+                    let j = (i + m + d - w) % m;
+                    for cc in 0..2 {
+                        let col = n_f + 2 * (offset + j) + cc;
+                        for a in 0..Q2_NODES {
+                            for c in 0..2 {
+                                let row = s.dof(a, c);
+                                if !problem.is_dirichlet(row) {
+                                    extra[col].push(row);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            offset += m;
+        }
+        for (ci, g) in flux.iter().enumerate() {
+            let r = n_f + n_m + ci;
+            extra[r].push(r);
+            for &(dof, _) in g {
+                extra[dof].push(r);
+                if !problem.is_dirichlet(dof) {
+                    extra[r].push(dof);
+                }
+            }
+        }
+        problem.pattern.bordered(n_m + n_c, extra)
+    }
+
+    /// Solves one step: the fluid system of `system` (as [`FluidSolver::solve`]) together with the membrane
+    /// positions at its end and the capsules' pressures. Returns the fluid solution, each capsule's pressure
+    /// `p_c` (Pa), and the report; the membranes of `step` hold the new positions.
+    ///
+    /// # Errors
+    /// [`SolveError`] when the LU fails, Newton does not converge, or the result is not finite; the membranes
+    /// are then left at some iterate and must be reset by the caller.
+    pub fn solve(
+        &mut self,
+        fluid: &mut FluidSolver,
+        system: StepSystem,
+        settings: &NonlinearSettings,
+        step: MembraneStep,
+    ) -> Result<(Vec<f64>, Vec<f64>, SolveReport), SolveError> {
+        let StepSystem { c, rhs, t_s, guess, extrapolated, velocity_scale } = system;
+        let inertia = fluid.problem.params.inertia;
+        let n_f = fluid.problem.n_dofs();
+        let n_vel = fluid.problem.n_velocity_dofs();
+        let flux: Vec<Vec<(usize, f64)>> = step
+            .membranes
+            .iter()
+            .zip(step.stencils)
+            .map(|(m, _)| flux_weights(&fluid.problem.mesh, m.points()))
+            .collect();
+        let n_m: usize = 2 * step.stencils.iter().map(Vec::len).sum::<usize>();
+        let pattern = Self::pattern_for(fluid, &step, &flux);
+        if self.pattern.as_ref().is_none_or(|p| !p.same_as(&pattern)) {
+            self.lu.forget_analysis();
+            self.pattern = Some(pattern);
+        }
+        let pattern = self.pattern.as_ref().expect("just set");
+        let mut b = rhs.to_vec();
+        fluid.problem.set_dirichlet_values(t_s, &mut b);
+        fluid.problem.counters.vector_assemblies += 1;
+
+        let mut u = guess.to_vec();
+        for (i, bi) in b.iter().enumerate() {
+            if fluid.problem.is_dirichlet(i) {
+                u[i] = *bi;
+            }
+        }
+        let mut pc = vec![0.0; flux.len()];
+        // Forces of the explicit coupling: at the given positions, once.
+        let fixed_forces: Vec<Vec<[f64; 2]>> =
+            if step.explicit { step.membranes.iter().map(Membrane::forces).collect() } else { Vec::new() };
+        let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
+        let one_solve =
+            settings.scheme == NonlinearScheme::LinearlyImplicit || (!inertia && (linear_law || step.explicit));
+        let lin = fluid.problem.linear_operator(c);
+        let mut report = SolveReport::default();
+        let n = pattern.dim();
+        let mut values = pattern.zeros();
+        let mut f = vec![0.0; n];
+        let mut fluid_part = vec![0.0; n_f];
+        loop {
+            // The fluid Jacobian J_f and residual L u + N(u) - b (Newton), or J_f u - b (Oseen, Stokes).
+            let mut jac = lin.clone();
+            match (inertia, settings.scheme) {
+                (true, NonlinearScheme::Newton) => {
+                    fluid.problem.pattern.mul_vec(&lin, &u, &mut fluid_part);
+                    fluid.problem.add_convection(Convection::Newton(&u), Some(&mut jac), Some(&mut fluid_part));
+                }
+                (true, NonlinearScheme::LinearlyImplicit) => {
+                    fluid.problem.add_convection(Convection::Oseen(extrapolated), Some(&mut jac), None);
+                    fluid.problem.pattern.mul_vec(&jac, &u, &mut fluid_part);
+                }
+                (false, _) => fluid.problem.pattern.mul_vec(&lin, &u, &mut fluid_part),
+            }
+            fluid.problem.counters.vector_assemblies += 1;
+            f[..n_f].iter_mut().zip(&fluid_part).zip(&b).for_each(|((f, a), b)| *f = a - b);
+            values.iter_mut().for_each(|v| *v = 0.0);
+            fluid.problem.pattern.copy_into_bordered(&jac, pattern, &mut values);
+            let d = |i: usize| fluid.problem.is_dirichlet(i);
+
+            // The membrane blocks: -B F(X) and -B K into the momentum rows; the kinematic rows.
+            let mut offset = 0;
+            for (mi, ((membrane, stencils), history)) in
+                step.membranes.iter().zip(step.stencils).zip(step.history).enumerate()
+            {
+                let forces = if step.explicit { fixed_forces[mi].clone() } else { membrane.forces() };
+                for (k, s) in stencils.iter().enumerate() {
+                    s.spread([-forces[k][0], -forces[k][1]], &mut f, d);
+                    let x = membrane.points()[k];
+                    let v = s.interpolate(&u);
+                    for cc in 0..2 {
+                        let r = n_f + 2 * (offset + k) + cc;
+                        f[r] = step.c * x[cc] - v[cc] - history[k][cc];
+                        values[pattern.position(r, r)] = step.c;
+                        for a in 0..Q2_NODES {
+                            values[pattern.position(r, s.dof(a, cc))] -= s.phi[a];
+                        }
+                    }
+                }
+                if !step.explicit {
+                    for (i, j, kij) in membrane.force_jacobian() {
+                        let s = &stencils[i];
+                        for a in 0..Q2_NODES {
+                            for r in 0..2 {
+                                let row = s.dof(a, r);
+                                if d(row) {
+                                    continue;
+                                }
+                                for cc in 0..2 {
+                                    let col = n_f + 2 * (offset + j) + cc;
+                                    values[pattern.position(row, col)] -= s.phi[a] * kij[r][cc];
+                                }
+                            }
+                        }
+                    }
+                }
+                offset += stencils.len();
+            }
+            // The capsules' pressures and their no-flux constraints.
+            for (ci, g) in flux.iter().enumerate() {
+                let r = n_f + n_m + ci;
+                let mut outflow = 0.0;
+                for &(dof, w) in g {
+                    outflow += w * u[dof];
+                    if !d(dof) {
+                        // Momentum row `dof`, column `p_c`; constraint row `p_c`, column `dof`.
+                        f[dof] -= w * pc[ci];
+                        values[pattern.position(dof, r)] -= w;
+                        values[pattern.position(r, dof)] -= w;
+                    }
+                }
+                // Dirichlet dofs are known: their flux moves to the right-hand side of the constraint, so the
+                // constraint row only couples to free dofs (as the element pressure rows do through the
+                // identity rows).
+                f[r] = -outflow;
+            }
+            fluid.problem.counters.matrix_assemblies += 1;
+            let norm = f[..n_f]
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !fluid.problem.is_dirichlet(*i))
+                .map(|(_, v)| v * v)
+                .sum::<f64>()
+                .sqrt();
+            report.residuals.push(norm);
+            if !norm.is_finite() {
+                return Err(SolveError::NotFinite);
+            }
+            let scale = velocity_scale.max(fluid.problem.max_speed(&u));
+            if report.iterations > 0 && report.last_update <= settings.tolerance * scale {
+                return Ok((u, pc, report));
+            }
+            if report.iterations >= settings.max_iterations {
+                return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
+            }
+            self.lu.factorize(pattern, &values, &mut fluid.problem.counters)?;
+            f.iter_mut().for_each(|v| *v = -*v);
+            self.lu.solve_in_place(&mut f, &mut fluid.problem.counters)?;
+            if f.iter().any(|v| !v.is_finite()) {
+                return Err(SolveError::NotFinite);
+            }
+            u.iter_mut().zip(&f[..n_f]).for_each(|(u, d)| *u += d);
+            pc.iter_mut().zip(&f[n_f + n_m..]).for_each(|(p, d)| *p += d);
+            // A position update counts as the velocity update it implies, a0/dt dX.
+            let du = f[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let dx = f[n_f..n_f + n_m].iter().fold(0.0f64, |m, v| m.max(v.abs())) * step.c;
+            report.last_update = du.max(dx);
+            let mut offset = 0;
+            for membrane in step.membranes.iter_mut() {
+                for (k, p) in membrane.points_mut().iter_mut().enumerate() {
+                    p[0] += f[n_f + 2 * (offset + k)];
+                    p[1] += f[n_f + 2 * (offset + k) + 1];
+                }
+                offset += membrane.len();
+            }
+            report.iterations += 1;
+            fluid.problem.counters.newton_iterations += 1;
+            if one_solve {
+                return Ok((u, pc, report));
+            }
+        }
+    }
+}
