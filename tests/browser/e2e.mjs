@@ -1,0 +1,305 @@
+// The page's end-to-end test in real headless Chromium (issue 4, test 5).
+//
+//   node tests/browser/e2e.mjs URL OUTDIR [--allow-static-membrane]
+//
+// Against `capflow serve` (tests/browser.rs starts it) or the mock (mock-server.mjs). It opens the page, checks
+// that a bad modulus is answered beside its field, sets E and d, starts a short run, waits until the membrane has
+// moved and the dp chart has at least 20 points, pauses (status paused, time frozen), resumes (time advances),
+// waits for the run to end, downloads log.csv through the page's link and checks its rows against what the
+// charts showed, reads p and |u| with the probe, and saves OUTDIR/page.png. A blank or broken page fails it:
+// the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and there
+// must be no console error, page error, failed request or HTTP error response.
+//
+// Environment: CHROMIUM (default /usr/bin/chromium), E2E_END_TIME_S (default 0.5), E2E_TIMEOUT_S (default 300,
+// the whole run's budget). --allow-static-membrane skips the "membrane moved" check (for a solver whose
+// capsule is not coupled to the flow yet); it is never the default.
+
+import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from "node:fs";
+import { tmpdir } from "node:os";
+import path from "node:path";
+import { chromium } from "playwright-core";
+
+const args = process.argv.slice(2);
+const allowStaticMembrane = args.includes("--allow-static-membrane");
+const [baseUrl, outDir] = args.filter((a) => !a.startsWith("--"));
+if (!baseUrl || !outDir) {
+  console.error("usage: node e2e.mjs URL OUTDIR [--allow-static-membrane]");
+  process.exit(2);
+}
+const CHROMIUM = process.env.CHROMIUM ?? "/usr/bin/chromium";
+const END_TIME_S = Number(process.env.E2E_END_TIME_S ?? 0.5);
+const BUDGET_MS = 1000 * Number(process.env.E2E_TIMEOUT_S ?? 300);
+const MODULUS = 0.02;
+const DIAMETER = 0.6;
+const started = Date.now();
+
+function log(message) {
+  console.log(`[e2e ${((Date.now() - started) / 1000).toFixed(1).padStart(6)} s] ${message}`);
+}
+
+class Failure extends Error {}
+function check(condition, message) {
+  if (!condition) throw new Failure(message);
+}
+
+/** Polls `probe` until it returns a truthy value or `ms` pass; then fails with `what` and the last state. */
+async function waitFor(what, probe, ms, describe) {
+  const deadline = Math.min(Date.now() + ms, started + BUDGET_MS);
+  let last;
+  for (;;) {
+    last = await probe();
+    if (last) return last;
+    if (Date.now() > deadline) {
+      const state = describe ? await describe() : "";
+      throw new Failure(`timed out waiting for ${what}${state ? `; state: ${state}` : ""}`);
+    }
+    await new Promise((r) => setTimeout(r, 200));
+  }
+}
+
+async function api(pathName, init) {
+  const response = await fetch(new URL(pathName, baseUrl), init);
+  const text = await response.text();
+  return { status: response.status, json: text ? JSON.parse(text) : null };
+}
+
+function parseCsv(text) {
+  const lines = text.split(/\r?\n/).filter((l) => l.length > 0);
+  const names = lines[0].split(",").map((s) => s.trim());
+  const rows = lines.slice(1).map((l) => l.split(",").map(Number));
+  return {
+    names,
+    rows,
+    column(name) {
+      const i = names.indexOf(name);
+      check(i >= 0, `log.csv has no column ${name} (columns: ${names.join(", ")})`);
+      return rows.map((r) => r[i]);
+    },
+  };
+}
+
+/** Pixel statistics of a canvas: distinct colours (quantised) and the count close to a given RGB. */
+async function canvasStats(page, selector, rgb) {
+  return page.evaluate(
+    ([sel, target]) => {
+      const canvas = document.querySelector(sel);
+      if (!canvas || canvas.width === 0 || canvas.height === 0) return { width: 0, height: 0, distinct: 0, near: 0 };
+      const data = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
+      const seen = new Set();
+      let near = 0;
+      for (let k = 0; k < data.length; k += 4) {
+        seen.add(((data[k] >> 3) << 10) | ((data[k + 1] >> 3) << 5) | (data[k + 2] >> 3) | ((data[k + 3] >> 6) << 15));
+        if (target && data[k + 3] > 200 && Math.abs(data[k] - target[0]) + Math.abs(data[k + 1] - target[1]) +
+          Math.abs(data[k + 2] - target[2]) < 60) near += 1;
+      }
+      return { width: canvas.width, height: canvas.height, distinct: seen.size, near };
+    },
+    [selector, rgb ?? null],
+  );
+}
+
+async function main() {
+  check(existsSync(CHROMIUM), `no Chromium at ${CHROMIUM} (apt-get install chromium, or set CHROMIUM)`);
+  mkdirSync(outDir, { recursive: true });
+  for (const f of ["page.png", "page-failed.png", "log.csv"]) rmSync(path.join(outDir, f), { force: true });
+  const profile = mkdtempSync(path.join(tmpdir(), "capflow-e2e-profile-"));
+  const context = await chromium.launchPersistentContext(profile, {
+    executablePath: CHROMIUM,
+    headless: true,
+    acceptDownloads: true,
+    viewport: { width: 1400, height: 1000 },
+    args: [
+      "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+      "--disable-sync", "--no-first-run", "--disable-quic",
+    ],
+  });
+  const problems = [];
+  let closing = false;
+  let expectRejection = false; // the deliberate 422 shows in the console as a failed resource load
+  const page = context.pages()[0] ?? (await context.newPage());
+  page.on("console", (m) => {
+    if (m.type() !== "error") return;
+    if (expectRejection && /status of 422/.test(m.text())) return;
+    problems.push(`console error: ${m.text()}`);
+  });
+  page.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
+  page.on("requestfailed", (r) => {
+    // A websocket or download cut off when the browser closes is not a page failure; anything earlier is.
+    if (!closing) problems.push(`request failed: ${r.url()} (${r.failure()?.errorText})`);
+  });
+  page.on("response", (r) => {
+    if (r.status() >= 400 && !(expectRejection && r.status() === 422)) problems.push(`HTTP ${r.status()}: ${r.url()}`);
+  });
+  const snap = () => page.evaluate(() => window.capflow.snapshot());
+  const brief = async () => {
+    const s = await snap();
+    return JSON.stringify({ run: s.runId, status: s.status, connection: s.connection, mesh: s.meshReceived,
+      frames: s.framesReceived, t: s.timeS, dpPoints: s.dp.t.length, first: s.firstCentroidMm, now: s.centroidMm });
+  };
+
+  try {
+    log(`open ${baseUrl}`);
+    await page.goto(baseUrl, { waitUntil: "load" });
+    await waitFor("the page's state (window.capflow)", () => page.evaluate(() => Boolean(window.capflow)), 10000);
+    check((await page.title()).includes("capflow"), `unexpected page title ${await page.title()}`);
+    const runsBefore = new Set(((await api("/api/runs")).json?.runs ?? []).map((r) => r.id));
+
+    // The server's validation error appears beside the field it names.
+    expectRejection = true;
+    await page.getByLabel(/membrane modulus E/).fill("-1");
+    await page.getByRole("button", { name: "Start" }).click();
+    const fieldError = await waitFor(
+      "the modulus error beside its field",
+      async () => (await page.locator("#err-modulus_n_per_m").textContent())?.trim(),
+      10000,
+    );
+    check(
+      (await page.getByLabel(/membrane modulus E/).getAttribute("aria-invalid")) === "true",
+      "the rejected modulus field is not marked aria-invalid",
+    );
+    log(`E = -1 is refused beside its field: "${fieldError}"`);
+    await page.waitForTimeout(300);
+    expectRejection = false;
+
+    // Start a short run from the form.
+    await page.getByLabel(/membrane modulus E/).fill(String(MODULUS));
+    await page.getByLabel(/capsule diameter d/).fill(String(DIAMETER));
+    await page.getByLabel(/inflow ramp/).selectOption("parabolic");
+    await page.getByLabel(/mesh resolution/).selectOption("paper");
+    await page.getByLabel(/end time/).fill(String(END_TIME_S));
+    await page.getByRole("button", { name: "Start" }).click();
+    check(!(await page.locator("#err-modulus_n_per_m").textContent())?.trim(), "the modulus error stayed after a valid start");
+    const runId = await waitFor("the page to watch the new run", async () => {
+      const s = await snap();
+      return s.runId && !runsBefore.has(s.runId) ? s.runId : null;
+    }, 15000, brief);
+    const info = (await api(`/api/runs/${runId}`)).json;
+    check(info.modulus_n_per_m === MODULUS && info.diameter_mm === DIAMETER && Math.abs(info.end_time_s - END_TIME_S) < 1e-12,
+      `the run's parameters are not the form's: ${JSON.stringify(info)}`);
+    log(`started ${runId} (E ${info.modulus_n_per_m} N/m, d ${info.diameter_mm} mm, end ${info.end_time_s} s): ${info.status}`);
+
+    // Mesh, frames, a moving membrane and 20 points in the dp chart.
+    const moved = (s) => {
+      if (!s.firstCentroidMm || !s.centroidMm) return 0;
+      return Math.hypot(s.centroidMm[0] - s.firstCentroidMm[0], s.centroidMm[1] - s.firstCentroidMm[1]);
+    };
+    await waitFor(allowStaticMembrane ? "20 dp points" : "the membrane to move and 20 dp points", async () => {
+      const s = await snap();
+      return s.meshReceived && s.dp.t.length >= 20 && s.capsuleOutlines.length > 0 && (allowStaticMembrane || moved(s) > 0.01);
+    }, BUDGET_MS, brief);
+    let s = await snap();
+    log(`${s.framesReceived} frames, ${s.dp.t.length} dp points, t = ${s.timeS.toFixed(4)} s, centroid moved ${moved(s).toFixed(4)} mm`);
+    check(s.dp.t.every((t, k) => k === 0 || t > s.dp.t[k - 1]), "the dp chart's times do not increase");
+
+    // The page is drawn: the channel, its legend and the charts are not blank, the capsule's outline shows.
+    await page.waitForTimeout(300);
+    const channel = await canvasStats(page, "#channel", [0xc2, 0x18, 0x5b]);
+    check(channel.width > 300 && channel.height > 60, `the channel canvas is ${channel.width} x ${channel.height}`);
+    check(channel.distinct > 64, `the channel canvas looks blank (${channel.distinct} distinct colours)`);
+    check(channel.near > 30, `no capsule outline on the channel canvas (${channel.near} outline-coloured pixels)`);
+    for (const sel of ["#legend", "#dp-chart", "#area-chart"]) {
+      const c = await canvasStats(page, sel);
+      check(c.distinct > 8, `${sel} looks blank (${c.distinct} distinct colours)`);
+    }
+    log(`canvases drawn: channel ${channel.width} x ${channel.height} px, ${channel.distinct} colours, capsule outline ${channel.near} px`);
+
+    // Pause: the status says so, the buttons follow, time stops.
+    const pause = page.getByRole("button", { name: "Pause" });
+    const resume = page.getByRole("button", { name: "Resume" });
+    check(await pause.isEnabled(), "Pause is disabled on a running run");
+    check(await resume.isDisabled(), "Resume is enabled on a running run");
+    await pause.click();
+    await waitFor("status paused", async () => (await snap()).status === "paused", 15000, brief);
+    check((await api(`/api/runs/${runId}`)).json.status === "paused", "the server does not report the run paused");
+    check((await page.locator("#big-status").textContent()).includes("paused"), "the status readout does not say paused");
+    check(await resume.isEnabled(), "Resume is disabled on a paused run");
+    await page.waitForTimeout(500); // a frame already on its way may still land
+    const t1 = (await snap()).timeS;
+    const serverT1 = (await api(`/api/runs/${runId}`)).json.time_s;
+    await page.waitForTimeout(1500);
+    const t2 = (await snap()).timeS;
+    const serverT2 = (await api(`/api/runs/${runId}`)).json.time_s;
+    check(t2 === t1, `time advanced while paused: ${t1} -> ${t2} s`);
+    check(serverT2 === serverT1, `the server's time advanced while paused: ${serverT1} -> ${serverT2} s`);
+    log(`paused at t = ${t1} s; 1.5 s later still ${t2} s`);
+
+    // Resume: time moves on.
+    await resume.click();
+    await waitFor("status running after resume", async () => (await snap()).status === "running", 15000, brief);
+    await waitFor("time to advance after resume", async () => (await snap()).timeS > t1, 60000, brief);
+    log(`resumed; t = ${(await snap()).timeS} s`);
+
+    // The run ends (completed at the end time).
+    await waitFor("the run to complete", async () => (await snap()).status === "completed", BUDGET_MS, brief);
+    await page.waitForTimeout(500);
+    s = await snap();
+    check((await pause.isDisabled()) && (await resume.isDisabled()), "Pause or Resume enabled on a completed run");
+    check((await page.locator("#big-status").textContent()).includes("completed"), "the status readout does not say completed");
+    log(`completed at t = ${s.timeS} s after ${s.framesReceived} frames; ${s.dp.t.length} dp points in the chart`);
+
+    // Download log.csv through the page's link and compare with the charts.
+    const link = page.locator(`tr[data-id="${runId}"] a.file-log-csv`);
+    await waitFor("the run's row in the run list", async () => (await link.count()) === 1, 10000);
+    const [download] = await Promise.all([page.waitForEvent("download"), link.click()]);
+    const csvPath = path.join(outDir, "log.csv");
+    await download.saveAs(csvPath);
+    const csv = parseCsv(readFileSync(csvPath, "utf8"));
+    const time = csv.column("time_s");
+    const dp = csv.column("pressure_drop_pa");
+    const area = csv.column("capsule1_area_change_pct");
+    check(csv.rows.length >= s.dp.t.length, `log.csv has ${csv.rows.length} rows, fewer than the ${s.dp.t.length} points seen`);
+    check(time.every((t, k) => Number.isFinite(t) && (k === 0 || t > time[k - 1])), "log.csv's time_s does not increase");
+    check(Math.abs(time[time.length - 1] - END_TIME_S) < 1e-6, `log.csv ends at ${time[time.length - 1]} s, not ${END_TIME_S} s`);
+    const matchSeries = (series, values, what) => {
+      let worst = 0;
+      let j = 0;
+      for (let k = 0; k < series.t.length; k++) {
+        const t = series.t[k];
+        while (j < time.length - 1 && Math.abs(time[j + 1] - t) <= Math.abs(time[j] - t)) j += 1;
+        check(Math.abs(time[j] - t) <= 1e-6 * Math.max(1, Math.abs(t)),
+          `the chart's ${what} point at t = ${t} s has no row in log.csv (nearest ${time[j]} s)`);
+        const err = Math.abs(values[j] - series.v[k]);
+        worst = Math.max(worst, err);
+        check(err <= 1e-4 * Math.abs(series.v[k]) + 1e-7,
+          `${what} at t = ${t} s: the chart shows ${series.v[k]}, log.csv has ${values[j]}`);
+      }
+      return worst;
+    };
+    const worstDp = matchSeries(s.dp, dp, "dp");
+    const worstArea = matchSeries(s.areaChange, area, "area change");
+    log(`log.csv: ${csv.rows.length} rows, times increasing to ${time[time.length - 1]} s; all ${s.dp.t.length} chart points found ` +
+      `(largest dp difference ${worstDp.toExponential(2)} Pa, area ${worstArea.toExponential(2)} %)`);
+
+    // The probe reads p and |u| in the throat.
+    const box = await page.locator("#channel").boundingBox();
+    const at = await page.evaluate(() => {
+      const canvas = document.querySelector("#channel");
+      return { w: canvas.clientWidth, h: canvas.clientHeight };
+    });
+    // x = 1.5 mm (the throat) on the axis: the canvas maps x linearly between its margins (56 px and 12 px).
+    const px = 56 + (1.5 / 4.5) * (at.w - 56 - 12);
+    await page.mouse.move(box.x + px, box.y + at.h / 2 - 14);
+    const readout = await waitFor("the probe readout", async () => {
+      const text = await page.locator("#probe").textContent();
+      return /p = .*Pa.*\|u\| = .*mm\/s/.test(text) ? text : null;
+    }, 5000);
+    log(`probe: ${readout.trim()}`);
+
+    await page.screenshot({ path: path.join(outDir, "page.png"), fullPage: true });
+    log(`screenshot ${path.join(outDir, "page.png")}`);
+    check(problems.length === 0, `the page reported problems:\n  ${problems.join("\n  ")}`);
+    log("PASS");
+  } finally {
+    if (!existsSync(path.join(outDir, "page.png"))) {
+      await page.screenshot({ path: path.join(outDir, "page-failed.png"), fullPage: true }).catch(() => {});
+    }
+    closing = true;
+    await context.close();
+    rmSync(profile, { recursive: true, force: true });
+  }
+}
+
+main().catch((err) => {
+  console.error(`[e2e] FAIL: ${err instanceof Failure ? err.message : err.stack}`);
+  process.exit(1);
+});

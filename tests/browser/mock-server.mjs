@@ -1,0 +1,917 @@
+// A stand-in for `capflow serve` that speaks the page's protocol (/tmp/notes/protocol.md, the README's "server"
+// section) with synthetic data, so the page can be developed and tested without the solver.
+//
+//   node tests/browser/mock-server.mjs [--port 8090] [--host 127.0.0.1] [--no-default-run] [--speed 1]
+//
+// It serves web/ at /, the HTTP API under /api and the websocket stream, and prints
+// `capflow serving on http://ADDR:PORT/` like the real binary, so e2e.mjs runs against either. Node built-ins
+// only (the websocket server is the few lines of RFC 6455 a send-mostly server needs).
+//
+// The physics is made up but shaped like the real thing: the paper's channel and mesh (52 x 13 Q2 elements),
+// a lubrication pressure field that follows the throat, the inflow ramp with an inertial overshoot, and a
+// capsule that travels with the flow, squeezes into an ellipse in the throat and adds to the pressure drop.
+
+import { createServer } from "node:http";
+import { createHash } from "node:crypto";
+import { readFile } from "node:fs/promises";
+import { fileURLToPath } from "node:url";
+import path from "node:path";
+
+const WEB_DIR = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../../web");
+const MAX_CONCURRENT_RUNS = 2;
+const MAX_BODY_BYTES = 1 << 20;
+const FRAME_MIN_INTERVAL_MS = 1000 / 30;
+
+// ---------------------------------------------------------------------------------------------------------------
+// The channel and its mesh (mm)
+
+const CHANNEL = { length: 4.5, height: 1.0, alpha: 0.43, throatCentre: 1.5, throatLength: 1.0 };
+const NX = 52;
+const NY = 13;
+const COLS = 2 * NX + 1;
+const ROWS = 2 * NY + 1;
+
+/** Wall half-height h(x) (mm) of the raised-cosine throat. */
+function halfHeight(x) {
+  const { height, alpha, throatCentre, throatLength } = CHANNEL;
+  if (Math.abs(x - throatCentre) > throatLength / 2) return height / 2;
+  const phase = (2 * Math.PI * (x - throatCentre)) / throatLength;
+  return (height / 2) * (1 - ((1 - alpha) / 2) * (1 + Math.cos(phase)));
+}
+
+/** dh/dx. */
+function halfHeightSlope(x) {
+  const { height, alpha, throatCentre, throatLength } = CHANNEL;
+  if (Math.abs(x - throatCentre) > throatLength / 2) return 0;
+  const phase = (2 * Math.PI * (x - throatCentre)) / throatLength;
+  return (height / 2) * ((1 - alpha) / 2) * Math.sin(phase) * ((2 * Math.PI) / throatLength);
+}
+
+function buildMesh() {
+  const nodes = new Float64Array(2 * COLS * ROWS);
+  for (let j = 0; j < ROWS; j++) {
+    const s = -1 + (2 * j) / (ROWS - 1);
+    for (let i = 0; i < COLS; i++) {
+      const x = (CHANNEL.length * i) / (COLS - 1);
+      const k = i + COLS * j;
+      nodes[2 * k] = x;
+      nodes[2 * k + 1] = s * halfHeight(x);
+    }
+  }
+  const elements = [];
+  for (let ey = 0; ey < NY; ey++) {
+    for (let ex = 0; ex < NX; ex++) {
+      const e = [];
+      for (let b = 0; b < 3; b++) for (let a = 0; a < 3; a++) e.push(2 * ex + a + COLS * (2 * ey + b));
+      elements.push(e);
+    }
+  }
+  const top = [];
+  const bottom = [];
+  for (let i = 0; i < COLS; i++) {
+    const x = (CHANNEL.length * i) / (COLS - 1);
+    top.push([x, halfHeight(x)]);
+    bottom.push([x, -halfHeight(x)]);
+  }
+  return { nodes, elements, walls: { top, bottom } };
+}
+
+const MESH = buildMesh();
+
+// The lubrication pressure profile: dp/dx proportional to h^-3, scaled so the steady drop is the real solver's
+// 0.2365148 Pa. G[i] = (integral from x_i to L of h^-3) / (integral over the channel).
+const STEADY_DP_PA = 0.2365148;
+const PRESSURE_SHAPE = (() => {
+  const g = new Float64Array(COLS);
+  const sub = 20;
+  const dx = CHANNEL.length / (COLS - 1) / sub;
+  for (let i = COLS - 2; i >= 0; i--) {
+    let acc = 0;
+    for (let k = 0; k < sub; k++) acc += dx / halfHeight((CHANNEL.length * i) / (COLS - 1) + (k + 0.5) * dx) ** 3;
+    g[i] = g[i + 1] + acc;
+  }
+  const total = g[0];
+  return g.map((v) => v / total);
+})();
+
+// ---------------------------------------------------------------------------------------------------------------
+// The synthetic flow
+
+const FLOW_RATE_MM2_PER_S = 2.0845;
+const RAMP_TIME_S = 0.2;
+const INERTIA_S = 0.0555; // dp = dp_steady (r + c r'): a 7.7 % overshoot under the parabolic ramp, as the solver's
+
+function ramp(kind, t) {
+  const s = t / RAMP_TIME_S;
+  if (kind === "none") return { r: 1, dr: 0 };
+  if (kind === "tanh") {
+    const beta = Math.atanh(0.99);
+    const th = Math.tanh(beta * s);
+    return { r: th, dr: ((1 - th * th) * beta) / RAMP_TIME_S };
+  }
+  if (s >= 1) return { r: 1, dr: 0 };
+  return { r: s * (2 - s), dr: (2 - 2 * s) / RAMP_TIME_S };
+}
+
+function noCapsuleDp(kind, t) {
+  const { r, dr } = ramp(kind, t);
+  return STEADY_DP_PA * (r + INERTIA_S * dr);
+}
+
+/** Signed polygon area (mm^2) of interleaved (x, y). */
+function polygonArea(xy) {
+  let a = 0;
+  const n = xy.length / 2;
+  for (let k = 0; k < n; k++) {
+    const m = (k + 1) % n;
+    a += xy[2 * k] * xy[2 * m + 1] - xy[2 * m] * xy[2 * k + 1];
+  }
+  return a / 2;
+}
+
+function polygonPerimeter(xy) {
+  let p = 0;
+  const n = xy.length / 2;
+  for (let k = 0; k < n; k++) {
+    const m = (k + 1) % n;
+    p += Math.hypot(xy[2 * m] - xy[2 * k], xy[2 * m + 1] - xy[2 * k + 1]);
+  }
+  return p;
+}
+
+function insidePolygon(x, y, xy) {
+  let inside = false;
+  const n = xy.length / 2;
+  for (let k = 0, m = n - 1; k < n; m = k++) {
+    const xk = xy[2 * k], yk = xy[2 * k + 1], xm = xy[2 * m], ym = xy[2 * m + 1];
+    if (yk > y !== ym > y && x < ((xm - xk) * (y - yk)) / (ym - yk) + xk) inside = !inside;
+  }
+  return inside;
+}
+
+const CAPSULE_POINTS = 48;
+
+/**
+ * The capsule's outline: a circle of radius r that becomes an ellipse of (nearly) equal area where the throat is
+ * narrow, never touching the walls; it loses a little area as it deforms, as a discretised membrane does.
+ */
+function capsuleOutline(xc, radius, modulus) {
+  // Stiffer capsules keep more clearance from the walls (and so load the flow more).
+  const clearance = Math.min(0.95, Math.max(0.75, 0.88 - 0.05 * Math.log10(modulus / 0.01)));
+  let a = radius;
+  let b = radius;
+  for (let k = 0; k < 4; k++) {
+    let hMin = Infinity;
+    for (let q = -1; q <= 1; q += 0.125) hMin = Math.min(hMin, halfHeight(xc + q * a));
+    b = Math.min(radius, clearance * hMin);
+    a = (radius * radius) / b;
+  }
+  const deformation = (a - b) / (a + b);
+  const shrink = Math.sqrt(1 - 0.012 * deformation);
+  const xy = new Float64Array(2 * CAPSULE_POINTS);
+  for (let k = 0; k < CAPSULE_POINTS; k++) {
+    const th = (2 * Math.PI * k) / CAPSULE_POINTS;
+    // A rear slightly flatter than the front, as a capsule being pushed into a throat.
+    const rear = Math.cos(th) < 0 ? 1 - 0.25 * deformation * Math.cos(th) ** 2 : 1;
+    xy[2 * k] = xc + shrink * a * Math.cos(th) * rear;
+    xy[2 * k + 1] = shrink * b * Math.sin(th);
+  }
+  return { xy, a, b };
+}
+
+/** One run's synthetic state after `step` steps. */
+class MockSimulation {
+  constructor(params) {
+    this.params = params;
+    this.time = 0;
+    this.step = 0;
+    this.dt = 1e-4;
+    this.xc = 0.45;
+    this.radius = params.diameter_mm / 2;
+    this.initialArea = polygonArea(capsuleOutline(this.xc, this.radius, params.modulus_n_per_m).xy);
+    this.wallStart = Date.now();
+    this.snapshot();
+  }
+
+  advance() {
+    this.dt = Math.min(this.dt, this.params.end_time_s - this.time);
+    const { r } = ramp(this.params.ramp, this.time + this.dt);
+    const speed = 1.15 * (r * FLOW_RATE_MM2_PER_S) / (2 * halfHeight(this.xc));
+    this.velocity = speed;
+    this.xc = Math.min(this.xc + speed * this.dt, CHANNEL.length - this.radius * 1.5);
+    this.time += this.dt;
+    this.step += 1;
+    this.lastDt = this.dt;
+    this.dt = Math.min(0.002, this.dt * 1.6);
+    this.snapshot();
+  }
+
+  snapshot() {
+    const { modulus_n_per_m: modulus, ramp: rampKind } = this.params;
+    const { r } = ramp(rampKind, this.time);
+    const outline = capsuleOutline(this.xc, this.radius, modulus);
+    this.outline = outline;
+    const gap = 2 * halfHeight(this.xc);
+    const stiffness = Math.min(2, Math.max(0.5, 1 + 0.25 * Math.log10(modulus / 0.01)));
+    this.capsuleDp = STEADY_DP_PA * r * 0.15 * stiffness * ((2 * this.radius) / gap) ** 4;
+    this.dp = noCapsuleDp(rampKind, this.time) + this.capsuleDp;
+    this.jump = 0.05 + 0.4 * (outline.a / outline.b - 1) * Math.sqrt(modulus / 0.01);
+    this.area = polygonArea(outline.xy);
+  }
+
+  /** Nodal pressure (Pa) and velocity (mm/s). */
+  fields() {
+    const { ramp: rampKind } = this.params;
+    const { r, dr } = ramp(rampKind, this.time);
+    const pressure = new Float32Array(COLS * ROWS);
+    const velocity = new Float32Array(2 * COLS * ROWS);
+    const xy = this.outline.xy;
+    const a = this.outline.a;
+    for (let j = 0; j < ROWS; j++) {
+      const s = -1 + (2 * j) / (ROWS - 1);
+      for (let i = 0; i < COLS; i++) {
+        const k = i + COLS * j;
+        const x = MESH.nodes[2 * k];
+        const y = MESH.nodes[2 * k + 1];
+        const h = halfHeight(x);
+        const upstream = 0.5 * (1 + Math.tanh((2 * (this.xc - x)) / a));
+        let p = STEADY_DP_PA * PRESSURE_SHAPE[i] * (r + INERTIA_S * dr) + this.capsuleDp * upstream;
+        if (insidePolygon(x, y, xy)) p += this.jump;
+        pressure[k] = p;
+        let ux = 1.5 * ((r * FLOW_RATE_MM2_PER_S) / (2 * h)) * (1 - s * s);
+        // The capsule moves as a near-rigid plug: velocities inside it are drawn towards its speed.
+        const dxn = (x - this.xc) / a;
+        const dyn = y / Math.max(this.outline.b, 1e-6);
+        const w = Math.exp(-(dxn * dxn + dyn * dyn)) * (1 - s * s);
+        ux = (1 - w) * ux + w * this.velocity;
+        velocity[2 * k] = ux;
+        velocity[2 * k + 1] = ux * s * halfHeightSlope(x);
+      }
+    }
+    return { pressure, velocity };
+  }
+
+  diagnostics() {
+    const o = this.outline;
+    const outsideIndex = Math.min(COLS - 1, Math.round(((this.xc + 1.2 * o.a) / CHANNEL.length) * (COLS - 1)));
+    const { r, dr } = ramp(this.params.ramp, this.time);
+    const pOut = STEADY_DP_PA * PRESSURE_SHAPE[outsideIndex] * (r + INERTIA_S * dr);
+    const tension = this.params.modulus_n_per_m * (o.a / this.radius - 1);
+    return {
+      points: CAPSULE_POINTS,
+      area_mm2: this.area,
+      area_change_pct: (100 * (this.area - this.initialArea)) / this.initialArea,
+      perimeter_mm: polygonPerimeter(o.xy),
+      centroid_mm: [this.xc, 0],
+      velocity_mm_per_s: [this.velocity ?? 0, 0],
+      taylor_deformation: (o.a - o.b) / (o.a + o.b),
+      tension_max_n_per_m: tension * 1.3 + 1e-4,
+      tension_min_n_per_m: tension * 0.6,
+      pressure_inside_pa: pOut + this.capsuleDp + this.jump,
+      pressure_outside_pa: pOut,
+    };
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Runs
+
+const LOG_COLUMNS = [
+  "time_s", "step", "dt_s", "inflow_velocity_mm_per_s", "pressure_drop_pa", "newton_iterations",
+  "residual_n_per_m", "error_estimate", "rejected_steps", "wall_time_s",
+  "capsule1_area_mm2", "capsule1_area_change_pct", "capsule1_perimeter_mm", "capsule1_centroid_x_mm",
+  "capsule1_centroid_y_mm", "capsule1_velocity_x_mm_per_s", "capsule1_velocity_y_mm_per_s",
+  "capsule1_taylor_deformation", "capsule1_tension_max_n_per_m", "capsule1_tension_min_n_per_m",
+  "capsule1_pressure_inside_pa", "capsule1_pressure_outside_pa", "capsule1_points",
+];
+
+const SHORT_FORM_DEFAULTS = {
+  modulus_n_per_m: 0.01, diameter_mm: 0.7, ramp: "parabolic", resolution: "paper", end_time_s: 1.0,
+  coupling: "implicit",
+};
+
+const runs = new Map();
+let runCounter = 0;
+let speed = 1;
+
+class Run {
+  constructor(params, name) {
+    runCounter += 1;
+    this.id = `r-${String(runCounter).padStart(6, "0")}`;
+    this.name = name || `E${params.modulus_n_per_m}-d${params.diameter_mm}`;
+    this.params = params;
+    this.status = "queued";
+    this.reason = null;
+    this.created = Date.now() / 1000;
+    this.sim = new MockSimulation(params);
+    this.rows = [];
+    this.peak = { dp: null, time: null };
+    this.clients = new Set();
+    this.latestFrame = null;
+    this.seq = 0;
+    this.timer = null;
+  }
+
+  info() {
+    const queued = [...runs.values()].filter((r) => r.status === "queued").sort((a, b) => a.created - b.created);
+    return {
+      id: this.id, name: this.name, status: this.status,
+      queue_position: this.status === "queued" ? queued.indexOf(this) + 1 : null,
+      created_unix_s: this.created, time_s: this.sim.time, end_time_s: this.params.end_time_s,
+      steps: this.sim.step, peak_pressure_drop_pa: this.peak.dp, peak_time_s: this.peak.time, reason: this.reason,
+      modulus_n_per_m: this.params.modulus_n_per_m, diameter_mm: this.params.diameter_mm,
+      ramp: this.params.ramp, resolution: this.params.resolution,
+    };
+  }
+
+  scene() {
+    return {
+      version: 1, name: this.name, description: "mock scene",
+      channel: { height_mm: 1, length_mm: 4.5, constriction_ratio: 0.43, throat: { shape: "cosine", centre_mm: 1.5, length_mm: 1 } },
+      inflow: { flow_rate_mm2_per_s: FLOW_RATE_MM2_PER_S, ramp: { kind: this.params.ramp, time_s: RAMP_TIME_S } },
+      numerics: { mesh: { resolution: this.params.resolution, refinement: 1 }, end_time_s: this.params.end_time_s },
+      capsules: [{ shape: { kind: "circle", diameter_mm: this.params.diameter_mm }, centre_mm: [0.45, 0],
+        membrane: { law: "paper", modulus_n_per_m: this.params.modulus_n_per_m } }],
+    };
+  }
+
+  start() {
+    this.status = "running";
+    this.recordRow();
+    this.publishFrame();
+    this.broadcastStatus();
+    this.timer = setInterval(() => this.tick(), 20);
+  }
+
+  tick() {
+    if (this.status !== "running") return;
+    for (let k = 0; k < speed; k++) {
+      this.sim.advance();
+      this.recordRow();
+      if (this.sim.time >= this.params.end_time_s - 1e-12) break;
+    }
+    this.publishFrame();
+    if (this.sim.time >= this.params.end_time_s - 1e-12) this.finish("completed", "reached the end time");
+  }
+
+  recordRow() {
+    const s = this.sim;
+    const d = s.diagnostics();
+    if (this.peak.dp === null || s.dp > this.peak.dp) this.peak = { dp: s.dp, time: s.time };
+    const row = [
+      s.time, s.step, s.step === 0 ? 0 : s.lastDt, ramp(this.params.ramp, s.time).r * FLOW_RATE_MM2_PER_S, s.dp,
+      s.step === 0 ? 0 : 3, 1.2e-9, 4.0e-5, 0, (Date.now() - s.wallStart) / 1000,
+      d.area_mm2, d.area_change_pct, d.perimeter_mm, d.centroid_mm[0], d.centroid_mm[1],
+      d.velocity_mm_per_s[0], d.velocity_mm_per_s[1], d.taylor_deformation, d.tension_max_n_per_m,
+      d.tension_min_n_per_m, d.pressure_inside_pa, d.pressure_outside_pa, d.points,
+    ];
+    this.rows.push(row.map((v) => (Number.isInteger(v) ? String(v) : v.toPrecision(10))).join(","));
+  }
+
+  finish(status, reason) {
+    clearInterval(this.timer);
+    this.timer = null;
+    this.status = status;
+    this.reason = reason;
+    this.publishFrame();
+    this.broadcastStatus();
+    startQueued();
+  }
+
+  publishFrame() {
+    const s = this.sim;
+    const { pressure, velocity } = s.fields();
+    const d = s.diagnostics();
+    const capsule = Float32Array.from(s.outline.xy);
+    const header = {
+      type: "frame", seq: this.seq++, time_s: s.time, step: s.step, pressure_drop_pa: s.dp,
+      inflow_velocity_mm_per_s: ramp(this.params.ramp, s.time).r * FLOW_RATE_MM2_PER_S,
+      status: this.status, end_time_s: this.params.end_time_s,
+      capsules: [d],
+      arrays: [
+        { name: "pressure_pa", len: pressure.length },
+        { name: "velocity_mm_per_s", len: velocity.length },
+        { name: "capsule1_mm", len: capsule.length },
+      ],
+    };
+    this.latestFrame = encodeFrame(header, [pressure, velocity, capsule]);
+    for (const client of this.clients) client.offer(this.latestFrame);
+  }
+
+  broadcastStatus() {
+    const text = JSON.stringify({ type: "status", run: this.id, ...this.info() });
+    for (const client of this.clients) client.sendText(text);
+  }
+
+  logCsv() {
+    return `${LOG_COLUMNS.join(",")}\n${this.rows.join("\n")}\n`;
+  }
+
+  summary() {
+    const last = this.rows.length;
+    return {
+      status: this.status === "paused" || this.status === "queued" ? "running" : this.status,
+      reason: this.reason, scene: this.scene(), steps: this.sim.step, rows: last,
+      peak_pressure_drop_pa: this.peak.dp, peak_time_s: this.peak.time, final_pressure_drop_pa: this.sim.dp,
+    };
+  }
+}
+
+function activeCount() {
+  return [...runs.values()].filter((r) => r.status === "running" || r.status === "paused").length;
+}
+
+function startQueued() {
+  const queued = [...runs.values()].filter((r) => r.status === "queued").sort((a, b) => a.created - b.created);
+  for (const run of queued) {
+    if (activeCount() >= MAX_CONCURRENT_RUNS) break;
+    run.start();
+  }
+  for (const run of queued) if (run.status === "queued") run.broadcastStatus();
+}
+
+function createRun(params, name) {
+  const run = new Run(params, name);
+  runs.set(run.id, run);
+  startQueued();
+  return run;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Validation of the short form (the real server validates the whole scene; the paths are the short form's)
+
+function validateShortForm(body) {
+  const errors = [];
+  const known = new Set([...Object.keys(SHORT_FORM_DEFAULTS), "name"]);
+  for (const key of Object.keys(body)) {
+    if (!known.has(key)) errors.push({ path: key, value: JSON.stringify(body[key]), message: "unknown field" });
+  }
+  const params = { ...SHORT_FORM_DEFAULTS, ...body };
+  const number = (key, lo, hi, what) => {
+    const v = params[key];
+    if (typeof v !== "number" || !Number.isFinite(v)) {
+      errors.push({ path: key, value: JSON.stringify(v), message: "must be a number" });
+    } else if (!(v > lo && v <= hi)) {
+      errors.push({ path: key, value: String(v), message: `must be > ${lo} and <= ${hi} ${what}` });
+    }
+  };
+  number("modulus_n_per_m", 0, 10, "N/m");
+  number("diameter_mm", 0, 0.9, "mm (the capsule must fit in the channel, 1 mm high, centred at x = 0.45 mm)");
+  number("end_time_s", 0, 10, "s");
+  const choice = (key, options) => {
+    if (!options.includes(params[key])) {
+      errors.push({ path: key, value: JSON.stringify(params[key]), message: `must be one of ${options.join(", ")}` });
+    }
+  };
+  choice("ramp", ["parabolic", "tanh", "none"]);
+  choice("resolution", ["paper", "paper-x2", "paper-x4"]);
+  choice("coupling", ["implicit", "explicit"]);
+  if (body.name !== undefined && typeof body.name !== "string") {
+    errors.push({ path: "name", value: JSON.stringify(body.name), message: "must be a string" });
+  }
+  return { errors, params };
+}
+
+function paramsFromScene(scene) {
+  const capsule = scene.capsules?.[0] ?? {};
+  return {
+    modulus_n_per_m: capsule.membrane?.modulus_n_per_m ?? 0.01,
+    diameter_mm: capsule.shape?.diameter_mm ?? 0.7,
+    ramp: scene.inflow?.ramp?.kind ?? "parabolic",
+    resolution: scene.numerics?.mesh?.resolution ?? "paper",
+    end_time_s: scene.numerics?.end_time_s ?? 1.0,
+    coupling: "implicit",
+  };
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Binary frames and the websocket
+
+function encodeFrame(header, arrays) {
+  let json = JSON.stringify(header);
+  while ((4 + Buffer.byteLength(json)) % 4 !== 0) json += " ";
+  const jsonBytes = Buffer.from(json, "utf8");
+  const total = 4 + jsonBytes.length + arrays.reduce((n, a) => n + 4 * a.length, 0);
+  const buf = Buffer.alloc(total);
+  buf.writeUInt32LE(jsonBytes.length, 0);
+  jsonBytes.copy(buf, 4);
+  let offset = 4 + jsonBytes.length;
+  for (const a of arrays) {
+    for (let k = 0; k < a.length; k++, offset += 4) buf.writeFloatLE(a[k], offset);
+  }
+  return buf;
+}
+
+function wsFrame(opcode, payload) {
+  const n = payload.length;
+  let head;
+  if (n < 126) {
+    head = Buffer.from([0x80 | opcode, n]);
+  } else if (n < 65536) {
+    head = Buffer.alloc(4);
+    head[0] = 0x80 | opcode;
+    head[1] = 126;
+    head.writeUInt16BE(n, 2);
+  } else {
+    head = Buffer.alloc(10);
+    head[0] = 0x80 | opcode;
+    head[1] = 127;
+    head.writeBigUInt64BE(BigInt(n), 2);
+  }
+  return Buffer.concat([head, payload]);
+}
+
+/** One websocket subscriber: text messages always go; frames are latest-value, at most 30 per second. */
+class StreamClient {
+  constructor(socket, run) {
+    this.socket = socket;
+    this.run = run;
+    this.pending = null;
+    this.lastSent = 0;
+    this.timer = null;
+    this.closed = false;
+    this.input = Buffer.alloc(0);
+    socket.on("data", (data) => this.receive(data));
+    socket.on("close", () => this.close());
+    socket.on("error", () => this.close());
+    socket.on("drain", () => this.flush());
+  }
+
+  sendText(text) {
+    if (!this.closed) this.socket.write(wsFrame(0x1, Buffer.from(text, "utf8")));
+  }
+
+  offer(frame) {
+    this.pending = frame;
+    this.flush();
+  }
+
+  flush() {
+    if (this.closed || !this.pending || this.timer) return;
+    const wait = this.lastSent + FRAME_MIN_INTERVAL_MS - Date.now();
+    if (wait > 0) {
+      this.timer = setTimeout(() => {
+        this.timer = null;
+        this.flush();
+      }, wait);
+      return;
+    }
+    if (this.socket.writableLength > 1 << 18) return; // slow reader: keep only the latest, send on drain
+    this.socket.write(wsFrame(0x2, this.pending));
+    this.pending = null;
+    this.lastSent = Date.now();
+  }
+
+  receive(data) {
+    this.input = Buffer.concat([this.input, data]);
+    for (;;) {
+      if (this.input.length < 2) return;
+      const opcode = this.input[0] & 0x0f;
+      let n = this.input[1] & 0x7f;
+      let offset = 2;
+      if (n === 126) {
+        if (this.input.length < 4) return;
+        n = this.input.readUInt16BE(2);
+        offset = 4;
+      } else if (n === 127) {
+        if (this.input.length < 10) return;
+        n = Number(this.input.readBigUInt64BE(2));
+        offset = 10;
+      }
+      const masked = (this.input[1] & 0x80) !== 0;
+      const maskOffset = offset;
+      if (masked) offset += 4;
+      if (this.input.length < offset + n) return;
+      const payload = Buffer.from(this.input.subarray(offset, offset + n));
+      if (masked) for (let k = 0; k < n; k++) payload[k] ^= this.input[maskOffset + (k % 4)];
+      this.input = this.input.subarray(offset + n);
+      if (opcode === 0x8) {
+        this.socket.end(wsFrame(0x8, payload.subarray(0, 2)));
+        this.close();
+        return;
+      }
+      if (opcode === 0x9) this.socket.write(wsFrame(0xa, payload));
+    }
+  }
+
+  close() {
+    if (this.closed) return;
+    this.closed = true;
+    clearTimeout(this.timer);
+    this.run.clients.delete(this);
+  }
+}
+
+function meshMessage(run) {
+  return JSON.stringify({
+    type: "mesh", run: run.id, length_mm: CHANNEL.length, height_mm: CHANNEL.height,
+    node_columns: COLS, node_rows: ROWS, nodes_mm: Array.from(MESH.nodes, (v) => +v.toFixed(9)),
+    elements: MESH.elements, walls: MESH.walls,
+  });
+}
+
+function upgrade(req, socket) {
+  const match = /^\/api\/runs\/([^/]+)\/stream$/.exec(new URL(req.url, "http://x").pathname);
+  const run = match && runs.get(match[1]);
+  const key = req.headers["sec-websocket-key"];
+  if (!run || !key) {
+    socket.end("HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\nConnection: close\r\n\r\n");
+    return;
+  }
+  const accept = createHash("sha1").update(`${key}258EAFA5-E914-47DA-95CA-C5AB0DC85B11`).digest("base64");
+  socket.write(
+    `HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Accept: ${accept}\r\n\r\n`,
+  );
+  socket.setNoDelay(true);
+  const client = new StreamClient(socket, run);
+  run.clients.add(client);
+  client.sendText(meshMessage(run));
+  if (run.latestFrame) client.offer(run.latestFrame);
+  if (!["running"].includes(run.status)) client.sendText(JSON.stringify({ type: "status", run: run.id, ...run.info() }));
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// A stored (uncompressed) zip of the run folder
+
+const CRC_TABLE = (() => {
+  const t = new Uint32Array(256);
+  for (let n = 0; n < 256; n++) {
+    let c = n;
+    for (let k = 0; k < 8; k++) c = c & 1 ? 0xedb88320 ^ (c >>> 1) : c >>> 1;
+    t[n] = c >>> 0;
+  }
+  return t;
+})();
+
+function crc32(buf) {
+  let c = 0xffffffff;
+  for (const byte of buf) c = CRC_TABLE[(c ^ byte) & 0xff] ^ (c >>> 8);
+  return (c ^ 0xffffffff) >>> 0;
+}
+
+function zipStored(files) {
+  const locals = [];
+  const centrals = [];
+  let offset = 0;
+  for (const [name, text] of files) {
+    const data = Buffer.from(text, "utf8");
+    const nameBytes = Buffer.from(name, "utf8");
+    const crc = crc32(data);
+    const local = Buffer.alloc(30);
+    local.writeUInt32LE(0x04034b50, 0);
+    local.writeUInt16LE(20, 4);
+    local.writeUInt32LE(crc, 14);
+    local.writeUInt32LE(data.length, 18);
+    local.writeUInt32LE(data.length, 22);
+    local.writeUInt16LE(nameBytes.length, 26);
+    const central = Buffer.alloc(46);
+    central.writeUInt32LE(0x02014b50, 0);
+    central.writeUInt16LE(20, 4);
+    central.writeUInt16LE(20, 6);
+    central.writeUInt32LE(crc, 16);
+    central.writeUInt32LE(data.length, 20);
+    central.writeUInt32LE(data.length, 24);
+    central.writeUInt16LE(nameBytes.length, 28);
+    central.writeUInt32LE(offset, 42);
+    locals.push(local, nameBytes, data);
+    centrals.push(central, nameBytes);
+    offset += 30 + nameBytes.length + data.length;
+  }
+  const centralBytes = Buffer.concat(centrals);
+  const end = Buffer.alloc(22);
+  end.writeUInt32LE(0x06054b50, 0);
+  end.writeUInt16LE(files.length, 8);
+  end.writeUInt16LE(files.length, 10);
+  end.writeUInt32LE(centralBytes.length, 12);
+  end.writeUInt32LE(offset, 16);
+  return Buffer.concat([...locals, centralBytes, end]);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// HTTP
+
+const STATIC_FILES = {
+  "/": ["index.html", "text/html; charset=utf-8"],
+  "/app.js": ["app.js", "text/javascript; charset=utf-8"],
+  "/view.js": ["view.js", "text/javascript; charset=utf-8"],
+  "/chart.js": ["chart.js", "text/javascript; charset=utf-8"],
+  "/style.css": ["style.css", "text/css; charset=utf-8"],
+};
+
+function sendJson(res, status, value) {
+  const body = JSON.stringify(value);
+  res.writeHead(status, { "content-type": "application/json", "content-length": Buffer.byteLength(body) });
+  res.end(body);
+}
+
+function sendError(res, status, pathName, value, message) {
+  sendJson(res, status, { errors: [{ path: pathName, value, message }] });
+}
+
+function readBody(req) {
+  return new Promise((resolve, reject) => {
+    const chunks = [];
+    let size = 0;
+    req.on("data", (chunk) => {
+      size += chunk.length;
+      if (size > MAX_BODY_BYTES) {
+        reject(new Error("too large"));
+        req.destroy();
+      } else chunks.push(chunk);
+    });
+    req.on("end", () => resolve(Buffer.concat(chunks).toString("utf8")));
+    req.on("error", reject);
+  });
+}
+
+function lineColumn(text, position) {
+  const before = text.slice(0, position);
+  const lines = before.split("\n");
+  return { line: lines.length, column: lines[lines.length - 1].length + 1 };
+}
+
+async function postRun(req, res) {
+  let text;
+  try {
+    text = await readBody(req);
+  } catch {
+    sendError(res, 413, "", "", `the body is larger than the limit of ${MAX_BODY_BYTES} bytes`);
+    return;
+  }
+  let body;
+  try {
+    body = JSON.parse(text);
+  } catch (err) {
+    const m = /position (\d+)/.exec(err.message);
+    const { line, column } = lineColumn(text, m ? Number(m[1]) : text.length);
+    sendJson(res, 400, { errors: [{ path: "", value: "", message: err.message, line, column }] });
+    return;
+  }
+  if (body === null || typeof body !== "object" || Array.isArray(body)) {
+    sendError(res, 422, "", text.slice(0, 40), "expected a scene or a short form (a JSON object)");
+    return;
+  }
+  let params;
+  let name = body.name;
+  if ("version" in body) {
+    params = paramsFromScene(body);
+  } else {
+    const checked = validateShortForm(body);
+    if (checked.errors.length > 0) {
+      sendJson(res, 422, { errors: checked.errors });
+      return;
+    }
+    params = checked.params;
+  }
+  const run = createRun(params, name);
+  sendJson(res, 201, run.info());
+}
+
+function referenceSeries(kind) {
+  const time_s = [];
+  const pressure_drop_pa = [];
+  for (let k = 0; k <= 400; k++) {
+    const t = k * 0.0025;
+    time_s.push(t);
+    pressure_drop_pa.push(noCapsuleDp(kind, t));
+  }
+  return { time_s, pressure_drop_pa };
+}
+
+async function handle(req, res) {
+  const url = new URL(req.url, "http://localhost");
+  const p = url.pathname;
+  const method = req.method;
+  if (method === "GET" && STATIC_FILES[p]) {
+    const [file, type] = STATIC_FILES[p];
+    try {
+      const data = await readFile(path.join(WEB_DIR, file));
+      res.writeHead(200, { "content-type": type, "cache-control": "no-cache" });
+      res.end(data);
+    } catch {
+      sendError(res, 404, "path", p, "not found");
+    }
+    return;
+  }
+  if (method === "GET" && p === "/api/health") {
+    sendJson(res, 200, { version: "mock", cores: 2, max_concurrent_runs: MAX_CONCURRENT_RUNS });
+    return;
+  }
+  if (method === "GET" && p === "/api/reference/no-capsule") {
+    const kind = url.searchParams.get("ramp") ?? "parabolic";
+    if (!["parabolic", "tanh"].includes(kind)) {
+      sendError(res, 422, "ramp", kind, "must be one of parabolic, tanh");
+      return;
+    }
+    sendJson(res, 200, referenceSeries(kind));
+    return;
+  }
+  if (p === "/api/runs") {
+    if (method === "GET") {
+      const list = [...runs.values()].sort((a, b) => b.created - a.created || b.id.localeCompare(a.id));
+      sendJson(res, 200, { runs: list.map((r) => r.info()) });
+    } else if (method === "POST") {
+      await postRun(req, res);
+    } else sendError(res, 405, "method", method, "not allowed");
+    return;
+  }
+  const m = /^\/api\/runs\/([^/]+)(?:\/([a-z.]+))?$/.exec(p);
+  if (m) {
+    const run = runs.get(m[1]);
+    if (!run) {
+      sendError(res, 404, "id", m[1], "no run with this id");
+      return;
+    }
+    const action = m[2];
+    if (!action && method === "GET") return sendJson(res, 200, run.info());
+    if (!action && method === "DELETE") {
+      if (run.timer) run.finish("stopped", "deleted");
+      runs.delete(run.id);
+      res.writeHead(204);
+      res.end();
+      return;
+    }
+    if (method === "POST" && action === "pause") {
+      if (run.status !== "running") return sendError(res, 409, "status", run.status, "only a running run can be paused");
+      run.status = "paused";
+      run.broadcastStatus();
+      return sendJson(res, 200, run.info());
+    }
+    if (method === "POST" && action === "resume") {
+      if (run.status !== "paused") return sendError(res, 409, "status", run.status, "only a paused run can be resumed");
+      run.status = "running";
+      run.broadcastStatus();
+      return sendJson(res, 200, run.info());
+    }
+    if (method === "POST" && action === "stop") {
+      if (run.status === "queued") {
+        run.status = "stopped";
+        run.reason = "stopped before it started";
+        run.broadcastStatus();
+        startQueued();
+        return sendJson(res, 200, run.info());
+      }
+      if (!["running", "paused"].includes(run.status)) {
+        return sendError(res, 409, "status", run.status, "the run has already ended");
+      }
+      run.finish("stopped", "stopped by the user");
+      return sendJson(res, 200, run.info());
+    }
+    if (method === "GET" && action === "log.csv") {
+      res.writeHead(200, { "content-type": "text/csv; charset=utf-8",
+        "content-disposition": `attachment; filename="${run.id}-log.csv"` });
+      res.end(run.logCsv());
+      return;
+    }
+    if (method === "GET" && action === "summary.json") return sendJson(res, 200, run.summary());
+    if (method === "GET" && action === "scene.json") return sendJson(res, 200, run.scene());
+    if (method === "GET" && action === "run.zip") {
+      const zip = zipStored([
+        [`${run.id}/scene.json`, JSON.stringify(run.scene(), null, 2)],
+        [`${run.id}/log.csv`, run.logCsv()],
+        [`${run.id}/summary.json`, JSON.stringify(run.summary(), null, 2)],
+      ]);
+      res.writeHead(200, { "content-type": "application/zip", "content-length": zip.length,
+        "content-disposition": `attachment; filename="${run.id}.zip"` });
+      res.end(zip);
+      return;
+    }
+  }
+  sendError(res, 404, "path", p, "not found");
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+
+function parseArgs(argv) {
+  const opts = { port: 8090, host: "127.0.0.1", defaultRun: true, speed: 1 };
+  for (let k = 0; k < argv.length; k++) {
+    const a = argv[k];
+    if (a === "serve") continue;
+    else if (a === "--port") opts.port = Number(argv[++k]);
+    else if (a === "--host") opts.host = argv[++k];
+    else if (a === "--no-default-run") opts.defaultRun = false;
+    else if (a === "--speed") opts.speed = Math.max(1, Math.round(Number(argv[++k])));
+    else if (a === "--data-dir") k++; // accepted for the real binary's command line; the mock keeps runs in memory
+    else {
+      console.error(`mock-server: unknown argument ${a}`);
+      process.exit(2);
+    }
+  }
+  return opts;
+}
+
+const opts = parseArgs(process.argv.slice(2));
+speed = opts.speed;
+const server = createServer((req, res) => {
+  handle(req, res).catch((err) => {
+    console.error(err);
+    if (!res.headersSent) sendError(res, 500, "", "", String(err));
+  });
+});
+server.on("upgrade", upgrade);
+server.listen(opts.port, opts.host, () => {
+  const { address, port } = server.address();
+  console.log(`capflow serving on http://${address}:${port}/`);
+  if (opts.defaultRun) createRun({ ...SHORT_FORM_DEFAULTS }, "c4");
+});
+for (const signal of ["SIGINT", "SIGTERM"]) process.on(signal, () => process.exit(0));

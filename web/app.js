@@ -1,0 +1,748 @@
+// capflow's page: the state of what is watched, the HTTP API, the websocket stream and its binary frames.
+// Drawing lives in view.js (the channel) and chart.js (the time series). The protocol is documented in the
+// README ("The server"): a mesh message once, then binary frames (u32 LE header length, JSON header padded to
+// a multiple of 4 bytes, then little-endian f32 arrays named in the header), and status messages.
+
+import { ChannelView } from "./view.js";
+import { Series, TimeChart } from "./chart.js";
+
+const FINISHED = new Set(["completed", "stopped", "failed", "interrupted"]);
+const POLL_MS = 2000;
+const CURRENT_COLOR = "#c2185b";
+const REFERENCE_COLOR = "#5f6368";
+const OVERLAY_COLORS = ["#1f77b4", "#e08a00", "#2ca02c", "#7b4fc9", "#8c564b", "#0097a7", "#6b8e23"];
+const FORM_FIELDS = ["name", "modulus_n_per_m", "diameter_mm", "ramp", "resolution", "end_time_s"];
+
+// ---------------------------------------------------------------------------------------------------------------
+// Protocol helpers (pure functions)
+
+/** Decodes one binary frame into its JSON header and its named Float32Arrays. */
+export function decodeFrame(buffer) {
+  const view = new DataView(buffer);
+  const n = view.getUint32(0, true);
+  const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 4, n)));
+  const arrays = {};
+  let offset = 4 + n;
+  const littleEndianHost = new Uint8Array(new Uint32Array([1]).buffer)[0] === 1;
+  for (const { name, len } of header.arrays ?? []) {
+    if (offset + 4 * len > buffer.byteLength) throw new Error(`frame ${header.seq}: array ${name} runs past the end`);
+    if (littleEndianHost && offset % 4 === 0) {
+      arrays[name] = new Float32Array(buffer, offset, len);
+    } else {
+      const a = new Float32Array(len);
+      for (let k = 0; k < len; k++) a[k] = view.getFloat32(offset + 4 * k, true);
+      arrays[name] = a;
+    }
+    offset += 4 * len;
+  }
+  return { header, arrays };
+}
+
+/** Parses a numeric CSV with a header row; columns are found by name. */
+export function parseCsv(text) {
+  const lines = text.split(/\r?\n/).filter((l) => l.length > 0);
+  const names = (lines[0] ?? "").split(",").map((s) => s.trim());
+  const rows = lines.slice(1).map((l) => l.split(","));
+  return {
+    names,
+    rowCount: rows.length,
+    has: (name) => names.includes(name),
+    column(name) {
+      const i = names.indexOf(name);
+      if (i < 0) return null;
+      return Float64Array.from(rows, (r) => Number.parseFloat(r[i]));
+    },
+  };
+}
+
+/** A JSON request; resolves to {ok, status, data} and never throws for HTTP errors. */
+async function request(method, url, body) {
+  const init = { method, headers: {} };
+  if (body !== undefined) {
+    init.headers["content-type"] = "application/json";
+    init.body = JSON.stringify(body);
+  }
+  let response;
+  try {
+    response = await fetch(url, init);
+  } catch (err) {
+    return { ok: false, status: 0, data: { errors: [{ path: "", message: `the server cannot be reached (${err.message})` }] } };
+  }
+  let data = null;
+  const type = response.headers.get("content-type") ?? "";
+  if (type.includes("json")) data = await response.json().catch(() => null);
+  else await response.text();
+  return { ok: response.ok, status: response.status, data };
+}
+
+function errorText(data, fallback) {
+  const errors = data?.errors ?? [];
+  if (errors.length === 0) return fallback;
+  return errors.map((e) => (e.path ? `${e.path}: ${e.message}` : e.message)).join("; ");
+}
+
+function fmt(value, digits, unit = "") {
+  if (value === null || value === undefined || !Number.isFinite(value)) return "—";
+  return `${Number(value).toFixed(digits)}${unit ? ` ${unit}` : ""}`;
+}
+
+function sig(value, digits = 4) {
+  if (value === null || value === undefined || !Number.isFinite(value)) return "—";
+  return Number(value).toPrecision(digits);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// The stream of one run
+
+/** Connects to a run's stream; reconnects (with backoff) until closed or the run has ended. */
+class Stream {
+  constructor(runId, handlers) {
+    this.runId = runId;
+    this.handlers = handlers;
+    this.closed = false;
+    this.ended = false;
+    this.retryMs = 500;
+    this.connect();
+  }
+
+  connect() {
+    const scheme = location.protocol === "https:" ? "wss" : "ws";
+    const ws = new WebSocket(`${scheme}://${location.host}/api/runs/${encodeURIComponent(this.runId)}/stream`);
+    ws.binaryType = "arraybuffer";
+    this.ws = ws;
+    this.handlers.onConnection("connecting");
+    ws.onopen = () => {
+      this.retryMs = 500;
+      this.handlers.onConnection("connected");
+    };
+    ws.onmessage = (event) => {
+      if (this.closed) return;
+      if (typeof event.data === "string") {
+        const message = JSON.parse(event.data);
+        if (message.type === "mesh") this.handlers.onMesh(message);
+        else if (message.type === "status") {
+          if (FINISHED.has(message.status)) this.ended = true;
+          this.handlers.onStatus(message);
+        }
+      } else {
+        this.handlers.onFrame(decodeFrame(event.data));
+      }
+    };
+    ws.onclose = () => {
+      if (this.closed) return;
+      this.handlers.onConnection(this.ended ? "closed" : "reconnecting");
+      if (!this.ended) {
+        setTimeout(() => !this.closed && this.connect(), this.retryMs);
+        this.retryMs = Math.min(10000, this.retryMs * 2);
+      }
+    };
+  }
+
+  close() {
+    this.closed = true;
+    this.ws?.close();
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// The page
+
+class App {
+  constructor() {
+    const $ = (id) => document.getElementById(id);
+    this.el = {
+      statusLine: $("status-line"), runTitle: $("run-title"), pause: $("pause"), resume: $("resume"), stop: $("stop"),
+      time: $("big-time"), end: $("big-end"), progress: $("big-progress"), dp: $("big-dp"), area: $("big-area"),
+      centroid: $("big-centroid"), status: $("big-status"), probe: $("probe"), form: $("new-run"),
+      formErrors: $("form-errors"), start: $("start"), runsBody: $("runs-body"), runsEmpty: $("runs-empty"),
+      arrows: $("opt-arrows"), points: $("opt-points"), range: $("opt-range"), channel: $("channel"),
+      health: $("health"),
+    };
+    this.view = new ChannelView(this.el.channel, $("legend"));
+    this.dpChart = new TimeChart($("dp-chart"), {
+      xLabel: "t (s)", yLabel: "Δp (Pa)", unit: "Pa", legend: $("dp-legend"), readout: $("dp-readout"),
+    });
+    this.areaChart = new TimeChart($("area-chart"), {
+      xLabel: "t (s)", yLabel: "area change (%)", unit: "%", legend: $("area-legend"), readout: $("area-readout"),
+      yIncludesZero: true,
+    });
+    this.runs = [];
+    this.rows = new Map(); // run id -> <tr>
+    this.overlays = new Map(); // run id -> {color, info}
+    this.references = new Map(); // ramp -> Promise<{time_s, pressure_drop_pa}>
+    this.current = null; // see watch()
+    this.stream = null;
+    this.consoleErrors = [];
+    this.bindControls();
+    this.exposeForTests();
+  }
+
+  async start() {
+    const health = await request("GET", "/api/health");
+    if (health.ok && health.data) {
+      this.el.health.textContent = `capflow ${health.data.version} · ${health.data.cores} cores · up to ${health.data.max_concurrent_runs} runs at once`;
+    }
+    await this.refreshRuns();
+    const pick = ["running", "paused", "queued"].map((s) => this.runs.find((r) => r.status === s)).find(Boolean);
+    const chosen = pick ?? this.runs[0];
+    if (chosen) this.watch(chosen);
+    else this.setStatusLine("No run yet: start one with the form.");
+    setInterval(() => this.refreshRuns(), POLL_MS);
+  }
+
+  // --- watching one run -------------------------------------------------------------------------------------
+
+  /** Shows `info`'s run: resets the view and the current series, loads its history, connects its stream. */
+  watch(info) {
+    this.stream?.close();
+    const previous = this.current?.id;
+    this.current = {
+      id: info.id, info: { ...info }, status: info.status, statusAt: performance.now(), header: null,
+      meshReceived: false, frames: 0, firstCentroid: null, centroid: null, frameTimes: [], connection: "connecting",
+    };
+    this.view.reset();
+    this.el.runTitle.textContent = `${info.name || info.id} (${info.id})`;
+    const label = `this run: E ${info.modulus_n_per_m ?? "?"} N/m, d ${info.diameter_mm ?? "?"} mm`;
+    this.dpChart.setSeries("current", new Series({ label, color: CURRENT_COLOR, width: 2 }));
+    this.areaChart.setSeries("current", new Series({ label, color: CURRENT_COLOR, width: 2 }));
+    if (previous && this.overlays.has(previous)) this.addOverlaySeries(previous);
+    if (this.overlays.has(info.id)) {
+      this.dpChart.removeSeries(`run:${info.id}`);
+      this.areaChart.removeSeries(`run:${info.id}`);
+    }
+    this.updateXRange();
+    this.loadReference(info.ramp);
+    if (info.status !== "queued" && info.steps > 0) this.loadHistory(info.id);
+    this.renderNumbers();
+    this.renderControls();
+    this.markCurrentRow();
+    const id = info.id;
+    this.stream = new Stream(id, {
+      onConnection: (state) => this.current?.id === id && this.onConnection(state),
+      onMesh: (mesh) => this.current?.id === id && this.onMesh(mesh),
+      onFrame: (frame) => this.current?.id === id && this.onFrame(frame),
+      onStatus: (status) => this.current?.id === id && this.onStatus(status),
+    });
+  }
+
+  onConnection(state) {
+    this.current.connection = state;
+    this.renderStatusLine();
+  }
+
+  onMesh(mesh) {
+    this.current.meshReceived = true;
+    this.view.setMesh(mesh);
+  }
+
+  onFrame(frame) {
+    const c = this.current;
+    const h = frame.header;
+    c.header = h;
+    c.frames += 1;
+    const now = performance.now();
+    c.frameTimes.push(now);
+    while (c.frameTimes.length > 0 && now - c.frameTimes[0] > 1000) c.frameTimes.shift();
+    if (c.status === "queued" && h.status) this.setCurrentStatus(h.status);
+    const capsule = h.capsules?.[0];
+    if (capsule?.centroid_mm) {
+      c.centroid = [...capsule.centroid_mm];
+      c.firstCentroid ??= [...capsule.centroid_mm];
+    }
+    this.dpChart.get("current").push(h.time_s, h.pressure_drop_pa);
+    if (capsule) this.areaChart.get("current").push(h.time_s, capsule.area_change_pct);
+    this.dpChart.requestDraw();
+    this.areaChart.requestDraw();
+    this.view.setFrame(frame);
+    this.updateProbe();
+    this.renderNumbers();
+    this.renderStatusLine();
+  }
+
+  onStatus(message) {
+    this.setCurrentStatus(message.status);
+    Object.assign(this.current.info, message);
+    if (FINISHED.has(message.status) || message.status === "running") this.refreshRuns();
+  }
+
+  setCurrentStatus(status) {
+    this.current.status = status;
+    this.current.statusAt = performance.now();
+    this.renderControls();
+    this.renderNumbers();
+    this.renderStatusLine();
+  }
+
+  /** The run's log so far, so a run watched mid-way (or after it ended) shows its whole trace. */
+  async loadHistory(id) {
+    const response = await fetch(`/api/runs/${encodeURIComponent(id)}/log.csv`);
+    if (!response.ok || this.current?.id !== id) return;
+    const csv = parseCsv(await response.text());
+    const t = csv.column("time_s");
+    if (!t || this.current?.id !== id) return;
+    const merge = (series, values) => {
+      if (!values) return;
+      const liveX = series.xs.slice(0, series.length);
+      const liveY = series.ys.slice(0, series.length);
+      series.set(t, values);
+      const last = t.length > 0 ? t[t.length - 1] : -Infinity;
+      for (let k = 0; k < liveX.length; k++) if (liveX[k] > last) series.push(liveX[k], liveY[k]);
+    };
+    merge(this.dpChart.get("current"), csv.column("pressure_drop_pa"));
+    merge(this.areaChart.get("current"), csv.column("capsule1_area_change_pct"));
+    this.dpChart.requestDraw();
+    this.areaChart.requestDraw();
+  }
+
+  loadReference(ramp) {
+    this.dpChart.removeSeries("reference");
+    if (ramp !== "parabolic" && ramp !== "tanh") return;
+    if (!this.references.has(ramp)) {
+      this.references.set(ramp, request("GET", `/api/reference/no-capsule?ramp=${ramp}`).then((r) => (r.ok ? r.data : null)));
+    }
+    this.references.get(ramp).then((data) => {
+      if (!data || this.current?.info.ramp !== ramp) return;
+      const s = new Series({ label: `no capsule (${ramp} ramp)`, color: REFERENCE_COLOR, dash: [6, 4], width: 1.5 });
+      s.set(data.time_s, data.pressure_drop_pa);
+      this.dpChart.setSeries("reference", s);
+    });
+  }
+
+  updateXRange() {
+    let end = this.current?.info.end_time_s ?? 1;
+    for (const { info } of this.overlays.values()) end = Math.max(end, info.end_time_s ?? 0);
+    this.dpChart.setXMax(end);
+    this.areaChart.setXMax(end);
+  }
+
+  // --- overlays of earlier runs -----------------------------------------------------------------------------
+
+  async setOverlay(info, on) {
+    if (!on) {
+      this.overlays.delete(info.id);
+      this.dpChart.removeSeries(`run:${info.id}`);
+      this.areaChart.removeSeries(`run:${info.id}`);
+      this.updateXRange();
+      return;
+    }
+    const used = new Set([...this.overlays.values()].map((o) => o.color));
+    const color = OVERLAY_COLORS.find((c) => !used.has(c)) ?? OVERLAY_COLORS[this.overlays.size % OVERLAY_COLORS.length];
+    this.overlays.set(info.id, { color, info, csv: null });
+    await this.fetchOverlay(info.id);
+  }
+
+  async fetchOverlay(id) {
+    const response = await fetch(`/api/runs/${encodeURIComponent(id)}/log.csv`);
+    const overlay = this.overlays.get(id);
+    if (!response.ok || !overlay) return;
+    overlay.csv = parseCsv(await response.text());
+    this.addOverlaySeries(id);
+    this.updateXRange();
+  }
+
+  addOverlaySeries(id) {
+    const overlay = this.overlays.get(id);
+    if (!overlay?.csv || id === this.current?.id) return;
+    const { info, csv, color } = overlay;
+    const t = csv.column("time_s");
+    const label = `${info.id}: E ${info.modulus_n_per_m ?? "?"} N/m, d ${info.diameter_mm ?? "?"} mm`;
+    const dp = csv.column("pressure_drop_pa");
+    if (t && dp) {
+      const s = new Series({ label, color, width: 1.5 });
+      s.set(t, dp);
+      this.dpChart.setSeries(`run:${id}`, s);
+    }
+    const area = csv.column("capsule1_area_change_pct");
+    if (t && area) {
+      const s = new Series({ label, color, width: 1.5 });
+      s.set(t, area);
+      this.areaChart.setSeries(`run:${id}`, s);
+    }
+  }
+
+  // --- controls ---------------------------------------------------------------------------------------------
+
+  bindControls() {
+    const { el } = this;
+    el.pause.addEventListener("click", () => this.act("pause"));
+    el.resume.addEventListener("click", () => this.act("resume"));
+    el.stop.addEventListener("click", () => this.act("stop"));
+    el.form.addEventListener("submit", (event) => {
+      event.preventDefault();
+      this.submit();
+    });
+    el.arrows.addEventListener("change", () => this.view.setOption("arrows", el.arrows.checked));
+    el.points.addEventListener("change", () => this.view.setOption("points", el.points.checked));
+    el.range.addEventListener("change", () => this.view.setOption("range", el.range.value));
+    this.view.setOption("arrows", el.arrows.checked);
+    this.view.setOption("points", el.points.checked);
+    this.view.setOption("range", el.range.value);
+
+    // The probe: the pointer, or the arrow keys when the channel has the focus.
+    const canvas = el.channel;
+    canvas.addEventListener("pointermove", (event) => {
+      const rect = canvas.getBoundingClientRect();
+      const [x, y] = this.view.toMm(event.clientX - rect.left, event.clientY - rect.top);
+      this.probeAt({ x, y });
+    });
+    canvas.addEventListener("pointerleave", () => this.probeAt(null));
+    canvas.addEventListener("keydown", (event) => {
+      const step = event.shiftKey ? 0.25 : 0.05;
+      const moves = { ArrowLeft: [-step, 0], ArrowRight: [step, 0], ArrowUp: [0, step], ArrowDown: [0, -step] };
+      if (event.key === "Escape") {
+        this.probeAt(null);
+        return;
+      }
+      const move = moves[event.key];
+      if (!move) return;
+      event.preventDefault();
+      const p = this.view.probe ?? { x: 1.5, y: 0 };
+      this.probeAt({ x: p.x + move[0], y: p.y + move[1] });
+    });
+  }
+
+  probeAt(point) {
+    this.view.setProbe(point);
+    this.updateProbe();
+  }
+
+  updateProbe() {
+    const p = this.view.probe;
+    const out = this.el.probe;
+    if (!p) {
+      out.textContent = "Point at the channel (or focus it and use the arrow keys) to read p and |u|.";
+      return;
+    }
+    const where = `x = ${p.x.toFixed(3)} mm, y = ${p.y.toFixed(3)} mm`;
+    const s = this.view.sample(p.x, p.y);
+    if (!s) {
+      out.textContent = `${where}: outside the fluid`;
+      return;
+    }
+    out.textContent = `${where}:  p = ${sig(s.p)} Pa,  |u| = ${sig(s.speed, 3)} mm/s  (u = ${sig(s.ux, 3)}, v = ${sig(s.uy, 3)} mm/s)`;
+  }
+
+  /** Pause, resume or stop the watched run. */
+  async act(action) {
+    const c = this.current;
+    if (!c) return;
+    const r = await request("POST", `/api/runs/${encodeURIComponent(c.id)}/${action}`);
+    if (this.current !== c) return;
+    if (r.ok && r.data) {
+      Object.assign(c.info, r.data);
+      this.setCurrentStatus(r.data.status);
+      this.refreshRuns();
+    } else {
+      this.setStatusLine(`${action} refused (${r.status}): ${errorText(r.data, "no reason given")}`);
+    }
+  }
+
+  async submit() {
+    const { el } = this;
+    this.clearFormErrors();
+    const data = new FormData(el.form);
+    const body = {};
+    const local = [];
+    for (const name of ["modulus_n_per_m", "diameter_mm", "end_time_s"]) {
+      const raw = String(data.get(name) ?? "").trim();
+      const value = Number(raw);
+      if (raw === "" || !Number.isFinite(value)) local.push({ path: name, value: raw, message: "enter a number" });
+      else body[name] = value;
+    }
+    body.ramp = data.get("ramp");
+    body.resolution = data.get("resolution");
+    const name = String(data.get("name") ?? "").trim();
+    if (name) body.name = name;
+    if (local.length > 0) {
+      this.showFormErrors(local);
+      return;
+    }
+    el.start.disabled = true;
+    const r = await request("POST", "/api/runs", body);
+    el.start.disabled = false;
+    if (r.status === 201 && r.data) {
+      this.watch(r.data);
+      this.refreshRuns();
+      const where = r.data.status === "queued" ? `queued (place ${r.data.queue_position})` : r.data.status;
+      this.setStatusLine(`Started ${r.data.id}: ${where}.`);
+    } else if (r.status === 422) {
+      this.showFormErrors(r.data?.errors ?? []);
+    } else if (r.status === 400) {
+      const e = r.data?.errors?.[0];
+      const at = e?.line ? ` (line ${e.line}, column ${e.column})` : "";
+      this.showFormErrors([], `The server could not read the request${at}: ${e?.message ?? "bad request"}`);
+    } else {
+      this.showFormErrors([], `The run was not started (${r.status || "no answer"}): ${errorText(r.data, "unexpected answer")}`);
+    }
+  }
+
+  clearFormErrors() {
+    this.el.formErrors.replaceChildren();
+    this.el.formErrors.hidden = true;
+    for (const name of FORM_FIELDS) {
+      const input = this.el.form.elements[name];
+      input?.removeAttribute("aria-invalid");
+      const out = document.getElementById(`err-${name}`);
+      if (out) out.textContent = "";
+    }
+  }
+
+  /** Each error beside the field its path names; errors without a field at the top of the form. */
+  showFormErrors(errors, topMessage) {
+    const top = [];
+    if (topMessage) top.push(topMessage);
+    let first = null;
+    for (const e of errors) {
+      const input = FORM_FIELDS.includes(e.path) ? this.el.form.elements[e.path] : null;
+      const out = input && document.getElementById(`err-${e.path}`);
+      if (out) {
+        const value = e.value !== undefined && e.value !== "" ? ` (got ${e.value})` : "";
+        out.textContent = out.textContent ? `${out.textContent}; ${e.message}${value}` : `${e.message}${value}`;
+        input.setAttribute("aria-invalid", "true");
+        first ??= input;
+      } else {
+        top.push(e.path ? `${e.path}: ${e.message}${e.value ? ` (got ${e.value})` : ""}` : e.message);
+      }
+    }
+    if (top.length > 0) {
+      const list = document.createElement("ul");
+      for (const t of top) {
+        const li = document.createElement("li");
+        li.textContent = t;
+        list.append(li);
+      }
+      this.el.formErrors.replaceChildren(list);
+      this.el.formErrors.hidden = false;
+    }
+    (first ?? (top.length > 0 ? this.el.formErrors : null))?.focus();
+  }
+
+  // --- the run list -----------------------------------------------------------------------------------------
+
+  async refreshRuns() {
+    const r = await request("GET", "/api/runs");
+    if (!r.ok || !r.data) {
+      this.setStatusLine(`Cannot list the runs (${r.status || "no answer"}): ${errorText(r.data, "")}`);
+      return;
+    }
+    this.runs = r.data.runs ?? [];
+    const c = this.current;
+    if (c) {
+      const info = this.runs.find((x) => x.id === c.id);
+      if (info) {
+        const statusFromStream = c.connection === "connected" && performance.now() - c.statusAt < 3 * POLL_MS;
+        Object.assign(c.info, { ...info, status: c.info.status });
+        if (!statusFromStream && info.status !== c.status && (c.connection !== "connected" || FINISHED.has(info.status))) {
+          this.setCurrentStatus(info.status);
+        }
+      }
+    }
+    for (const [id, overlay] of this.overlays) {
+      const info = this.runs.find((x) => x.id === id);
+      if (!info) this.setOverlay(overlay.info, false);
+      else if (!FINISHED.has(overlay.info.status) || info.status !== overlay.info.status) {
+        overlay.info = info;
+        this.fetchOverlay(id);
+      }
+    }
+    this.renderRuns();
+  }
+
+  renderRuns() {
+    const body = this.el.runsBody;
+    const seen = new Set();
+    this.runs.forEach((info) => {
+      seen.add(info.id);
+      let row = this.rows.get(info.id);
+      if (!row) {
+        row = this.createRow(info);
+        this.rows.set(info.id, row);
+      }
+      this.updateRow(row, info);
+    });
+    for (const [id, row] of this.rows) {
+      if (!seen.has(id)) {
+        row.remove();
+        this.rows.delete(id);
+      }
+    }
+    const order = this.runs.map((r) => this.rows.get(r.id));
+    const inOrder = order.every((row, k) => body.children[k] === row);
+    if (!inOrder) for (const row of order) body.append(row);
+    this.el.runsEmpty.hidden = this.runs.length > 0;
+    this.markCurrentRow();
+  }
+
+  createRow(info) {
+    const row = document.createElement("tr");
+    row.dataset.id = info.id;
+    const cell = (cls) => {
+      const td = document.createElement("td");
+      if (cls) td.className = cls;
+      row.append(td);
+      return td;
+    };
+    const overlay = document.createElement("input");
+    overlay.type = "checkbox";
+    overlay.className = "overlay";
+    overlay.setAttribute("aria-label", `overlay ${info.id} in the charts`);
+    overlay.addEventListener("change", () => this.setOverlay(this.runs.find((r) => r.id === info.id) ?? info, overlay.checked));
+    cell("c-overlay").append(overlay);
+    const watch = document.createElement("button");
+    watch.type = "button";
+    watch.className = "link watch";
+    watch.addEventListener("click", () => this.watch(this.runs.find((r) => r.id === info.id) ?? info));
+    cell("c-run").append(watch);
+    cell("c-status");
+    cell("num c-e");
+    cell("num c-d");
+    cell("c-setup");
+    cell("num c-time");
+    cell("num c-peak");
+    const links = cell("c-files");
+    for (const [file, label] of [["log.csv", "log.csv"], ["summary.json", "summary"], ["run.zip", "zip"]]) {
+      const a = document.createElement("a");
+      a.href = `/api/runs/${encodeURIComponent(info.id)}/${file}`;
+      a.download = `${info.id}-${file}`;
+      a.textContent = label;
+      a.className = `file-${file.replace(".", "-")}`;
+      a.setAttribute("aria-label", `${info.id} ${file}`);
+      links.append(a);
+    }
+    const del = document.createElement("button");
+    del.type = "button";
+    del.className = "link danger";
+    del.textContent = "delete";
+    del.setAttribute("aria-label", `delete ${info.id}`);
+    del.addEventListener("click", () => this.deleteRun(info.id));
+    cell("c-delete").append(del);
+    return row;
+  }
+
+  updateRow(row, info) {
+    const q = (cls) => row.querySelector(`.${cls}`);
+    const watch = row.querySelector("button.watch");
+    const title = info.name ? `${info.name} · ${info.id}` : info.id;
+    if (watch.textContent !== title) watch.textContent = title;
+    watch.setAttribute("aria-label", `watch ${info.id}`);
+    const status = info.status === "queued" && info.queue_position ? `queued (#${info.queue_position})` : info.status;
+    const badge = q("c-status");
+    badge.textContent = status;
+    badge.dataset.status = info.status;
+    if (info.reason) badge.title = info.reason;
+    q("c-e").textContent = info.modulus_n_per_m ?? "—";
+    q("c-d").textContent = info.diameter_mm ?? "—";
+    q("c-setup").textContent = `${info.ramp ?? "?"}, ${info.resolution ?? "?"}`;
+    q("c-time").textContent = `${fmt(info.time_s, 3)} / ${fmt(info.end_time_s, 2)}`;
+    q("c-peak").textContent = info.peak_pressure_drop_pa === null ? "—" : sig(info.peak_pressure_drop_pa, 4);
+    const overlay = row.querySelector("input.overlay");
+    overlay.checked = this.overlays.has(info.id);
+  }
+
+  markCurrentRow() {
+    for (const [id, row] of this.rows) {
+      const isCurrent = id === this.current?.id;
+      row.classList.toggle("current", isCurrent);
+      if (isCurrent) row.setAttribute("aria-current", "true");
+      else row.removeAttribute("aria-current");
+      row.querySelector("input.overlay").disabled = isCurrent;
+    }
+  }
+
+  async deleteRun(id) {
+    if (!window.confirm(`Delete run ${id} and its files?`)) return;
+    const r = await request("DELETE", `/api/runs/${encodeURIComponent(id)}`);
+    if (!r.ok) {
+      this.setStatusLine(`Delete refused (${r.status}): ${errorText(r.data, "")}`);
+      return;
+    }
+    if (this.overlays.has(id)) this.setOverlay({ id }, false);
+    if (this.current?.id === id) {
+      this.stream?.close();
+      this.stream = null;
+      this.current = null;
+      this.view.reset();
+      this.el.runTitle.textContent = "—";
+      this.renderControls();
+      this.renderNumbers();
+    }
+    await this.refreshRuns();
+  }
+
+  // --- rendering of the numbers and the status line --------------------------------------------------------
+
+  renderControls() {
+    const s = this.current?.status;
+    this.el.pause.disabled = s !== "running";
+    this.el.resume.disabled = s !== "paused";
+    this.el.stop.disabled = !["running", "paused", "queued"].includes(s);
+  }
+
+  renderNumbers() {
+    const { el } = this;
+    const c = this.current;
+    const h = c?.header;
+    const end = h?.end_time_s ?? c?.info.end_time_s;
+    el.time.textContent = h ? fmt(h.time_s, 3) : "—";
+    el.end.textContent = end ? `of ${fmt(end, 2)} s` : "";
+    el.progress.max = end || 1;
+    el.progress.value = h ? Math.min(h.time_s, end || 1) : 0;
+    el.dp.textContent = h ? sig(h.pressure_drop_pa, 4) : "—";
+    const cap = h?.capsules?.[0];
+    el.area.textContent = cap ? fmt(cap.area_change_pct, 3) : "—";
+    el.centroid.textContent = cap?.centroid_mm ? fmt(cap.centroid_mm[0], 3) : "—";
+    const status = c?.status ?? "none";
+    const label = status === "queued" && c?.info.queue_position ? `queued #${c.info.queue_position}` : status;
+    if (el.status.textContent !== label) el.status.textContent = label;
+    el.status.dataset.status = status;
+  }
+
+  renderStatusLine() {
+    const c = this.current;
+    if (!c) return;
+    const fps = c.frameTimes.length;
+    const parts = [`${c.id}: ${c.status}`, `stream ${c.connection}`];
+    if (c.connection === "connected" && c.status === "running") parts.push(`${fps} frames/s`);
+    if (c.info.reason && FINISHED.has(c.status)) parts.push(c.info.reason);
+    this.setStatusLine(parts.join(" · "));
+  }
+
+  setStatusLine(text) {
+    if (this.el.statusLine.textContent !== text) this.el.statusLine.textContent = text;
+  }
+
+  // --- a read-only view of the state, for the end-to-end test and for curious users ------------------------
+
+  exposeForTests() {
+    const app = this;
+    const points = (series) => ({
+      t: Array.from(series?.xs.subarray(0, series.length) ?? []),
+      v: Array.from(series?.ys.subarray(0, series.length) ?? []),
+    });
+    window.capflow = Object.freeze({
+      snapshot() {
+        const c = app.current;
+        return {
+          runId: c?.id ?? null,
+          status: c?.status ?? null,
+          connection: c?.connection ?? null,
+          meshReceived: c?.meshReceived ?? false,
+          framesReceived: c?.frames ?? 0,
+          timeS: c?.header?.time_s ?? null,
+          step: c?.header?.step ?? null,
+          pressureDropPa: c?.header?.pressure_drop_pa ?? null,
+          firstCentroidMm: c?.firstCentroid ?? null,
+          centroidMm: c?.centroid ?? null,
+          capsuleOutlines: app.view.capsules().map((a) => Array.from(a)),
+          dp: points(app.dpChart.get("current")),
+          areaChange: points(app.areaChart.get("current")),
+          chartSeries: [...app.dpChart.series.keys()],
+          runs: app.runs.map((r) => ({ ...r })),
+        };
+      },
+    });
+  }
+}
+
+const app = new App();
+app.start();
