@@ -250,7 +250,8 @@ class App {
       c.firstCentroid ??= [...capsule.centroid_mm];
     }
     this.dpChart.get("current").push(h.time_s, h.pressure_drop_pa);
-    if (capsule) this.areaChart.get("current").push(h.time_s, capsule.area_change_pct);
+    // The area change may be null (a solver that does not report it): the chart then stays empty.
+    if (Number.isFinite(capsule?.area_change_pct)) this.areaChart.get("current").push(h.time_s, capsule.area_change_pct);
     this.dpChart.requestDraw();
     this.areaChart.requestDraw();
     this.view.setFrame(frame);
@@ -530,11 +531,12 @@ class App {
     if (c) {
       const info = this.runs.find((x) => x.id === c.id);
       if (info) {
-        const statusFromStream = c.connection === "connected" && performance.now() - c.statusAt < 3 * POLL_MS;
-        Object.assign(c.info, { ...info, status: c.info.status });
-        if (!statusFromStream && info.status !== c.status && (c.connection !== "connected" || FINISHED.has(info.status))) {
-          this.setCurrentStatus(info.status);
-        }
+        Object.assign(c.info, info);
+        // While the stream is up, it and the actions' answers say the status (a poll may predate them); the poll
+        // is trusted when the stream is down, or when it reports an end the stream has not (yet) told.
+        const trustPoll = c.connection !== "connected" || FINISHED.has(info.status);
+        const recentLocal = performance.now() - c.statusAt < POLL_MS;
+        if (trustPoll && !recentLocal && info.status !== c.status) this.setCurrentStatus(info.status);
       }
     }
     for (const [id, overlay] of this.overlays) {
@@ -622,8 +624,17 @@ class App {
   updateRow(row, info) {
     const q = (cls) => row.querySelector(`.${cls}`);
     const watch = row.querySelector("button.watch");
-    const title = info.name ? `${info.name} · ${info.id}` : info.id;
-    if (watch.textContent !== title) watch.textContent = title;
+    const title = info.name && info.name !== info.id ? info.name : "";
+    if (watch.dataset.title !== `${title}|${info.id}`) {
+      const name = document.createElement("span");
+      name.className = "run-name";
+      name.textContent = title || info.id;
+      const id = document.createElement("span");
+      id.className = "run-id";
+      id.textContent = title ? info.id : "";
+      watch.replaceChildren(name, id);
+      watch.dataset.title = `${title}|${info.id}`;
+    }
     watch.setAttribute("aria-label", `watch ${info.id}`);
     const status = info.status === "queued" && info.queue_position ? `queued (#${info.queue_position})` : info.status;
     const badge = q("c-status");
@@ -632,11 +643,19 @@ class App {
     if (info.reason) badge.title = info.reason;
     q("c-e").textContent = info.modulus_n_per_m ?? "—";
     q("c-d").textContent = info.diameter_mm ?? "—";
-    q("c-setup").textContent = `${info.ramp ?? "?"}, ${info.resolution ?? "?"}`;
+    q("c-setup").textContent = `${info.ramp ?? "?"} · ${info.resolution ?? "?"}`;
     q("c-time").textContent = `${fmt(info.time_s, 3)} / ${fmt(info.end_time_s, 2)}`;
     q("c-peak").textContent = info.peak_pressure_drop_pa === null ? "—" : sig(info.peak_pressure_drop_pa, 4);
     const overlay = row.querySelector("input.overlay");
     overlay.checked = this.overlays.has(info.id);
+    row.dataset.hasLog = String(info.status !== "queued" && info.steps > 0);
+    this.setOverlayEnabled(row);
+  }
+
+  /** A run can be overlaid once it has a log, and unless it is the one watched (already drawn). */
+  setOverlayEnabled(row) {
+    const overlay = row.querySelector("input.overlay");
+    overlay.disabled = row.dataset.id === this.current?.id || (row.dataset.hasLog !== "true" && !overlay.checked);
   }
 
   markCurrentRow() {
@@ -645,7 +664,7 @@ class App {
       row.classList.toggle("current", isCurrent);
       if (isCurrent) row.setAttribute("aria-current", "true");
       else row.removeAttribute("aria-current");
-      row.querySelector("input.overlay").disabled = isCurrent;
+      this.setOverlayEnabled(row);
     }
   }
 

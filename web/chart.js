@@ -75,7 +75,7 @@ export class Series {
   }
 }
 
-const MARGIN = { left: 62, right: 14, top: 12, bottom: 40 };
+const MARGIN = { left: 70, right: 14, top: 12, bottom: 40 };
 
 /** A chart of y against time. */
 export class TimeChart {
@@ -160,7 +160,7 @@ export class TimeChart {
       hi = Math.max(Number.isFinite(hi) ? hi : 0, 0);
     }
     if (hi - lo < 1e-12) {
-      const pad = Math.max(Math.abs(hi) * 0.1, 1e-3);
+      const pad = hi === 0 ? 1 : Math.max(Math.abs(hi) * 0.1, 1e-6);
       return [lo - pad, hi + pad];
     }
     const pad = 0.06 * (hi - lo);
@@ -301,7 +301,7 @@ export class TimeChart {
       let v = null;
       if (this.hoverX !== null) v = s.valueAt(this.hoverX);
       else if (s.length > 0 && li.dataset.key === "current") v = s.ys[s.length - 1];
-      li.querySelector(".value").textContent = v === null ? "" : `${v.toPrecision(4)} ${unit}`;
+      li.querySelector(".value").textContent = v === null ? "" : `${Math.abs(v) < 5e-7 ? "0" : v.toPrecision(4)} ${unit}`;
     }
     readout.textContent = this.hoverX === null ? "" : `t = ${this.hoverX.toFixed(3)} s`;
   }

@@ -37,12 +37,12 @@ const MARGIN = { left: 56, right: 12, top: 10, bottom: 38 };
 const WALL_MM = 0.08; // drawn thickness of the walls beyond the channel's extreme heights
 const ARROW_SPACING_PX = 26;
 
-/** Rounds up to 1, 2 or 5 times a power of ten. */
-function niceCeil(v) {
+/** The largest 1, 2 or 5 times a power of ten not above v. */
+function niceFloor(v) {
   if (!(v > 0)) return 1;
   const mag = 10 ** Math.floor(Math.log10(v));
   const n = v / mag;
-  return (n <= 1 ? 1 : n <= 2 ? 2 : n <= 5 ? 5 : 10) * mag;
+  return (n >= 5 ? 5 : n >= 2 ? 2 : 1) * mag;
 }
 
 /** Even-odd point-in-polygon test on interleaved (x, y). */
@@ -57,6 +57,18 @@ function insidePolygon(x, y, xy) {
     if (yk > y !== ym > y && x < ((xm - xk) * (y - yk)) / (ym - yk) + xk) inside = !inside;
   }
   return inside;
+}
+
+/** [xMin, yMin, xMax, yMax] of interleaved (x, y). */
+function boundingBox(xy) {
+  const box = [Infinity, Infinity, -Infinity, -Infinity];
+  for (let k = 0; k < xy.length; k += 2) {
+    box[0] = Math.min(box[0], xy[k]);
+    box[1] = Math.min(box[1], xy[k + 1]);
+    box[2] = Math.max(box[2], xy[k]);
+    box[3] = Math.max(box[3], xy[k + 1]);
+  }
+  return box;
 }
 
 /** Adds a closed Catmull-Rom spline through the points (as cubic Beziers) to the current path. */
@@ -88,7 +100,7 @@ export class ChannelView {
     this.frame = null;
     this.options = { arrows: true, points: false, range: "fluid" };
     this.range = null; // [min, max] Pa, widened as frames come, reset by reset()
-    this.arrowRef = null; // mm/s of the reference arrow, widened likewise
+    this.speedMax = null; // mm/s, the largest |u| seen: its arrow spans 0.95 of the arrow spacing
     this.probe = null; // {x, y} in mm
     this.pending = false;
     this.image = null;
@@ -99,7 +111,7 @@ export class ChannelView {
   reset() {
     this.frame = null;
     this.range = null;
-    this.arrowRef = null;
+    this.speedMax = null;
     this.requestDraw();
   }
 
@@ -148,13 +160,15 @@ export class ChannelView {
     if (!f || !this.mesh) return;
     const p = f.arrays.pressure_pa;
     const u = f.arrays.velocity_mm_per_s;
-    const capsules = this.options.range === "fluid" ? this.capsules() : [];
+    const capsules = (this.options.range === "fluid" ? this.capsules() : []).map((c) => ({ xy: c, box: boundingBox(c) }));
     const nodes = this.mesh.nodes;
+    const inCapsule = (x, y) =>
+      capsules.some(({ xy, box }) => x >= box[0] && x <= box[2] && y >= box[1] && y <= box[3] && insidePolygon(x, y, xy));
     let lo = Infinity;
     let hi = -Infinity;
     if (p) {
       for (let k = 0; k < p.length; k++) {
-        if (capsules.some((c) => insidePolygon(nodes[2 * k], nodes[2 * k + 1], c))) continue;
+        if (inCapsule(nodes[2 * k], nodes[2 * k + 1])) continue;
         lo = Math.min(lo, p[k]);
         hi = Math.max(hi, p[k]);
       }
@@ -170,7 +184,7 @@ export class ChannelView {
     if (u) {
       let umax = 0;
       for (let k = 0; k < u.length; k += 2) umax = Math.max(umax, Math.hypot(u[k], u[k + 1]));
-      this.arrowRef = Math.max(this.arrowRef ?? 0, niceCeil(umax));
+      this.speedMax = Math.max(this.speedMax ?? 0, umax);
     }
   }
 
@@ -374,10 +388,11 @@ export class ChannelView {
     const dyPx = ((m.yMax - m.yMin) / (m.rows - 1)) * this.scale;
     const si = Math.max(1, Math.round(ARROW_SPACING_PX / dxPx));
     const sj = Math.max(1, Math.round(ARROW_SPACING_PX / dyPx));
-    const pxPerMmPerS = ARROW_SPACING_PX / this.arrowRef;
+    const pxPerMmPerS = this.arrowScale();
+    if (!pxPerMmPerS) return;
     const jStart = Math.floor(((m.rows - 1) % sj) / 2) || sj;
     ctx.lineCap = "round";
-    for (const [color, width] of [["rgba(255,255,255,0.55)", 2.6], ["#111", 1.1]]) {
+    for (const [color, width] of [["rgba(255,255,255,0.5)", 2.4], ["#111", 1.1]]) {
       ctx.strokeStyle = color;
       ctx.lineWidth = width;
       ctx.beginPath();
@@ -394,6 +409,11 @@ export class ChannelView {
       }
       ctx.stroke();
     }
+  }
+
+  /** CSS px per mm/s of the arrows, or 0 before any flow. */
+  arrowScale() {
+    return this.speedMax > 0 ? (0.95 * ARROW_SPACING_PX) / this.speedMax : 0;
   }
 
   arrowPath(x, y, dx, dy) {
@@ -514,7 +534,7 @@ export class ChannelView {
     ctx.strokeStyle = colors.ink;
     ctx.textBaseline = "middle";
 
-    const arrowW = this.options.arrows && this.arrowRef ? 170 : 0;
+    const arrowW = this.options.arrows && this.arrowScale() > 0 ? 170 : 0;
     const label = "p (Pa)";
     const labelW = ctx.measureText(label).width + 10;
     const barX = labelW + 12;
@@ -575,15 +595,18 @@ export class ChannelView {
     ctx.stroke();
 
     if (arrowW) {
+      // The key: an arrow of a round speed at most the largest seen, at the arrows' scale.
+      const ref = niceFloor(this.speedMax);
+      const len = ref * this.arrowScale();
       const ax = cssW - arrowW + 10;
       const ay = barY + barH / 2;
       ctx.lineWidth = 1.4;
       ctx.beginPath();
-      this.arrowPathOn(ctx, ax, ay, ARROW_SPACING_PX);
+      this.arrowPathOn(ctx, ax, ay, len);
       ctx.stroke();
       ctx.textAlign = "start";
       ctx.textBaseline = "middle";
-      ctx.fillText(`u: ${formatTick(this.arrowRef, this.arrowRef)} mm/s`, ax + ARROW_SPACING_PX + 8, ay);
+      ctx.fillText(`|u| = ${formatTick(ref, ref)} mm/s`, ax + len + 8, ay);
     }
     ctx.textAlign = "start";
     ctx.textBaseline = "alphabetic";

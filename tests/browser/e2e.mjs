@@ -78,6 +78,22 @@ function parseCsv(text) {
   };
 }
 
+/** The fraction of the channel canvas painted in colours of the page's pressure colour map. */
+async function colormapCoverage(page) {
+  return page.evaluate(async () => {
+    const { COLORMAP } = await import("/view.js");
+    const canvas = document.querySelector("#channel");
+    const data = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
+    const lut = new Set();
+    for (let k = 0; k < 256; k++) lut.add(((COLORMAP[3 * k] >> 2) << 12) | ((COLORMAP[3 * k + 1] >> 2) << 6) | (COLORMAP[3 * k + 2] >> 2));
+    let hits = 0;
+    for (let k = 0; k < data.length; k += 4) {
+      if (lut.has(((data[k] >> 2) << 12) | ((data[k + 1] >> 2) << 6) | (data[k + 2] >> 2))) hits += 1;
+    }
+    return hits / (data.length / 4);
+  });
+}
+
 /** Pixel statistics of a canvas: distinct colours (quantised) and the count close to a given RGB. */
 async function canvasStats(page, selector, rgb) {
   return page.evaluate(
@@ -197,11 +213,14 @@ async function main() {
     check(channel.width > 300 && channel.height > 60, `the channel canvas is ${channel.width} x ${channel.height}`);
     check(channel.distinct > 64, `the channel canvas looks blank (${channel.distinct} distinct colours)`);
     check(channel.near > 30, `no capsule outline on the channel canvas (${channel.near} outline-coloured pixels)`);
+    const coverage = await colormapCoverage(page);
+    check(coverage > 0.3, `the pressure colour map covers ${(100 * coverage).toFixed(1)} % of the channel canvas`);
     for (const sel of ["#legend", "#dp-chart", "#area-chart"]) {
       const c = await canvasStats(page, sel);
       check(c.distinct > 8, `${sel} looks blank (${c.distinct} distinct colours)`);
     }
-    log(`canvases drawn: channel ${channel.width} x ${channel.height} px, ${channel.distinct} colours, capsule outline ${channel.near} px`);
+    log(`canvases drawn: channel ${channel.width} x ${channel.height} px, ${channel.distinct} colours, ` +
+      `${(100 * coverage).toFixed(0)} % in the pressure colour map, capsule outline ${channel.near} px`);
 
     // Pause: the status says so, the buttons follow, time stops.
     const pause = page.getByRole("button", { name: "Pause" });
@@ -246,7 +265,8 @@ async function main() {
     const csv = parseCsv(readFileSync(csvPath, "utf8"));
     const time = csv.column("time_s");
     const dp = csv.column("pressure_drop_pa");
-    const area = csv.column("capsule1_area_change_pct");
+    // The area change is compared where the chart has it (a solver may not report it yet: null in the frames).
+    const area = s.areaChange.t.length > 0 ? csv.column("capsule1_area_change_pct") : [];
     check(csv.rows.length >= s.dp.t.length, `log.csv has ${csv.rows.length} rows, fewer than the ${s.dp.t.length} points seen`);
     check(time.every((t, k) => Number.isFinite(t) && (k === 0 || t > time[k - 1])), "log.csv's time_s does not increase");
     check(Math.abs(time[time.length - 1] - END_TIME_S) < 1e-6, `log.csv ends at ${time[time.length - 1]} s, not ${END_TIME_S} s`);
@@ -266,9 +286,10 @@ async function main() {
       return worst;
     };
     const worstDp = matchSeries(s.dp, dp, "dp");
-    const worstArea = matchSeries(s.areaChange, area, "area change");
+    const worstArea = s.areaChange.t.length > 0 ? matchSeries(s.areaChange, area, "area change") : NaN;
     log(`log.csv: ${csv.rows.length} rows, times increasing to ${time[time.length - 1]} s; all ${s.dp.t.length} chart points found ` +
-      `(largest dp difference ${worstDp.toExponential(2)} Pa, area ${worstArea.toExponential(2)} %)`);
+      `(largest dp difference ${worstDp.toExponential(2)} Pa, area change ${
+        s.areaChange.t.length > 0 ? `${worstArea.toExponential(2)} %` : "not reported by the server"})`);
 
     // The probe reads p and |u| in the throat.
     const box = await page.locator("#channel").boundingBox();
@@ -285,6 +306,7 @@ async function main() {
     }, 5000);
     log(`probe: ${readout.trim()}`);
 
+    await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: path.join(outDir, "page.png"), fullPage: true });
     log(`screenshot ${path.join(outDir, "page.png")}`);
     check(problems.length === 0, `the page reported problems:\n  ${problems.join("\n  ")}`);

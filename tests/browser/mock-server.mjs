@@ -1,7 +1,7 @@
 // A stand-in for `capflow serve` that speaks the page's protocol (/tmp/notes/protocol.md, the README's "server"
 // section) with synthetic data, so the page can be developed and tested without the solver.
 //
-//   node tests/browser/mock-server.mjs [--port 8090] [--host 127.0.0.1] [--no-default-run] [--speed 1]
+//   node tests/browser/mock-server.mjs [--port 8090] [--host 127.0.0.1] [--no-default-run] [--speed 1] [--web-dir DIR]
 //
 // It serves web/ at /, the HTTP API under /api and the websocket stream, and prints
 // `capflow serving on http://ADDR:PORT/` like the real binary, so e2e.mjs runs against either. Node built-ins
@@ -17,7 +17,7 @@ import { readFile } from "node:fs/promises";
 import { fileURLToPath } from "node:url";
 import path from "node:path";
 
-const WEB_DIR = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../../web");
+let webDir = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../../web");
 const MAX_CONCURRENT_RUNS = 2;
 const MAX_BODY_BYTES = 1 << 20;
 const FRAME_MIN_INTERVAL_MS = 1000 / 30;
@@ -172,7 +172,7 @@ function capsuleOutline(xc, radius, modulus) {
   for (let k = 0; k < CAPSULE_POINTS; k++) {
     const th = (2 * Math.PI * k) / CAPSULE_POINTS;
     // A rear slightly flatter than the front, as a capsule being pushed into a throat.
-    const rear = Math.cos(th) < 0 ? 1 - 0.25 * deformation * Math.cos(th) ** 2 : 1;
+    const rear = Math.cos(th) < 0 ? 1 - 0.04 * deformation * Math.cos(th) ** 2 : 1;
     xy[2 * k] = xc + shrink * a * Math.cos(th) * rear;
     xy[2 * k + 1] = shrink * b * Math.sin(th);
   }
@@ -785,7 +785,7 @@ async function handle(req, res) {
   if (method === "GET" && STATIC_FILES[p]) {
     const [file, type] = STATIC_FILES[p];
     try {
-      const data = await readFile(path.join(WEB_DIR, file));
+      const data = await readFile(path.join(webDir, file));
       res.writeHead(200, { "content-type": type, "cache-control": "no-cache" });
       res.end(data);
     } catch {
@@ -891,6 +891,7 @@ function parseArgs(argv) {
     else if (a === "--host") opts.host = argv[++k];
     else if (a === "--no-default-run") opts.defaultRun = false;
     else if (a === "--speed") opts.speed = Math.max(1, Math.round(Number(argv[++k])));
+    else if (a === "--web-dir") opts.webDir = argv[++k]; // another page (e.g. a broken copy, to test the test)
     else if (a === "--data-dir") k++; // accepted for the real binary's command line; the mock keeps runs in memory
     else {
       console.error(`mock-server: unknown argument ${a}`);
@@ -902,6 +903,7 @@ function parseArgs(argv) {
 
 const opts = parseArgs(process.argv.slice(2));
 speed = opts.speed;
+if (opts.webDir) webDir = path.resolve(opts.webDir);
 const server = createServer((req, res) => {
   handle(req, res).catch((err) => {
     console.error(err);
