@@ -161,10 +161,11 @@ class App {
     this.view = new ChannelView(this.el.channel, $("legend"));
     this.dpChart = new TimeChart($("dp-chart"), {
       xLabel: "t (s)", yLabel: "Δp (Pa)", unit: "Pa", legend: $("dp-legend"), readout: $("dp-readout"),
+      emptyText: "no steps yet",
     });
     this.areaChart = new TimeChart($("area-chart"), {
       xLabel: "t (s)", yLabel: "area change (%)", unit: "%", legend: $("area-legend"), readout: $("area-readout"),
-      yIncludesZero: true,
+      yIncludesZero: true, emptyText: "no area change reported (yet) for this run",
     });
     this.runs = [];
     this.rows = new Map(); // run id -> <tr>
@@ -249,11 +250,14 @@ class App {
       c.centroid = [...capsule.centroid_mm];
       c.firstCentroid ??= [...capsule.centroid_mm];
     }
-    this.dpChart.get("current").push(h.time_s, h.pressure_drop_pa);
-    // The area change may be null (a solver that does not report it): the chart then stays empty.
-    if (Number.isFinite(capsule?.area_change_pct)) this.areaChart.get("current").push(h.time_s, capsule.area_change_pct);
-    this.dpChart.requestDraw();
-    this.areaChart.requestDraw();
+    // A frame before the first step carries a placeholder dp (the log starts with the first step): not charted.
+    if (h.step > 0) {
+      this.dpChart.get("current").push(h.time_s, h.pressure_drop_pa);
+      // The area change may be null (a solver that does not report it): the chart then stays empty.
+      if (Number.isFinite(capsule?.area_change_pct)) this.areaChart.get("current").push(h.time_s, capsule.area_change_pct);
+      this.dpChart.requestDraw();
+      this.areaChart.requestDraw();
+    }
     this.view.setFrame(frame);
     this.updateProbe();
     this.renderNumbers();

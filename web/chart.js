@@ -82,7 +82,7 @@ export class TimeChart {
   /**
    * @param {HTMLCanvasElement} canvas
    * @param {{xLabel: string, yLabel: string, unit: string, legend: HTMLElement, readout: HTMLElement,
-   *          yIncludesZero?: boolean}} options
+   *          yIncludesZero?: boolean, emptyText?: string}} options
    */
   constructor(canvas, options) {
     this.canvas = canvas;
@@ -259,6 +259,12 @@ export class TimeChart {
     }
     ctx.setLineDash([]);
     ctx.restore();
+    if (all.every((s) => s.length === 0) && this.options.emptyText) {
+      ctx.fillStyle = style.getPropertyValue("--muted").trim() || "#666";
+      ctx.textAlign = "center";
+      ctx.textBaseline = "middle";
+      ctx.fillText(this.options.emptyText, MARGIN.left + w / 2, MARGIN.top + h / 2);
+    }
 
     if (this.hoverX !== null) {
       const x = Math.round(px(this.hoverX)) + 0.5;

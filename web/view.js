@@ -402,7 +402,7 @@ export class ChannelView {
           const ux = u[2 * k];
           const uy = u[2 * k + 1];
           const len = Math.hypot(ux, uy) * pxPerMmPerS;
-          if (len < 1.5) continue;
+          if (len < 3) continue; // a head without a shaft reads as a dot
           const [x, y] = this.toPx(m.nodes[2 * k], m.nodes[2 * k + 1]);
           this.arrowPath(x - (ux * pxPerMmPerS) / 2, y + (uy * pxPerMmPerS) / 2, ux * pxPerMmPerS, -uy * pxPerMmPerS);
         }

@@ -298,7 +298,8 @@ class Run {
   constructor(params, name) {
     runCounter += 1;
     this.id = `r-${String(runCounter).padStart(6, "0")}`;
-    this.name = name || `E${params.modulus_n_per_m}-d${params.diameter_mm}`;
+    this.name = name || `E = ${params.modulus_n_per_m} N/m, d = ${params.diameter_mm} mm, ${params.ramp} ramp, ` +
+      `${params.resolution} mesh, ${params.end_time_s} s`;
     this.params = params;
     this.status = "queued";
     this.reason = null;
@@ -337,8 +338,7 @@ class Run {
 
   start() {
     this.status = "running";
-    this.recordRow();
-    this.publishFrame();
+    this.publishFrame(); // the initial state; the log, like the solver's, starts with the first step
     this.broadcastStatus();
     this.timer = setInterval(() => this.tick(), 20);
   }
@@ -359,8 +359,7 @@ class Run {
     const d = s.diagnostics();
     if (this.peak.dp === null || s.dp > this.peak.dp) this.peak = { dp: s.dp, time: s.time };
     const row = [
-      s.time, s.step, s.step === 0 ? 0 : s.lastDt, ramp(this.params.ramp, s.time).r * FLOW_RATE_MM2_PER_S, s.dp,
-      s.step === 0 ? 0 : 3, 1.2e-9, 4.0e-5, 0, (Date.now() - s.wallStart) / 1000,
+      s.time, s.step, s.lastDt, ramp(this.params.ramp, s.time).r * FLOW_RATE_MM2_PER_S, s.dp, 3, 1.2e-9, 4.0e-5, 0, (Date.now() - s.wallStart) / 1000,
       d.area_mm2, d.area_change_pct, d.perimeter_mm, d.centroid_mm[0], d.centroid_mm[1],
       d.velocity_mm_per_s[0], d.velocity_mm_per_s[1], d.taylor_deformation, d.tension_max_n_per_m,
       d.tension_min_n_per_m, d.pressure_inside_pa, d.pressure_outside_pa, d.points,
