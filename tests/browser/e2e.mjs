@@ -201,7 +201,12 @@ async function main() {
     };
     await waitFor(allowStaticMembrane ? "20 dp points" : "the membrane to move and 20 dp points", async () => {
       const s = await snap();
-      return s.meshReceived && s.dp.t.length >= 20 && s.capsuleOutlines.length > 0 && (allowStaticMembrane || moved(s) > 0.01);
+      const ok = s.meshReceived && s.dp.t.length >= 20 && s.capsuleOutlines.length > 0 && (allowStaticMembrane || moved(s) > 0.01);
+      // A run that ended without it will never get there: say so now rather than at the time-out.
+      check(ok || !["completed", "stopped", "failed", "interrupted"].includes(s.status),
+        `the run ended (${s.status}) before the membrane moved 0.01 mm and the chart had 20 points: ` +
+        `${s.dp.t.length} points, centroid ${JSON.stringify(s.firstCentroidMm)} -> ${JSON.stringify(s.centroidMm)} mm`);
+      return ok;
     }, BUDGET_MS, brief);
     let s = await snap();
     log(`${s.framesReceived} frames, ${s.dp.t.length} dp points, t = ${s.timeS.toFixed(4)} s, centroid moved ${moved(s).toFixed(4)} mm`);
