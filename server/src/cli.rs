@@ -1,6 +1,7 @@
-//! The command line: one subcommand per front end of the solver.
+//! The command line: one subcommand per front end of the solver; no subcommand means `serve`.
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
+use std::net::IpAddr;
 use std::path::PathBuf;
 
 /// capflow: soft capsules squeezing through a constricted micro-channel (FEM + immersed boundary).
@@ -13,6 +14,8 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Serve the page and the API (the default): watch case C4 run at once, start others with E and d.
+    Serve(ServeArgs),
     /// Run one scene to its end time and write its run folder (log.csv, summary.json, scene.json, vtk/).
     Run(RunArgs),
     /// Check a scene file and print the plan it leads to, without running it.
@@ -20,11 +23,18 @@ pub enum Command {
         /// The scene file (JSON).
         scene: PathBuf,
     },
-    /// Measure the solver's cost: assembly, factorisation, solve, memory and wall time per mesh.
+    /// Measure what things cost (`bench fluid`: the solver per mesh; `bench serve`: the server's stream).
     Bench {
         /// What to measure.
-        #[arg(value_enum)]
-        what: BenchTarget,
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// The flow solver on the paper mesh and its refinements: assembly, factorisation, solve, memory, wall time.
+    Fluid {
         /// Largest refinement of the paper mesh to include (1, 2, 4 or 8).
         #[arg(long, default_value_t = 8)]
         max_refinement: usize,
@@ -32,6 +42,35 @@ pub enum Command {
         #[arg(long, default_value_t = 4)]
         max_run_refinement: usize,
     },
+    /// The server: frames per second delivered to a client, solver steps per second with 0, 1 and 5 clients
+    /// and with a client that never reads (one process, so the ratios are meaningful).
+    Serve {
+        /// Runs of each configuration; the table shows the fastest (the least disturbed by other load).
+        #[arg(long, default_value_t = 2)]
+        repeats: usize,
+    },
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ServeArgs {
+    /// Address to bind; a non-loopback address also needs --allow-remote.
+    #[arg(long, env = "CAPFLOW_ADDR", default_value = "127.0.0.1")]
+    pub addr: IpAddr,
+    /// Port; 0 picks a free one (the URL printed says which).
+    #[arg(long, env = "CAPFLOW_PORT", default_value_t = 8080)]
+    pub port: u16,
+    /// Folder of the run folders (one per run, kept across restarts).
+    #[arg(long, env = "CAPFLOW_DATA_DIR", default_value = "runs")]
+    pub data_dir: PathBuf,
+    /// Simulations run at once; more are queued. Default: the number of cores.
+    #[arg(long)]
+    pub max_runs: Option<usize>,
+    /// Allow binding an address other than loopback: anyone who reaches it can start runs.
+    #[arg(long)]
+    pub allow_remote: bool,
+    /// Do not start case C4 at start-up.
+    #[arg(long)]
+    pub no_default_run: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -51,10 +90,4 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug)]
-pub enum BenchTarget {
-    /// The flow solver on the paper mesh and its refinements.
-    Fluid,
 }

@@ -1,7 +1,8 @@
-//! `capflow`: the command line and (soon) the web server over the capflow solver.
+//! `capflow`: the command line and the web server over the capflow solver.
 //!
-//! The binary is thin: it parses the command line, reads scenes, and hands them to the library. Errors are
-//! reported in words with a non-zero exit code; nothing panics on bad input.
+//! The binary is thin: it parses the command line, reads scenes, and hands them to the libraries (the solver,
+//! and `capflow_server` for `serve`). Errors are reported in words with a non-zero exit code; nothing panics on
+//! bad input. With no subcommand it serves the page (`capflow serve`).
 
 mod alloc;
 mod cli;

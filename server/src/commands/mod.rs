@@ -1,9 +1,11 @@
 //! The subcommands.
 
 mod bench;
+mod bench_serve;
 mod run;
+mod serve;
 
-use crate::cli::{Cli, Command, RunArgs};
+use crate::cli::{BenchCommand, Cli, Command};
 use anyhow::Context;
 use capflow_solver::scene::Scene;
 use std::path::Path;
@@ -15,12 +17,15 @@ pub const DEFAULT_SCENE: &str = include_str!("../../../assets/scenes/no-capsule.
 /// Runs the command; `Ok` carries the exit code (a failed run is exit code 3, a bad scene 2).
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Some(Command::Serve(args)) => serve::serve(args),
         Some(Command::Run(args)) => run::run(args),
         Some(Command::Check { scene }) => check(&scene),
-        Some(Command::Bench { what: crate::cli::BenchTarget::Fluid, max_refinement, max_run_refinement }) => {
+        Some(Command::Bench { what: BenchCommand::Fluid { max_refinement, max_run_refinement } }) => {
             bench::fluid(max_refinement, max_run_refinement)
         }
-        None => run::run(RunArgs { scene: None, out: None, vtk: false, end_time_s: None, quiet: false }),
+        Some(Command::Bench { what: BenchCommand::Serve { repeats } }) => bench_serve::serve(repeats),
+        // No subcommand: `serve`, with its defaults and environment variables.
+        None => dispatch(<Cli as clap::Parser>::parse_from(["capflow", "serve"])),
     }
 }
 

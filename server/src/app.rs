@@ -1,0 +1,260 @@
+//! The HTTP API and the page, as one axum router; [`router`] reads as the API's table of contents.
+//! Handlers are thin: they read the request, ask the [`RunManager`], and answer JSON (errors too, through
+//! [`ApiError`]).
+
+use crate::assets;
+use crate::error::ApiError;
+use crate::runs::persist;
+use crate::runs::request::parse_submission;
+use crate::runs::{RunInfo, RunManager, RunState, RunsError};
+use crate::socket;
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::ws::WebSocketUpgrade;
+use axum::extract::{DefaultBodyLimit, Path, Query, State};
+use axum::http::{header, HeaderValue, StatusCode, Uri};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::time::Duration;
+use tower_http::limit::RequestBodyLimitLayer;
+use tower_http::trace::TraceLayer;
+
+/// The largest request body accepted (bytes): a scene is a few kB.
+pub const MAX_BODY_BYTES: usize = 1 << 20;
+
+/// How long `POST .../stop` waits for the run's current step to end before answering.
+const STOP_WAIT: Duration = Duration::from_secs(10);
+
+/// What every handler shares.
+#[derive(Debug)]
+pub struct AppState {
+    /// The runs.
+    pub runs: RunManager,
+}
+
+impl AppState {
+    /// The state over a run manager, behind an `Arc` as the router wants it.
+    pub fn new(runs: RunManager) -> Arc<Self> {
+        Arc::new(AppState { runs })
+    }
+}
+
+/// The router: the API under `/api`, the page at `/`.
+pub fn router(state: Arc<AppState>) -> Router {
+    Router::new()
+        .route("/api/health", get(health))
+        .route("/api/runs", get(list_runs).post(create_run))
+        .route("/api/runs/{id}", get(get_run).delete(delete_run))
+        .route("/api/runs/{id}/pause", post(pause_run))
+        .route("/api/runs/{id}/resume", post(resume_run))
+        .route("/api/runs/{id}/stop", post(stop_run))
+        .route("/api/runs/{id}/stream", get(stream_run))
+        .route("/api/runs/{id}/log.csv", get(download_log))
+        .route("/api/runs/{id}/summary.json", get(download_summary))
+        .route("/api/runs/{id}/scene.json", get(download_scene))
+        .route("/api/runs/{id}/run.zip", get(download_zip))
+        .route("/api/reference/no-capsule", get(reference))
+        .route("/", get(index))
+        .fallback(page_file)
+        .layer(DefaultBodyLimit::disable())
+        .layer(RequestBodyLimitLayer::new(MAX_BODY_BYTES))
+        .layer(axum::middleware::map_response(json_payload_too_large))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+impl From<RunsError> for ApiError {
+    fn from(e: RunsError) -> Self {
+        match &e {
+            RunsError::NotFound(id) => ApiError::no_run(id),
+            RunsError::Conflict { state, .. } => {
+                ApiError::one(StatusCode::CONFLICT, "status", state.as_str(), e.to_string())
+            }
+            RunsError::Io { .. } => ApiError::internal("the data directory", &e),
+        }
+    }
+}
+
+/// tower-http answers an oversized body (known from its Content-Length) with plain text; the API answers JSON.
+async fn json_payload_too_large(response: Response) -> Response {
+    let is_json =
+        response.headers().get(header::CONTENT_TYPE).is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
+    if response.status() == StatusCode::PAYLOAD_TOO_LARGE && !is_json {
+        return too_large().into_response();
+    }
+    response
+}
+
+fn too_large() -> ApiError {
+    ApiError::one(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        "",
+        "",
+        format!("the request body is larger than the limit of {MAX_BODY_BYTES} bytes (1 MiB)"),
+    )
+}
+
+#[derive(Serialize)]
+struct Health {
+    version: &'static str,
+    cores: usize,
+    max_concurrent_runs: usize,
+}
+
+async fn health(State(s): State<Arc<AppState>>) -> Json<Health> {
+    Json(Health {
+        version: env!("CARGO_PKG_VERSION"),
+        cores: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        max_concurrent_runs: s.runs.max_active(),
+    })
+}
+
+#[derive(Serialize)]
+struct RunList {
+    runs: Vec<RunInfo>,
+}
+
+async fn list_runs(State(s): State<Arc<AppState>>) -> Json<RunList> {
+    Json(RunList { runs: s.runs.list() })
+}
+
+async fn create_run(State(s): State<Arc<AppState>>, body: Result<Bytes, BytesRejection>) -> Result<Response, ApiError> {
+    let body = body.map_err(|e| match e.status() {
+        StatusCode::PAYLOAD_TOO_LARGE => too_large(),
+        status => ApiError::one(status, "", "", e.body_text()),
+    })?;
+    let text = std::str::from_utf8(&body)
+        .map_err(|e| ApiError::one(StatusCode::BAD_REQUEST, "", "", format!("the body is not UTF-8: {e}")))?;
+    let submission = parse_submission(text)?;
+    let info = s.runs.submit(submission)?;
+    let location = HeaderValue::from_str(&format!("/api/runs/{}", info.id))
+        .map_err(|e| ApiError::internal("the run's location", e))?;
+    Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(info)).into_response())
+}
+
+async fn get_run(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Json<RunInfo>, ApiError> {
+    Ok(Json(s.runs.get(&id)?.info()))
+}
+
+async fn delete_run(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
+    s.runs.delete(&id)?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+async fn pause_run(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Json<RunInfo>, ApiError> {
+    Ok(Json(s.runs.pause(&id)?))
+}
+
+async fn resume_run(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Json<RunInfo>, ApiError> {
+    Ok(Json(s.runs.resume(&id)?))
+}
+
+/// Stops the run and answers once its current step has ended (or after [`STOP_WAIT`], still `running`).
+async fn stop_run(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Json<RunInfo>, ApiError> {
+    let run = s.runs.stop(&id)?;
+    run.wait_until_final(STOP_WAIT).await;
+    Ok(Json(run.info()))
+}
+
+/// Upgrades to the run's websocket stream (see [`crate::stream`] and [`crate::socket`]).
+async fn stream_run(
+    State(s): State<Arc<AppState>>,
+    Path(id): Path<String>,
+    ws: WebSocketUpgrade,
+) -> Result<Response, ApiError> {
+    let run = s.runs.get(&id)?;
+    Ok(ws.on_upgrade(move |socket| socket::stream(socket, run)))
+}
+
+/// A file of a run folder, read when asked so that a running run's log is as far as it has got.
+async fn run_file(s: &AppState, id: &str, name: &str, content_type: &'static str) -> Result<Response, ApiError> {
+    let run = s.runs.get(id)?;
+    let bytes = tokio::fs::read(run.dir().join(name)).await.map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            let why = if run.state() == RunState::Queued { "the run is queued" } else { "the run never started" };
+            ApiError::one(StatusCode::NOT_FOUND, "file", name, format!("no {name} yet: {why}"))
+        } else {
+            ApiError::internal(&format!("cannot read {name}"), e)
+        }
+    })?;
+    Ok(download(bytes, content_type, &format!("{}-{name}", run.id)))
+}
+
+fn download(bytes: Vec<u8>, content_type: &'static str, file_name: &str) -> Response {
+    let disposition = HeaderValue::from_str(&format!("attachment; filename=\"{file_name}\""))
+        .unwrap_or(HeaderValue::from_static("attachment"));
+    (
+        [
+            (header::CONTENT_TYPE, HeaderValue::from_static(content_type)),
+            (header::CONTENT_DISPOSITION, disposition),
+            (header::CACHE_CONTROL, HeaderValue::from_static("no-store")),
+        ],
+        bytes,
+    )
+        .into_response()
+}
+
+async fn download_log(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    run_file(&s, &id, "log.csv", "text/csv; charset=utf-8").await
+}
+
+async fn download_summary(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    run_file(&s, &id, "summary.json", "application/json").await
+}
+
+async fn download_scene(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    run_file(&s, &id, "scene.json", "application/json").await
+}
+
+/// The whole run folder as a zip, built on a blocking thread.
+async fn download_zip(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let run = s.runs.get(&id)?;
+    let (dir, prefix) = (run.dir().to_path_buf(), run.id.clone());
+    let bytes = tokio::task::spawn_blocking(move || persist::zip_folder(&dir, &prefix))
+        .await
+        .map_err(|e| ApiError::internal("the zip task", e))?
+        .map_err(|e| ApiError::internal("cannot zip the run folder", e))?;
+    Ok(download(bytes, "application/zip", &format!("{}.zip", run.id)))
+}
+
+#[derive(Deserialize)]
+struct ReferenceQuery {
+    ramp: Option<String>,
+}
+
+async fn reference(Query(q): Query<ReferenceQuery>) -> Result<Json<assets::Reference>, ApiError> {
+    let ramp = q.ramp.unwrap_or_else(|| "parabolic".into());
+    assets::no_capsule_reference(&ramp)
+        .map(Json)
+        .ok_or_else(|| ApiError::one(StatusCode::UNPROCESSABLE_ENTITY, "ramp", ramp, "must be parabolic or tanh"))
+}
+
+async fn index() -> Response {
+    match assets::web_file("index.html") {
+        Some(f) => web_response(f),
+        None => (
+            [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
+            "<!doctype html><title>capflow</title><p>This build of capflow has no page (web/ was empty when it \
+             was compiled); the API is at <a href=\"/api/runs\">/api/runs</a>.",
+        )
+            .into_response(),
+    }
+}
+
+/// Any other path: a file of the page, or a JSON 404 (for the API as for the page).
+async fn page_file(uri: Uri) -> Response {
+    let path = uri.path().trim_start_matches('/');
+    match assets::web_file(path).filter(|_| !path.starts_with("api/")) {
+        Some(f) => web_response(f),
+        None => ApiError::one(StatusCode::NOT_FOUND, "path", uri.path(), "no such page or API route").into_response(),
+    }
+}
+
+fn web_response(f: assets::WebFile) -> Response {
+    let content_type = HeaderValue::from_str(&f.content_type).unwrap_or(HeaderValue::from_static("text/plain"));
+    ([(header::CONTENT_TYPE, content_type), (header::CACHE_CONTROL, HeaderValue::from_static("no-cache"))], f.bytes)
+        .into_response()
+}

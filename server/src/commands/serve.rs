@@ -1,0 +1,77 @@
+//! `capflow serve`: the page and the API. In order: the state (the run manager over the data directory), the
+//! router, the bind, the URL on stdout, case C4 started, then serving until Ctrl-C or SIGTERM, when the runs
+//! are stopped (their summaries say so) before the process ends.
+
+use crate::cli::ServeArgs;
+use anyhow::Context;
+use capflow_server::app::{self, AppState};
+use capflow_server::assets;
+use capflow_server::runs::request::parse_submission;
+use capflow_server::runs::RunManager;
+use std::process::ExitCode;
+use std::time::Duration;
+
+pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
+    if !args.addr.is_loopback() && !args.allow_remote {
+        eprintln!(
+            "error: {} is not a loopback address: anyone who reaches it could start runs on this machine; add \
+             --allow-remote to bind it anyway",
+            args.addr
+        );
+        return Ok(ExitCode::from(2));
+    }
+    if !args.addr.is_loopback() {
+        tracing::warn!("binding {}: the API is open to every machine that reaches it (--allow-remote)", args.addr);
+    }
+    // Each run has a thread of its own, and runs share the cores: the LU must not start threads of its own.
+    faer::set_global_parallelism(faer::Par::Seq);
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let max_runs = args.max_runs.unwrap_or(cores);
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    runtime.block_on(async move {
+        let manager = RunManager::open(&args.data_dir, max_runs)
+            .with_context(|| format!("cannot open the data directory {}", args.data_dir.display()))?;
+        let router = app::router(AppState::new(manager.clone()));
+        let listener = tokio::net::TcpListener::bind((args.addr, args.port))
+            .await
+            .with_context(|| format!("cannot bind {}:{}", args.addr, args.port))?;
+        let addr = listener.local_addr()?;
+        println!("capflow serving on http://{addr}/");
+        tracing::info!("data directory {}, at most {max_runs} runs at once", args.data_dir.display());
+        if !args.no_default_run {
+            let c4 = parse_submission(assets::C4_SCENE).map_err(|e| anyhow::anyhow!("the C4 scene: {:?}", e.errors))?;
+            let run = manager.submit(c4)?;
+            tracing::info!("started case C4 as {}", run.id);
+        }
+        tokio::select! {
+            served = axum::serve(listener, router) => served.context("the server stopped")?,
+            () = shutdown_signal() => tracing::info!("shutting down: stopping the runs"),
+        }
+        tokio::task::spawn_blocking(move || manager.shutdown(Duration::from_secs(10))).await?;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+/// Ctrl-C, or SIGTERM on Unix.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {}
+        () = terminate => {}
+    }
+}

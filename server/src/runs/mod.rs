@@ -1,0 +1,637 @@
+//! The run manager: every simulation on its own OS thread (never on the async runtime's workers), under pause,
+//! resume and stop, at most `max_active` at once with the others queued in order, each in its own folder.
+//!
+//! Entry points: [`RunManager::open`] reads the data directory back, [`RunManager::submit`] queues a run and
+//! starts it when a slot is free, [`RunManager::pause`], [`RunManager::resume`], [`RunManager::stop`],
+//! [`RunManager::delete`]. Each [`Run`] publishes its frames through a latest-value channel
+//! ([`tokio::sync::watch`]): the solver thread replaces the value and never waits for a reader, so a slow
+//! client, or none, cannot slow it down; a client that connects late reads the current frame at once.
+//!
+//! Pausing is done on the solver thread itself: after an accepted step, the frame publisher (an observer of the
+//! simulation) blocks on a condition variable while the run is paused, so the solver's state stays exactly as
+//! it was and resuming is a notification.
+//!
+//! ```no_run
+//! use capflow_server::runs::{request, RunManager};
+//! let manager = RunManager::open("runs".as_ref(), 2).unwrap();
+//! let run = manager.submit(request::parse_submission(r#"{"modulus_n_per_m": 0.02}"#).unwrap()).unwrap();
+//! println!("{} is {:?}", run.id, run.status);
+//! ```
+
+pub mod persist;
+mod publisher;
+pub mod request;
+
+use bytes::Bytes;
+use capflow_solver::mesh::Mesh;
+use capflow_solver::output::RunFolder;
+use capflow_solver::run::{RunStatus, Simulation};
+use capflow_solver::scene::Scene;
+use persist::{Ended, RunRecord};
+use request::Submission;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, OnceLock, PoisonError};
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+
+/// Where a run is in its life.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunState {
+    /// Waiting for a free slot.
+    Queued,
+    /// On its thread.
+    Running,
+    /// On its thread, waiting to be resumed.
+    Paused,
+    /// Reached its end time.
+    Completed,
+    /// Stopped on request.
+    Stopped,
+    /// The solver failed; the reason says why.
+    Failed,
+    /// Cut off by a stop of the server; its log so far is kept.
+    Interrupted,
+}
+
+impl RunState {
+    /// True once the run can no longer change.
+    pub fn is_final(self) -> bool {
+        !matches!(self, RunState::Queued | RunState::Running | RunState::Paused)
+    }
+
+    /// The name used in the API (`queued`, `running`, ...).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunState::Queued => "queued",
+            RunState::Running => "running",
+            RunState::Paused => "paused",
+            RunState::Completed => "completed",
+            RunState::Stopped => "stopped",
+            RunState::Failed => "failed",
+            RunState::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// How far a run has got.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Progress {
+    /// Simulated time reached (s).
+    pub time_s: f64,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Largest pressure drop so far (Pa), 0 before the first step.
+    pub peak_pressure_drop_pa: f64,
+    /// When it was reached (s).
+    pub peak_time_s: f64,
+}
+
+/// A run as the API shows it.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunInfo {
+    /// Its id, e.g. `r-000007`.
+    pub id: String,
+    /// Its name.
+    pub name: String,
+    /// Where it is.
+    pub status: RunState,
+    /// Place in the queue (1 = next), `None` unless queued.
+    pub queue_position: Option<usize>,
+    /// Creation time (seconds since 1970).
+    pub created_unix_s: f64,
+    /// Simulated time reached (s).
+    pub time_s: f64,
+    /// Simulated time asked for (s).
+    pub end_time_s: f64,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Largest pressure drop so far (Pa).
+    pub peak_pressure_drop_pa: f64,
+    /// When it was reached (s).
+    pub peak_time_s: f64,
+    /// Why it ended (or why it waits); `None` while it runs.
+    pub reason: Option<String>,
+    /// Membrane modulus E of the first capsule (N/m).
+    pub modulus_n_per_m: Option<f64>,
+    /// Diameter of the first capsule (mm).
+    pub diameter_mm: Option<f64>,
+    /// Inflow ramp.
+    pub ramp: String,
+    /// Mesh resolution.
+    pub resolution: String,
+}
+
+/// What a stream watches to send status messages: the state and the place in the queue.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StatusKey {
+    /// The state.
+    pub state: RunState,
+    /// The place in the queue.
+    pub queue_position: Option<usize>,
+}
+
+/// One encoded frame, shared by every client.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Frame number in the run.
+    pub seq: u64,
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// The binary message (see [`crate::stream`]).
+    pub bytes: Bytes,
+}
+
+/// Why an operation on the runs was refused or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunsError {
+    /// No run has this id.
+    #[error("no run with the id {0}")]
+    NotFound(String),
+    /// The run's state does not allow the operation.
+    #[error("cannot {action} run {id}: it is {}", state.as_str())]
+    Conflict {
+        /// The run.
+        id: String,
+        /// Its state.
+        state: RunState,
+        /// What was asked (`pause`, `resume`, `stop`).
+        action: &'static str,
+    },
+    /// The data directory could not be written.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being written.
+        what: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic on another thread cannot leave these plain values half-updated; go on with them.
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// The state that changes as a run goes.
+#[derive(Debug)]
+struct Live {
+    state: RunState,
+    queue_position: Option<usize>,
+    progress: Progress,
+    reason: Option<String>,
+}
+
+/// Pause and stop requests, read by the solver thread.
+#[derive(Debug, Default)]
+struct Control {
+    /// Set to end the run after the current step (read by `Simulation::run`).
+    stop: AtomicBool,
+    /// True while the run should wait.
+    paused: Mutex<bool>,
+    /// Notified on resume and stop.
+    wake: Condvar,
+}
+
+/// One run: its record, folder, live state, controls and channels.
+#[derive(Debug)]
+pub struct Run {
+    number: u64,
+    /// Its id.
+    pub id: String,
+    dir: PathBuf,
+    record: RunRecord,
+    scene: Option<Scene>,
+    live: Mutex<Live>,
+    control: Control,
+    frames: watch::Sender<Option<Frame>>,
+    status: watch::Sender<StatusKey>,
+    mesh: OnceLock<Option<Bytes>>,
+    deleted: AtomicBool,
+}
+
+impl Run {
+    fn new(number: u64, dir: PathBuf, record: RunRecord, scene: Option<Scene>, live: Live) -> Self {
+        let key = StatusKey { state: live.state, queue_position: live.queue_position };
+        Run {
+            number,
+            id: record.id.clone(),
+            dir,
+            record,
+            scene,
+            live: Mutex::new(live),
+            control: Control::default(),
+            frames: watch::Sender::new(None),
+            status: watch::Sender::new(key),
+            mesh: OnceLock::new(),
+            deleted: AtomicBool::new(false),
+        }
+    }
+
+    /// The run's folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The run as the API shows it.
+    pub fn info(&self) -> RunInfo {
+        let live = lock(&self.live);
+        let p = &self.record.parameters;
+        RunInfo {
+            id: self.id.clone(),
+            name: self.record.name.clone(),
+            status: live.state,
+            queue_position: live.queue_position,
+            created_unix_s: self.record.created_unix_s,
+            time_s: live.progress.time_s,
+            end_time_s: p.end_time_s,
+            steps: live.progress.steps,
+            peak_pressure_drop_pa: live.progress.peak_pressure_drop_pa,
+            peak_time_s: live.progress.peak_time_s,
+            reason: live.reason.clone(),
+            modulus_n_per_m: p.modulus_n_per_m,
+            diameter_mm: p.diameter_mm,
+            ramp: p.ramp.clone(),
+            resolution: p.resolution.clone(),
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> RunState {
+        lock(&self.live).state
+    }
+
+    /// The latest frame, and every later one.
+    pub fn frames(&self) -> watch::Receiver<Option<Frame>> {
+        self.frames.subscribe()
+    }
+
+    /// Changes of state and of place in the queue.
+    pub fn status(&self) -> watch::Receiver<StatusKey> {
+        self.status.subscribe()
+    }
+
+    /// The stream's first message (the mesh, JSON), built once from the scene; `None` when the run's scene
+    /// could not be read back.
+    pub fn mesh_message(&self) -> Option<Bytes> {
+        self.mesh
+            .get_or_init(|| {
+                let scene = self.scene.as_ref()?;
+                let (nx, ny) = scene.numerics.mesh.elements();
+                let mesh = Mesh::channel(&scene.channel.geometry(), nx, ny);
+                serde_json::to_vec(&crate::stream::MeshMessage::new(&self.id, &mesh)).ok().map(Bytes::from)
+            })
+            .clone()
+    }
+
+    /// Sets the state (and the reason), telling the streams.
+    fn set_state(&self, live: &mut Live, state: RunState, reason: Option<String>) {
+        live.state = state;
+        live.reason = reason;
+        if state != RunState::Queued {
+            live.queue_position = None;
+        }
+        let key = StatusKey { state, queue_position: live.queue_position };
+        self.status.send_if_modified(|k| std::mem::replace(k, key) != key);
+    }
+
+    fn set_queue_position(&self, position: usize) {
+        let mut live = lock(&self.live);
+        live.queue_position = Some(position);
+        let key = StatusKey { state: live.state, queue_position: Some(position) };
+        self.status.send_if_modified(|k| std::mem::replace(k, key) != key);
+    }
+
+    /// Called by the publisher after every accepted step.
+    fn record_progress(&self, progress: Progress) {
+        lock(&self.live).progress = progress;
+    }
+
+    /// Publishes a frame; never waits for a reader.
+    fn publish(&self, frame: Frame) {
+        self.frames.send_replace(Some(frame));
+    }
+
+    /// Blocks the solver thread while the run is paused (and not stopped).
+    fn wait_while_paused(&self) {
+        let mut paused = lock(&self.control.paused);
+        while *paused && !self.control.stop.load(Ordering::Relaxed) {
+            paused = self.control.wake.wait(paused).unwrap_or_else(PoisonError::into_inner);
+        }
+    }
+
+    fn is_pause_requested(&self) -> bool {
+        *lock(&self.control.paused)
+    }
+
+    fn request_stop(&self) {
+        self.control.stop.store(true, Ordering::Relaxed);
+        *lock(&self.control.paused) = false;
+        self.control.wake.notify_all();
+    }
+
+    /// Waits (asynchronously) until the run has ended or `timeout` has passed; returns its state then.
+    pub async fn wait_until_final(&self, timeout: Duration) -> RunState {
+        let mut rx = self.status.subscribe();
+        let _ = tokio::time::timeout(timeout, rx.wait_for(|k| k.state.is_final())).await;
+        self.state()
+    }
+}
+
+/// The runs of one data directory.
+#[derive(Clone, Debug)]
+pub struct RunManager {
+    inner: Arc<Inner>,
+}
+
+#[derive(Debug)]
+struct Inner {
+    data_dir: PathBuf,
+    max_active: usize,
+    registry: Mutex<Registry>,
+}
+
+#[derive(Debug, Default)]
+struct Registry {
+    runs: BTreeMap<u64, Arc<Run>>,
+    queue: VecDeque<u64>,
+    active: usize,
+    last_id: u64,
+    shutting_down: bool,
+}
+
+fn unix_now() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
+impl RunManager {
+    /// The manager of `data_dir` (created if missing), with the runs found there, running at most `max_active`
+    /// simulations at once (at least 1).
+    ///
+    /// # Errors
+    /// When the data directory cannot be created or read.
+    pub fn open(data_dir: &Path, max_active: usize) -> std::io::Result<Self> {
+        let (stored, last_id) = persist::load(data_dir)?;
+        let mut registry = Registry { last_id, ..Registry::default() };
+        for s in stored {
+            let live = Live { state: s.state, queue_position: None, progress: s.progress, reason: s.reason };
+            registry.runs.insert(s.number, Arc::new(Run::new(s.number, s.dir, s.record, s.scene, live)));
+        }
+        tracing::info!("{} runs found in {}", registry.runs.len(), data_dir.display());
+        Ok(RunManager {
+            inner: Arc::new(Inner {
+                data_dir: data_dir.to_path_buf(),
+                max_active: max_active.max(1),
+                registry: Mutex::new(registry),
+            }),
+        })
+    }
+
+    /// The largest number of simulations run at once.
+    pub fn max_active(&self) -> usize {
+        self.inner.max_active
+    }
+
+    /// The data directory.
+    pub fn data_dir(&self) -> &Path {
+        &self.inner.data_dir
+    }
+
+    /// Creates the run's folder and queues it; it starts at once when a slot is free.
+    ///
+    /// # Errors
+    /// [`RunsError::Io`] when the folder cannot be written.
+    pub fn submit(&self, submission: Submission) -> Result<RunInfo, RunsError> {
+        let Submission { scene, name, parameters } = submission;
+        let mut reg = lock(&self.inner.registry);
+        let number = reg.last_id + 1;
+        let id = persist::id_string(number);
+        let dir = self.inner.data_dir.join(&id);
+        let io = |what: &str| {
+            let what = format!("{what} for run {id}");
+            move |source| RunsError::Io { what, source }
+        };
+        persist::write_last_id(&self.inner.data_dir, number).map_err(io("cannot record the last id"))?;
+        reg.last_id = number;
+        std::fs::create_dir_all(&dir).map_err(io("cannot create the run folder"))?;
+        let record = RunRecord { id: id.clone(), name, created_unix_s: unix_now(), parameters, ended: None };
+        persist::write_record(&dir, &record).map_err(io("cannot write run.json"))?;
+        std::fs::write(dir.join("scene.json"), scene.to_json_pretty()).map_err(io("cannot write scene.json"))?;
+        let live = Live { state: RunState::Queued, queue_position: None, progress: Progress::default(), reason: None };
+        let run = Arc::new(Run::new(number, dir, record, Some(scene), live));
+        reg.runs.insert(number, run.clone());
+        reg.queue.push_back(number);
+        self.inner.start_queued(&mut reg);
+        Ok(run.info())
+    }
+
+    /// The run with this id.
+    ///
+    /// # Errors
+    /// [`RunsError::NotFound`] for an id that is not one, or names no run.
+    pub fn get(&self, id: &str) -> Result<Arc<Run>, RunsError> {
+        persist::parse_id(id)
+            .and_then(|n| lock(&self.inner.registry).runs.get(&n).cloned())
+            .ok_or_else(|| RunsError::NotFound(id.to_string()))
+    }
+
+    /// Every run, newest first.
+    pub fn list(&self) -> Vec<RunInfo> {
+        let runs: Vec<Arc<Run>> = lock(&self.inner.registry).runs.values().rev().cloned().collect();
+        runs.iter().map(|r| r.info()).collect()
+    }
+
+    /// Pauses a running run after its current step.
+    ///
+    /// # Errors
+    /// [`RunsError::Conflict`] unless it is running.
+    pub fn pause(&self, id: &str) -> Result<RunInfo, RunsError> {
+        let run = self.get(id)?;
+        {
+            let mut live = lock(&run.live);
+            if live.state != RunState::Running {
+                return Err(RunsError::Conflict { id: run.id.clone(), state: live.state, action: "pause" });
+            }
+            *lock(&run.control.paused) = true;
+            run.set_state(&mut live, RunState::Paused, None);
+        }
+        Ok(run.info())
+    }
+
+    /// Resumes a paused run.
+    ///
+    /// # Errors
+    /// [`RunsError::Conflict`] unless it is paused.
+    pub fn resume(&self, id: &str) -> Result<RunInfo, RunsError> {
+        let run = self.get(id)?;
+        {
+            let mut live = lock(&run.live);
+            if live.state != RunState::Paused {
+                return Err(RunsError::Conflict { id: run.id.clone(), state: live.state, action: "resume" });
+            }
+            *lock(&run.control.paused) = false;
+            run.control.wake.notify_all();
+            run.set_state(&mut live, RunState::Running, None);
+        }
+        Ok(run.info())
+    }
+
+    /// Stops a run: a queued one at once, a running or paused one after its current step (wait for it with
+    /// [`Run::wait_until_final`]).
+    ///
+    /// # Errors
+    /// [`RunsError::Conflict`] when it has already ended.
+    pub fn stop(&self, id: &str) -> Result<Arc<Run>, RunsError> {
+        let run = self.get(id)?;
+        let mut reg = lock(&self.inner.registry);
+        let state = run.state();
+        match state {
+            RunState::Queued => {
+                reg.queue.retain(|&n| n != run.number);
+                self.inner.renumber_queue(&reg);
+                self.inner.end_unstarted(&run, RunState::Stopped, "stopped before it started".into());
+            }
+            RunState::Running | RunState::Paused => run.request_stop(),
+            _ => return Err(RunsError::Conflict { id: run.id.clone(), state, action: "stop" }),
+        }
+        Ok(run.clone())
+    }
+
+    /// Removes a run and its folder, stopping it first if it runs (its folder goes when its thread ends).
+    ///
+    /// # Errors
+    /// [`RunsError::NotFound`]; [`RunsError::Io`] when the folder cannot be removed.
+    pub fn delete(&self, id: &str) -> Result<(), RunsError> {
+        let run = self.get(id)?;
+        let mut reg = lock(&self.inner.registry);
+        reg.runs.remove(&run.number);
+        if reg.queue.contains(&run.number) {
+            reg.queue.retain(|&n| n != run.number);
+            self.inner.renumber_queue(&reg);
+        }
+        if matches!(run.state(), RunState::Running | RunState::Paused) {
+            run.deleted.store(true, Ordering::Relaxed);
+            run.request_stop();
+            return Ok(());
+        }
+        drop(reg);
+        remove_folder(&run.dir)
+            .map_err(|source| RunsError::Io { what: format!("cannot remove the folder of {}", run.id), source })
+    }
+
+    /// Stops every run and waits up to `timeout` for their threads to end; queued runs stay queued on disk (they
+    /// are listed as interrupted after a restart).
+    pub fn shutdown(&self, timeout: Duration) {
+        let active: Vec<Arc<Run>> = {
+            let mut reg = lock(&self.inner.registry);
+            reg.shutting_down = true;
+            reg.queue.clear();
+            reg.runs.values().filter(|r| matches!(r.state(), RunState::Running | RunState::Paused)).cloned().collect()
+        };
+        active.iter().for_each(|r| r.request_stop());
+        let deadline = Instant::now() + timeout;
+        while lock(&self.inner.registry).active > 0 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+fn remove_folder(dir: &Path) -> std::io::Result<()> {
+    match std::fs::remove_dir_all(dir) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    }
+}
+
+impl Inner {
+    /// Starts queued runs while slots are free, then tells the others their place.
+    fn start_queued(self: &Arc<Self>, reg: &mut Registry) {
+        while reg.active < self.max_active && !reg.shutting_down {
+            let Some(number) = reg.queue.pop_front() else { break };
+            let Some(run) = reg.runs.get(&number).cloned() else { continue };
+            let Some(scene) = run.scene.clone() else { continue };
+            reg.active += 1;
+            {
+                let mut live = lock(&run.live);
+                run.set_state(&mut live, RunState::Running, None);
+            }
+            let inner = self.clone();
+            let thread_run = run.clone();
+            let spawned = std::thread::Builder::new()
+                .name(format!("capflow {}", run.id))
+                .stack_size(8 << 20)
+                .spawn(move || inner.simulate(thread_run, scene));
+            if let Err(e) = spawned {
+                reg.active -= 1;
+                let mut live = lock(&run.live);
+                run.set_state(&mut live, RunState::Failed, Some(format!("could not start its thread: {e}")));
+            }
+        }
+        self.renumber_queue(reg);
+    }
+
+    fn renumber_queue(&self, reg: &Registry) {
+        for (k, n) in reg.queue.iter().enumerate() {
+            if let Some(run) = reg.runs.get(n) {
+                run.set_queue_position(k + 1);
+            }
+        }
+    }
+
+    /// Records the end of a run that never reached the solver.
+    fn end_unstarted(&self, run: &Run, state: RunState, reason: String) {
+        let mut record = run.record.clone();
+        record.ended = Some(Ended { status: state, reason: reason.clone() });
+        if let Err(e) = persist::write_record(&run.dir, &record) {
+            tracing::warn!("cannot record the end of {}: {e}", run.id);
+        }
+        let mut live = lock(&run.live);
+        run.set_state(&mut live, state, Some(reason));
+    }
+
+    /// The body of a run's thread: the simulation, watched by its run folder and its frame publisher, then the
+    /// bookkeeping, whatever happened (a panic of the solver is reported as a failure).
+    fn simulate(self: Arc<Self>, run: Arc<Run>, scene: Scene) {
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let (vtk, interval) = (scene.output.vtk, scene.output.frame_interval_s);
+            let mut sim = Simulation::new(scene);
+            let mut folder = RunFolder::new(&run.dir, vtk, interval);
+            let mut publisher = publisher::Publisher::new(&run);
+            sim.run(&mut [&mut folder, &mut publisher], Some(&run.control.stop))
+        }));
+        let (state, reason) = match result {
+            Ok(outcome) => {
+                let state = match outcome.status {
+                    RunStatus::Completed => RunState::Completed,
+                    RunStatus::Stopped => RunState::Stopped,
+                    RunStatus::Failed | RunStatus::Running => RunState::Failed,
+                };
+                (state, outcome.reason)
+            }
+            Err(panic) => {
+                let what = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_default();
+                (RunState::Failed, format!("the solver panicked: {what}"))
+            }
+        };
+        tracing::info!("{} {}: {reason}", run.id, state.as_str());
+        {
+            let mut live = lock(&run.live);
+            run.set_state(&mut live, state, Some(reason));
+        }
+        let mut reg = lock(&self.registry);
+        reg.active -= 1;
+        if run.deleted.load(Ordering::Relaxed) {
+            if let Err(e) = remove_folder(&run.dir) {
+                tracing::warn!("cannot remove the folder of the deleted run {}: {e}", run.id);
+            }
+        }
+        self.start_queued(&mut reg);
+    }
+}

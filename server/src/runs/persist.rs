@@ -1,0 +1,296 @@
+//! The run folders on disk: `DATA_DIR/<id>/` holds the solver's `scene.json`, `log.csv` and `summary.json`
+//! (written by `capflow_solver::output::RunFolder` as the run goes) and the server's own `run.json` (id, name,
+//! creation time, headline parameters, and how it ended if it never reached the solver). `DATA_DIR/last-id`
+//! holds the last id handed out, so ids keep increasing across restarts even when runs are deleted.
+//!
+//! After a restart every folder is read back: the summary says how a run ended, and one that still says
+//! `running` was cut off by the stop of the server: it is `interrupted`, and its log tells how far it got.
+
+use super::{Progress, RunState};
+use capflow_solver::scene::{Scene, ShapeSpec};
+use serde::{Deserialize, Serialize};
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+/// The server's file in each run folder.
+pub const RECORD_FILE: &str = "run.json";
+const LAST_ID_FILE: &str = "last-id";
+
+/// The headline parameters of a run, for the run list.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Parameters {
+    /// Membrane modulus E of the first capsule (N/m); `None` without a capsule.
+    pub modulus_n_per_m: Option<f64>,
+    /// Diameter d of the first capsule (mm), for circles and biconcave cells.
+    pub diameter_mm: Option<f64>,
+    /// Inflow ramp: `parabolic`, `tanh` or `none`.
+    pub ramp: String,
+    /// Mesh: a named resolution (`paper`, `paper-x2`, ...) or `NXxNY` elements.
+    pub resolution: String,
+    /// Simulated time asked for (s).
+    pub end_time_s: f64,
+    /// Number of capsules.
+    pub capsules: usize,
+}
+
+fn kebab<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
+}
+
+impl Parameters {
+    /// The parameters of `scene`.
+    pub fn of(scene: &Scene) -> Self {
+        let capsule = scene.capsules.first();
+        let mesh = &scene.numerics.mesh;
+        let resolution = match mesh.resolution {
+            Some(r) if mesh.refinement == 1 => kebab(&r),
+            _ => {
+                let (nx, ny) = mesh.elements();
+                format!("{nx}x{ny}")
+            }
+        };
+        Parameters {
+            modulus_n_per_m: capsule.map(|c| c.membrane.modulus_n_per_m),
+            diameter_mm: capsule.and_then(|c| match c.shape {
+                ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => Some(diameter_mm),
+                ShapeSpec::Ellipse { .. } => None,
+            }),
+            ramp: kebab(&scene.inflow.ramp.kind),
+            resolution,
+            end_time_s: scene.numerics.end_time_s,
+            capsules: scene.capsules.len(),
+        }
+    }
+
+    /// A short description, e.g. `E = 0.01 N/m, d = 0.7 mm, parabolic ramp, paper mesh, 1 s`.
+    pub fn label(&self) -> String {
+        let mut parts = Vec::new();
+        if let Some(e) = self.modulus_n_per_m {
+            parts.push(format!("E = {e} N/m"));
+        }
+        if let Some(d) = self.diameter_mm {
+            parts.push(format!("d = {d} mm"));
+        }
+        if self.capsules == 0 {
+            parts.push("no capsule".into());
+        }
+        parts.push(format!("{} ramp", self.ramp));
+        parts.push(format!("{} mesh", self.resolution));
+        parts.push(format!("{} s", self.end_time_s));
+        parts.join(", ")
+    }
+}
+
+/// How a run ended without a summary of the solver's (stopped while queued).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Ended {
+    /// The final status.
+    pub status: RunState,
+    /// Why.
+    pub reason: String,
+}
+
+/// The content of `run.json`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunRecord {
+    /// The run's id, e.g. `r-000007`.
+    pub id: String,
+    /// Its name.
+    pub name: String,
+    /// When it was created (seconds since 1970).
+    pub created_unix_s: f64,
+    /// Headline parameters.
+    pub parameters: Parameters,
+    /// Set when the run ended before the solver started it.
+    #[serde(default)]
+    pub ended: Option<Ended>,
+}
+
+/// The folder name of run number `n`.
+pub fn id_string(n: u64) -> String {
+    format!("r-{n:06}")
+}
+
+/// The run number of an id, if it is one as [`id_string`] writes it (`r-` and at least 6 digits, no other
+/// spelling of the same number); the id is only ever looked up, never used as a path.
+pub fn parse_id(id: &str) -> Option<u64> {
+    let digits = id.strip_prefix("r-")?;
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let n = digits.parse().ok()?;
+    (id_string(n) == id).then_some(n)
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so a reader never sees half a file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let tmp = path.with_extension("tmp");
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(tmp, path)
+}
+
+/// Writes a run's `run.json`.
+pub fn write_record(dir: &Path, record: &RunRecord) -> io::Result<()> {
+    let text = serde_json::to_vec_pretty(record).map_err(io::Error::other)?;
+    write_atomic(&dir.join(RECORD_FILE), &text)
+}
+
+/// Remembers the last id handed out.
+pub fn write_last_id(data_dir: &Path, n: u64) -> io::Result<()> {
+    write_atomic(&data_dir.join(LAST_ID_FILE), n.to_string().as_bytes())
+}
+
+/// A run read back from its folder.
+#[derive(Debug)]
+pub struct StoredRun {
+    /// Run number.
+    pub number: u64,
+    /// Its folder.
+    pub dir: PathBuf,
+    /// `run.json`.
+    pub record: RunRecord,
+    /// The status it had (`interrupted` when its summary still says `running`).
+    pub state: RunState,
+    /// How far it got.
+    pub progress: Progress,
+    /// Why it ended.
+    pub reason: Option<String>,
+    /// Its scene, if `scene.json` is readable.
+    pub scene: Option<Scene>,
+}
+
+/// Reads every run folder under `data_dir` (created if missing), oldest first, and the last id handed out.
+/// Folders that are not run folders are left alone; unreadable ones are skipped with a warning.
+///
+/// # Errors
+/// When `data_dir` cannot be created or listed.
+pub fn load(data_dir: &Path) -> io::Result<(Vec<StoredRun>, u64)> {
+    std::fs::create_dir_all(data_dir)?;
+    let mut last_id = std::fs::read_to_string(data_dir.join(LAST_ID_FILE))
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok())
+        .unwrap_or(0);
+    let mut runs = Vec::new();
+    for entry in std::fs::read_dir(data_dir)? {
+        let entry = entry?;
+        let name = entry.file_name();
+        let Some(number) = name.to_str().and_then(parse_id) else { continue };
+        let dir = entry.path();
+        last_id = last_id.max(number);
+        match load_one(number, &dir) {
+            Ok(run) => runs.push(run),
+            Err(e) => tracing::warn!("skipping the run folder {}: {e}", dir.display()),
+        }
+    }
+    runs.sort_by_key(|r| r.number);
+    Ok((runs, last_id))
+}
+
+fn load_one(number: u64, dir: &Path) -> io::Result<StoredRun> {
+    let record: RunRecord = serde_json::from_slice(&std::fs::read(dir.join(RECORD_FILE))?).map_err(io::Error::other)?;
+    let scene = std::fs::read_to_string(dir.join("scene.json")).ok().and_then(|s| Scene::from_json_str(&s).ok());
+    let summary: Option<serde_json::Value> =
+        std::fs::read(dir.join("summary.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let (state, progress, reason) = match (&summary, &record.ended) {
+        (Some(s), _) if s["status"] != "running" => {
+            let state = match s["status"].as_str() {
+                Some("completed") => RunState::Completed,
+                Some("stopped") => RunState::Stopped,
+                _ => RunState::Failed,
+            };
+            let progress = Progress {
+                time_s: s["time_s"].as_f64().unwrap_or(0.0),
+                steps: s["steps"].as_u64().unwrap_or(0),
+                peak_pressure_drop_pa: s["peak_pressure_drop_pa"].as_f64().unwrap_or(0.0),
+                peak_time_s: s["peak_time_s"].as_f64().unwrap_or(0.0),
+            };
+            (state, progress, s["reason"].as_str().map(str::to_string))
+        }
+        (None, Some(ended)) => (ended.status, Progress::default(), Some(ended.reason.clone())),
+        _ => {
+            let progress = log_progress(&dir.join("log.csv")).unwrap_or_default();
+            let reason = if summary.is_some() {
+                format!(
+                    "the server stopped while this run was going, at t = {:.6} s after {} steps; its log so far is kept",
+                    progress.time_s, progress.steps
+                )
+            } else {
+                "the server stopped before this run started".to_string()
+            };
+            (RunState::Interrupted, progress, Some(reason))
+        }
+    };
+    Ok(StoredRun { number, dir: dir.to_path_buf(), record, state, progress, reason, scene })
+}
+
+/// How far a run got, from its log: the last row's time and step, and the peak pressure drop.
+fn log_progress(path: &Path) -> Option<Progress> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name);
+    let (t, s, dp) = (column("time_s")?, column("step")?, column("pressure_drop_pa")?);
+    let mut p = Progress { peak_pressure_drop_pa: f64::NEG_INFINITY, ..Progress::default() };
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        // A row cut short by the kill is skipped.
+        let (Some(time), Some(step), Some(drop)) = (
+            cells.get(t).and_then(|c| c.parse::<f64>().ok()),
+            cells.get(s).and_then(|c| c.parse::<u64>().ok()),
+            cells.get(dp).and_then(|c| c.parse::<f64>().ok()),
+        ) else {
+            continue;
+        };
+        (p.time_s, p.steps) = (time, step);
+        if drop > p.peak_pressure_drop_pa {
+            (p.peak_pressure_drop_pa, p.peak_time_s) = (drop, time);
+        }
+    }
+    if p.steps == 0 {
+        p.peak_pressure_drop_pa = 0.0;
+    }
+    Some(p)
+}
+
+/// The whole run folder as a zip archive (deflate), its entries under `prefix/`.
+///
+/// # Errors
+/// When the folder cannot be read.
+pub fn zip_folder(dir: &Path, prefix: &str) -> io::Result<Vec<u8>> {
+    let mut zip = zip::ZipWriter::new(io::Cursor::new(Vec::new()));
+    let options = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let mut pending = vec![(dir.to_path_buf(), prefix.to_string())];
+    while let Some((folder, name)) = pending.pop() {
+        let mut entries: Vec<_> = std::fs::read_dir(&folder)?.collect::<Result<_, _>>()?;
+        entries.sort_by_key(|e| e.file_name());
+        for entry in entries {
+            let file_name = entry.file_name().to_string_lossy().to_string();
+            let entry_name = format!("{name}/{file_name}");
+            if entry.file_type()?.is_dir() {
+                pending.push((entry.path(), entry_name));
+            } else if !file_name.ends_with(".tmp") {
+                zip.start_file(entry_name, options).map_err(io::Error::other)?;
+                zip.write_all(&std::fs::read(entry.path())?)?;
+            }
+        }
+    }
+    Ok(zip.finish().map_err(io::Error::other)?.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_are_never_paths() {
+        assert_eq!(parse_id("r-000007"), Some(7));
+        assert_eq!(parse_id(&id_string(1_234_567)), Some(1_234_567));
+        for bad in ["r-", "r-../x", "../r-1", "r-1/..", "x-1", "r-1a", "r--1", "r-+1", "r-7", "r-0000007"] {
+            assert_eq!(parse_id(bad), None, "{bad}");
+        }
+    }
+}

@@ -1,0 +1,89 @@
+//! The observer that connects a simulation to its run: it records the progress after every step, builds and
+//! publishes a frame at most [`FRAMES_PER_S`] times a second (plus the first and the last), and holds the
+//! solver thread while the run is paused.
+
+use super::{Frame, Progress, Run};
+use crate::stream::simulation_frame;
+use capflow_solver::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord};
+use std::time::{Duration, Instant};
+
+/// The most frames built per second of wall time; more would only be dropped by the clients' screens.
+pub const FRAMES_PER_S: f64 = 30.0;
+
+/// Frames and progress of one run.
+pub struct Publisher<'a> {
+    run: &'a Run,
+    seq: u64,
+    last_frame: Option<Instant>,
+    /// The step of the last frame published.
+    framed_step: Option<u64>,
+    step: u64,
+    pressure_drop_pa: f64,
+    progress: Progress,
+}
+
+impl<'a> Publisher<'a> {
+    /// The publisher of `run`.
+    pub fn new(run: &'a Run) -> Self {
+        Publisher {
+            run,
+            seq: 0,
+            last_frame: None,
+            framed_step: None,
+            step: 0,
+            pressure_drop_pa: 0.0,
+            progress: Progress::default(),
+        }
+    }
+
+    fn publish(&mut self, sim: &Simulation, status: &str) {
+        let bytes = simulation_frame(sim, self.seq, self.step, self.pressure_drop_pa, status);
+        self.run.publish(Frame { seq: self.seq, time_s: sim.time(), bytes });
+        self.seq += 1;
+        self.last_frame = Some(Instant::now());
+        self.framed_step = Some(self.step);
+    }
+}
+
+impl Observer for Publisher<'_> {
+    fn started(&mut self, sim: &Simulation) -> std::io::Result<()> {
+        self.publish(sim, "running");
+        Ok(())
+    }
+
+    fn step(&mut self, sim: &Simulation, r: &StepRecord) -> std::io::Result<()> {
+        self.step = r.step;
+        self.pressure_drop_pa = r.pressure_drop_pa;
+        let p = &mut self.progress;
+        (p.time_s, p.steps) = (r.time_s, r.step);
+        if r.step == 1 || r.pressure_drop_pa > p.peak_pressure_drop_pa {
+            (p.peak_pressure_drop_pa, p.peak_time_s) = (r.pressure_drop_pa, r.time_s);
+        }
+        self.run.record_progress(self.progress);
+        let interval = Duration::from_secs_f64(1.0 / FRAMES_PER_S);
+        // The last step's frame is left to `finished`, which gives it the final status.
+        if !sim.is_finished() && self.last_frame.is_none_or(|t| t.elapsed() >= interval) {
+            self.publish(sim, "running");
+        }
+        if self.run.is_pause_requested() {
+            // The page shows the state the run is paused in.
+            if self.framed_step != Some(self.step) {
+                self.publish(sim, "paused");
+            }
+            self.run.wait_while_paused();
+        }
+        Ok(())
+    }
+
+    /// The last frame, with the final status; it repeats the time of the frame before only when the run was
+    /// stopped or failed just after a frame.
+    fn finished(&mut self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
+        let status = match outcome.status {
+            RunStatus::Completed => "completed",
+            RunStatus::Stopped => "stopped",
+            RunStatus::Running | RunStatus::Failed => "failed",
+        };
+        self.publish(sim, status);
+        Ok(())
+    }
+}

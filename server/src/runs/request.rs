@@ -1,0 +1,248 @@
+//! What `POST /api/runs` accepts: a whole scene (it has a `"version"` field) or the short form, which is laid
+//! over the embedded case C4. Both are validated by the scene's own rules, then against the server's tighter
+//! limits; every problem names its field (short-form fields under their short names), the value and the limit.
+
+use super::persist::Parameters;
+use crate::assets;
+use crate::error::{ApiError, FieldError};
+use axum::http::StatusCode;
+use capflow_solver::scene::{CouplingKind, RampKind, Resolution, Scene, ShapeSpec};
+use serde::Deserialize;
+
+/// The longest simulated time a run of this server may ask for (s). The scene format allows far more
+/// (`scene::MAX_END_TIME_S`), for `capflow run`; a shared server keeps runs to minutes of wall time.
+pub const MAX_END_TIME_S: f64 = 60.0;
+
+/// The largest mesh a run of this server may use: the paper's mesh refined 4 times (208 x 52 elements),
+/// whose LU takes about 1.3 GiB. The scene format's own limit (`scene::MAX_ELEMENTS`) is for `capflow run`.
+pub const MAX_ELEMENTS: usize = 208 * 52;
+
+/// Longest run name (characters).
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// The short form of a run: E, d, ramp, resolution, end time; whatever is missing keeps case C4's value.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShortForm {
+    /// A name for the run list.
+    pub name: Option<String>,
+    /// Membrane modulus E (N/m).
+    pub modulus_n_per_m: Option<f64>,
+    /// Capsule diameter d (mm).
+    pub diameter_mm: Option<f64>,
+    /// Inflow ramp: parabolic, tanh or none.
+    pub ramp: Option<RampKind>,
+    /// Mesh: paper, paper-x2, paper-x4.
+    pub resolution: Option<Resolution>,
+    /// Simulated time (s).
+    pub end_time_s: Option<f64>,
+    /// Fluid-membrane coupling: implicit or explicit.
+    pub coupling: Option<CouplingKind>,
+}
+
+/// A request turned into a scene, with the name and parameters the run list shows.
+#[derive(Debug)]
+pub struct Submission {
+    /// The scene to run.
+    pub scene: Scene,
+    /// The run's name.
+    pub name: String,
+    /// The headline parameters.
+    pub parameters: Parameters,
+}
+
+/// Reads a request body: 400 for malformed JSON (with line and column), 422 for a valid JSON document that is
+/// not an acceptable run.
+///
+/// # Errors
+/// [`ApiError`] listing every problem found.
+pub fn parse_submission(body: &str) -> Result<Submission, ApiError> {
+    let value: serde_json::Value = serde_json::from_str(body).map_err(|e| ApiError {
+        status: StatusCode::BAD_REQUEST,
+        errors: vec![FieldError {
+            path: String::new(),
+            value: String::new(),
+            message: e.to_string(),
+            line: Some(e.line()),
+            column: Some(e.column()),
+        }],
+    })?;
+    let Some(object) = value.as_object() else {
+        return Err(invalid(vec![FieldError::new(
+            "",
+            short_text(&value.to_string()),
+            "must be a JSON object: a scene (with \"version\") or the short form {\"modulus_n_per_m\", \"diameter_mm\", ...}",
+        )]));
+    };
+    let (scene, short) = if object.contains_key("version") {
+        let scene =
+            Scene::from_json_str(body).map_err(|e| invalid(e.errors().iter().map(FieldError::from).collect()))?;
+        (scene, false)
+    } else {
+        (short_form_scene(body)?, true)
+    };
+    let mut errors = server_limits(&scene);
+    if short {
+        errors.iter_mut().for_each(|e| e.path = short_form_path(&e.path));
+    }
+    if !errors.is_empty() {
+        return Err(invalid(errors));
+    }
+    let parameters = Parameters::of(&scene);
+    let name = if scene.name.trim().is_empty() { parameters.label() } else { scene.name.clone() };
+    Ok(Submission { scene, name, parameters })
+}
+
+fn invalid(errors: Vec<FieldError>) -> ApiError {
+    ApiError { status: StatusCode::UNPROCESSABLE_ENTITY, errors }
+}
+
+fn short_text(s: &str) -> String {
+    s.chars().take(80).collect()
+}
+
+/// The scene of a short-form request: case C4 with the given fields replaced.
+fn short_form_scene(body: &str) -> Result<Scene, ApiError> {
+    let mut de = serde_json::Deserializer::from_str(body);
+    let form: ShortForm = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let mut message = inner.to_string();
+        let suffix = format!(" at line {} column {}", inner.line(), inner.column());
+        if let Some(m) = message.strip_suffix(&suffix) {
+            message = m.to_string();
+        }
+        // An unknown field is reported on the object that holds it; name the field itself.
+        let path = match message.strip_prefix("unknown field `").and_then(|r| r.split('`').next()) {
+            Some(field) => field.to_string(),
+            None if path == "." => String::new(),
+            None => path,
+        };
+        invalid(vec![FieldError {
+            path,
+            value: String::new(),
+            message,
+            line: Some(inner.line()),
+            column: Some(inner.column()),
+        }])
+    })?;
+    let mut scene = Scene::from_json_str(assets::C4_SCENE)
+        .map_err(|e| ApiError::internal("the embedded C4 scene is invalid", e))?;
+    // An empty name is replaced by the parameters' label.
+    scene.name = form.name.clone().unwrap_or_default();
+    let capsule = scene.capsules.first_mut().ok_or_else(|| ApiError::internal("the C4 scene", "has no capsule"))?;
+    if let Some(e) = form.modulus_n_per_m {
+        capsule.membrane.modulus_n_per_m = e;
+    }
+    if let Some(d) = form.diameter_mm {
+        capsule.shape = ShapeSpec::Circle { diameter_mm: d };
+    }
+    if let Some(ramp) = form.ramp {
+        scene.inflow.ramp.kind = ramp;
+    }
+    if let Some(r) = form.resolution {
+        scene.numerics.mesh.resolution = Some(r);
+        scene.numerics.mesh.elements_along = None;
+        scene.numerics.mesh.elements_across = None;
+        scene.numerics.mesh.refinement = 1;
+    }
+    if let Some(t) = form.end_time_s {
+        scene.numerics.end_time_s = t;
+    }
+    if let Some(c) = form.coupling {
+        scene.numerics.coupling = c;
+    }
+    scene.description = format!(
+        "Case C4 of the paper with the short-form parameters of the server's form: {}",
+        Parameters::of(&scene).label()
+    );
+    let mut errors: Vec<FieldError> = match scene.validate() {
+        Ok(()) => Vec::new(),
+        Err(e) => e.errors().iter().map(FieldError::from).collect(),
+    };
+    if form.name.as_ref().is_some_and(|n| n.chars().count() > MAX_NAME_CHARS) {
+        errors.push(FieldError::new("name", "", format!("must have at most {MAX_NAME_CHARS} characters")));
+    }
+    if errors.is_empty() {
+        Ok(scene)
+    } else {
+        errors.iter_mut().for_each(|e| e.path = short_form_path(&e.path));
+        Err(invalid(errors))
+    }
+}
+
+/// The short-form field behind a scene path, so the form can show the error beside the field it came from.
+fn short_form_path(path: &str) -> String {
+    let short = if path == "capsules[0].membrane.modulus_n_per_m" {
+        "modulus_n_per_m"
+    } else if path.starts_with("capsules[0]") {
+        // The diameter's own range, and "does not fit in the channel" (reported on the capsule or its centre):
+        // the short form sets nothing else of the capsule.
+        "diameter_mm"
+    } else if path == "numerics.end_time_s" {
+        "end_time_s"
+    } else if path.starts_with("numerics.mesh") {
+        "resolution"
+    } else if path.starts_with("inflow.ramp") {
+        "ramp"
+    } else if path == "numerics.coupling" {
+        "coupling"
+    } else {
+        path
+    };
+    short.to_string()
+}
+
+/// The server's own limits, tighter than the scene format's.
+fn server_limits(scene: &Scene) -> Vec<FieldError> {
+    let mut errors = Vec::new();
+    let t = scene.numerics.end_time_s;
+    if t > MAX_END_TIME_S {
+        errors.push(FieldError::new(
+            "numerics.end_time_s",
+            t.to_string(),
+            format!("must be at most {MAX_END_TIME_S} s on this server (use `capflow run` for longer runs)"),
+        ));
+    }
+    let (nx, ny) = scene.numerics.mesh.elements();
+    if nx.saturating_mul(ny) > MAX_ELEMENTS {
+        errors.push(FieldError::new(
+            "numerics.mesh",
+            format!("{nx} x {ny} elements"),
+            format!(
+                "must have at most {MAX_ELEMENTS} elements on this server (paper-x4, 208 x 52); use `capflow run` \
+                 for finer meshes"
+            ),
+        ));
+    }
+    errors
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_empty_short_form_is_case_c4() {
+        let s = parse_submission("{}").unwrap();
+        let c4 = Scene::from_json_str(assets::C4_SCENE).unwrap();
+        assert_eq!(s.scene.capsules, c4.capsules);
+        assert_eq!(s.scene.numerics, c4.numerics);
+        assert_eq!(s.parameters.modulus_n_per_m, Some(0.01));
+        assert_eq!(s.parameters.diameter_mm, Some(0.7));
+        assert_eq!(s.parameters.resolution, "paper");
+    }
+
+    #[test]
+    fn short_form_errors_name_the_short_field() {
+        let e = parse_submission(r#"{"modulus_n_per_m": 0}"#).unwrap_err();
+        assert_eq!(e.status, StatusCode::UNPROCESSABLE_ENTITY);
+        assert_eq!(e.errors[0].path, "modulus_n_per_m");
+        let e = parse_submission(r#"{"diameter_mm": 2.0}"#).unwrap_err();
+        assert!(e.errors.iter().any(|e| e.path == "diameter_mm" && e.message.contains("does not fit")), "{e:?}");
+        let e = parse_submission(r#"{"end_time_s": 100}"#).unwrap_err();
+        assert_eq!(e.errors[0].path, "end_time_s");
+        let e = parse_submission(r#"{"resolution": "paper-x8"}"#).unwrap_err();
+        assert_eq!(e.errors[0].path, "resolution");
+    }
+}
