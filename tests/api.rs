@@ -1,0 +1,470 @@
+//! The HTTP API, route by route, in process (`tower::ServiceExt::oneshot` on the router, real solver threads, a
+//! fresh data directory per test): runs are created, listed, paused, resumed, stopped, downloaded and deleted;
+//! every kind of bad input gets its status code and an error that names the field; unknown ids are 404.
+
+use axum::body::Body;
+use axum::http::{header, Method, Request, StatusCode};
+use axum::Router;
+use capflow_server::app::{self, AppState};
+use capflow_server::runs::RunManager;
+use http_body_util::BodyExt;
+use serde_json::{json, Value};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tower::ServiceExt;
+
+struct Server {
+    router: Router,
+    dir: PathBuf,
+}
+
+fn server(name: &str, max_runs: usize) -> Server {
+    let dir = std::env::temp_dir().join(format!("capflow-api-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let manager = RunManager::open(&dir, max_runs).unwrap();
+    Server { router: app::router(AppState::new(manager)), dir }
+}
+
+struct Answer {
+    status: StatusCode,
+    content_type: String,
+    headers: axum::http::HeaderMap,
+    body: Vec<u8>,
+}
+
+impl Answer {
+    fn json(&self) -> Value {
+        serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&self.body)))
+    }
+    fn text(&self) -> String {
+        String::from_utf8(self.body.clone()).unwrap()
+    }
+}
+
+impl Server {
+    async fn send(&self, request: Request<Body>) -> Answer {
+        let response = self.router.clone().oneshot(request).await.unwrap();
+        let status = response.status();
+        let headers = response.headers().clone();
+        let content_type =
+            headers.get(header::CONTENT_TYPE).map(|v| v.to_str().unwrap().to_string()).unwrap_or_default();
+        let body = response.into_body().collect().await.unwrap().to_bytes().to_vec();
+        Answer { status, content_type, headers, body }
+    }
+
+    async fn call(&self, method: Method, uri: &str, body: Option<&str>) -> Answer {
+        let body = body.map(|b| Body::from(b.to_string())).unwrap_or_else(Body::empty);
+        self.send(Request::builder().method(method).uri(uri).body(body).unwrap()).await
+    }
+
+    async fn get(&self, uri: &str) -> Answer {
+        self.call(Method::GET, uri, None).await
+    }
+
+    async fn post(&self, uri: &str, body: &str) -> Answer {
+        self.call(Method::POST, uri, Some(body)).await
+    }
+
+    async fn create(&self, body: &str) -> Value {
+        let a = self.post("/api/runs", body).await;
+        assert_eq!(a.status, StatusCode::CREATED, "{}", a.text());
+        a.json()
+    }
+
+    /// Polls the run until `done` holds, for at most `timeout`.
+    async fn wait_for(&self, id: &str, timeout: Duration, done: impl Fn(&Value) -> bool) -> Value {
+        let start = Instant::now();
+        loop {
+            let info = self.get(&format!("/api/runs/{id}")).await.json();
+            if done(&info) {
+                return info;
+            }
+            assert!(start.elapsed() < timeout, "timed out waiting for {id}: {info}");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn scene(name: &str) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(root().join("assets/scenes").join(name)).unwrap()).unwrap()
+}
+
+/// The rows of a log, as maps from column name to value (columns are found by name, never by position).
+fn rows(csv: &str) -> Vec<std::collections::HashMap<String, f64>> {
+    let mut lines = csv.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            header.iter().zip(l.split(',')).filter_map(|(h, v)| v.parse::<f64>().ok().map(|v| (h.clone(), v))).collect()
+        })
+        .collect()
+}
+
+fn error_paths(v: &Value) -> Vec<String> {
+    v["errors"].as_array().unwrap().iter().map(|e| e["path"].as_str().unwrap().to_string()).collect()
+}
+
+fn is_final(v: &Value) -> bool {
+    !matches!(v["status"].as_str().unwrap(), "queued" | "running" | "paused")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_the_page_and_unknown_paths() {
+    let s = server("health", 3);
+    let health = s.get("/api/health").await;
+    assert_eq!(health.status, StatusCode::OK);
+    let h = health.json();
+    assert_eq!(h["max_concurrent_runs"], 3);
+    assert_eq!(h["cores"].as_u64().unwrap() as usize, std::thread::available_parallelism().unwrap().get());
+    assert_eq!(h["version"], env!("CARGO_PKG_VERSION"));
+
+    let index = s.get("/").await;
+    assert_eq!(index.status, StatusCode::OK);
+    assert!(index.content_type.starts_with("text/html"), "{}", index.content_type);
+    assert!(index.text().to_lowercase().contains("<html") || index.text().contains("no page"));
+    // The page's files, with the content types a browser needs for ES modules and styles, when the page is built in.
+    if root().join("web/index.html").exists() {
+        for (file, kind) in
+            [("app.js", "javascript"), ("view.js", "javascript"), ("chart.js", "javascript"), ("style.css", "text/css")]
+        {
+            if !root().join("web").join(file).exists() {
+                continue;
+            }
+            let a = s.get(&format!("/{file}")).await;
+            assert_eq!(a.status, StatusCode::OK, "{file}");
+            assert!(a.content_type.contains(kind), "{file}: {}", a.content_type);
+            assert_eq!(a.body, std::fs::read(root().join("web").join(file)).unwrap(), "{file} is served as written");
+        }
+    }
+    for path in ["/nope.js", "/api/nope", "/api/runs/r-000001/nope"] {
+        let a = s.get(path).await;
+        assert_eq!(a.status, StatusCode::NOT_FOUND, "{path}");
+        assert!(a.json()["errors"][0]["message"].is_string(), "{path}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_no_capsule_reference_curves() {
+    let s = server("reference", 1);
+    let mut peaks = Vec::new();
+    for query in ["", "?ramp=parabolic", "?ramp=tanh"] {
+        let a = s.get(&format!("/api/reference/no-capsule{query}")).await;
+        assert_eq!(a.status, StatusCode::OK, "{query}");
+        let v = a.json();
+        let t: Vec<f64> = v["time_s"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let dp: Vec<f64> = v["pressure_drop_pa"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        assert_eq!(t.len(), dp.len());
+        assert!(t.len() > 100 && t.windows(2).all(|w| w[1] > w[0]), "{query}");
+        // Settles to the steady no-capsule drop of the paper mesh; overshoots it during the ramp.
+        assert!((dp.last().unwrap() - 0.2365148).abs() < 1e-5, "{query}");
+        let (k, peak) = dp.iter().enumerate().fold((0, f64::MIN), |m, (k, &d)| if d > m.1 { (k, d) } else { m });
+        assert!(peak > 1.05 * 0.2365148, "{query}: peak {peak}");
+        peaks.push((t[k], peak));
+    }
+    assert_eq!(peaks[0], peaks[1], "parabolic is the default");
+    assert!((peaks[1].1 - 0.25467).abs() < 1e-4 && (peaks[1].0 - 0.14).abs() < 0.01, "{peaks:?}");
+    assert!(peaks[2].0 < peaks[1].0, "the tanh ramp peaks earlier: {peaks:?}");
+    let bad = s.get("/api/reference/no-capsule?ramp=linear").await;
+    assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(error_paths(&bad.json()), ["ramp"]);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_inputs_are_refused_with_the_field_and_the_limit() {
+    let s = server("bad", 1);
+    let with = |edit: &dyn Fn(&mut Value)| {
+        let mut v = scene("no-capsule.json");
+        edit(&mut v);
+        v.to_string()
+    };
+    let capsule = json!({"shape": {"kind": "circle", "diameter_mm": 0.7}, "centre_mm": [0.45, 0.0],
+                         "membrane": {"modulus_n_per_m": -0.1}});
+    // (what, body, status, the path of an error, words of its message)
+    let cases: Vec<(&str, String, u16, &str, &[&str])> = vec![
+        ("malformed JSON", r#"{"modulus_n_per_m": "#.into(), 400, "", &["EOF"]),
+        ("not an object", "[1, 2]".into(), 422, "", &["object"]),
+        ("unknown short-form field", r#"{"colour": "blue"}"#.into(), 422, "colour", &["unknown field"]),
+        (
+            "unknown scene field",
+            with(&|v| v["fluid"]["colour"] = json!("blue")),
+            422,
+            "fluid.colour",
+            &["unknown field"],
+        ),
+        ("wrong type", r#"{"modulus_n_per_m": "stiff"}"#.into(), 422, "modulus_n_per_m", &["invalid type"]),
+        ("E = 0", r#"{"modulus_n_per_m": 0}"#.into(), 422, "modulus_n_per_m", &["> 0"]),
+        (
+            "E < 0 in a scene",
+            with(&|v| v["capsules"] = json!([capsule])),
+            422,
+            "capsules[0].membrane.modulus_n_per_m",
+            &["> 0"],
+        ),
+        ("capsule too large", r#"{"diameter_mm": 1.2}"#.into(), 422, "diameter_mm", &["does not fit"]),
+        ("unknown resolution", r#"{"resolution": "paper-x64"}"#.into(), 422, "resolution", &["unknown variant"]),
+        ("resolution beyond the server's limit", r#"{"resolution": "paper-x8"}"#.into(), 422, "resolution", &["10816"]),
+        (
+            "absurd mesh in a scene",
+            with(&|v| v["numerics"]["mesh"] = json!({"elements_along": 5000, "elements_across": 1000})),
+            422,
+            "numerics.mesh",
+            &["100000"],
+        ),
+        ("end time beyond the server's limit", r#"{"end_time_s": 61}"#.into(), 422, "end_time_s", &["60 s"]),
+        (
+            "end time beyond the scene limit",
+            with(&|v| v["numerics"]["end_time_s"] = json!(1e5)),
+            422,
+            "numerics.end_time_s",
+            &["10000"],
+        ),
+        ("end time 0", r#"{"end_time_s": 0}"#.into(), 422, "end_time_s", &["(0,"]),
+        ("unknown ramp", r#"{"ramp": "linear"}"#.into(), 422, "ramp", &["unknown variant"]),
+    ];
+    for (what, body, status, path, words) in cases {
+        let a = s.post("/api/runs", &body).await;
+        assert_eq!(a.status.as_u16(), status, "{what}: {}", a.text());
+        assert!(a.content_type.starts_with("application/json"), "{what}");
+        let v = a.json();
+        let e = v["errors"].as_array().unwrap().iter().find(|e| e["path"] == path);
+        let e = e.unwrap_or_else(|| panic!("{what}: no error at {path:?}: {v}"));
+        for w in words {
+            assert!(e["message"].as_str().unwrap().contains(w), "{what}: {w:?} not in {e}");
+        }
+    }
+    // Malformed JSON names line and column.
+    let a = s.post("/api/runs", "{\n  \"version\": 1,\n  \"channel\": {,\n}").await;
+    assert_eq!(a.status, StatusCode::BAD_REQUEST);
+    let e = &a.json()["errors"][0];
+    assert_eq!((e["line"].as_u64(), e["column"].as_u64()), (Some(3), Some(15)), "{e}");
+    // Type errors in a scene keep their position too.
+    let a = s.post("/api/runs", &with(&|v| v["fluid"]["colour"] = json!("blue"))).await;
+    assert!(a.json()["errors"][0]["line"].as_u64().is_some());
+    // Invalid UTF-8.
+    let request = Request::post("/api/runs").body(Body::from(vec![b'{', 0xff, b'}'])).unwrap();
+    assert_eq!(s.send(request).await.status, StatusCode::BAD_REQUEST);
+    // A body over 1 MiB: refused from its Content-Length, and when it arrives in chunks without one.
+    let big = format!("{{\"name\": \"{}\"}}", "x".repeat(1 << 20));
+    let request = Request::post("/api/runs").header(header::CONTENT_LENGTH, big.len()).body(Body::from(big.clone()));
+    let a = s.send(request.unwrap()).await;
+    assert_eq!(a.status, StatusCode::PAYLOAD_TOO_LARGE);
+    assert!(a.json()["errors"][0]["message"].as_str().unwrap().contains("1 MiB"));
+    let chunks: Vec<Result<Vec<u8>, std::io::Error>> =
+        big.as_bytes().chunks(64 << 10).map(|c| Ok(c.to_vec())).collect();
+    let request = Request::post("/api/runs").body(Body::from_stream(futures_util::stream::iter(chunks))).unwrap();
+    let a = s.send(request).await;
+    assert_eq!(a.status, StatusCode::PAYLOAD_TOO_LARGE);
+    assert!(a.json()["errors"].is_array());
+    // A body just under the limit is read (and refused for its content: a name that long).
+    let long_name = format!("{{\"name\": \"{}\"}}", "x".repeat(1000));
+    assert_eq!(error_paths(&s.post("/api/runs", &long_name).await.json()), ["name"]);
+    // Nothing was created.
+    assert_eq!(s.get("/api/runs").await.json()["runs"], json!([]));
+    let folders: Vec<_> =
+        std::fs::read_dir(&s.dir).unwrap().filter(|e| e.as_ref().unwrap().file_type().unwrap().is_dir()).collect();
+    assert!(folders.is_empty(), "{folders:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_run_from_creation_to_deletion() {
+    let s = server("life", 2);
+    let created = s.post("/api/runs", r#"{"name": "short", "end_time_s": 0.03, "modulus_n_per_m": 0.02}"#).await;
+    assert_eq!(created.status, StatusCode::CREATED, "{}", created.text());
+    let info = created.json();
+    let id = info["id"].as_str().unwrap().to_string();
+    assert_eq!(id, "r-000001");
+    assert_eq!(created.headers[header::LOCATION], "/api/runs/r-000001");
+    assert!(matches!(info["status"].as_str().unwrap(), "running" | "completed"), "{info}");
+    assert_eq!((info["modulus_n_per_m"].as_f64(), info["diameter_mm"].as_f64()), (Some(0.02), Some(0.7)));
+    assert_eq!((info["ramp"].as_str(), info["resolution"].as_str()), (Some("parabolic"), Some("paper")));
+    assert_eq!(info["end_time_s"], 0.03);
+    assert_eq!(info["name"], "short");
+
+    let done = s.wait_for(&id, Duration::from_secs(120), is_final).await;
+    assert_eq!(done["status"], "completed", "{done}");
+    assert!((done["time_s"].as_f64().unwrap() - 0.03).abs() < 1e-9, "{done}");
+    let steps = done["steps"].as_u64().unwrap();
+    assert!(steps >= 3, "{done}");
+    assert!(done["reason"].as_str().unwrap().contains("end time"), "{done}");
+    let listed = s.get("/api/runs").await.json();
+    assert_eq!(listed["runs"].as_array().unwrap().len(), 1);
+    assert_eq!(listed["runs"][0], done);
+
+    // The log: one row per step, time increasing to the end time, its peak the run's.
+    let log = s.get(&format!("/api/runs/{id}/log.csv")).await;
+    assert_eq!(log.status, StatusCode::OK);
+    assert!(log.content_type.starts_with("text/csv"), "{}", log.content_type);
+    assert!(log.headers[header::CONTENT_DISPOSITION].to_str().unwrap().contains("r-000001-log.csv"));
+    let rows = rows(&log.text());
+    assert_eq!(rows.len() as u64, steps);
+    let times: Vec<f64> = rows.iter().map(|r| r["time_s"]).collect();
+    assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
+    assert!((times.last().unwrap() - 0.03).abs() < 1e-8);
+    let peak = rows.iter().map(|r| r["pressure_drop_pa"]).fold(f64::MIN, f64::max);
+    let reported = done["peak_pressure_drop_pa"].as_f64().unwrap();
+    assert!((peak - reported).abs() <= 1e-8 * reported && peak > 0.1, "{peak} vs {reported}");
+    let summary = s.get(&format!("/api/runs/{id}/summary.json")).await;
+    assert_eq!(summary.content_type, "application/json");
+    let summary = summary.json();
+    assert_eq!((summary["status"].as_str(), summary["steps"].as_u64()), (Some("completed"), Some(steps)));
+    let scene = s.get(&format!("/api/runs/{id}/scene.json")).await.json();
+    assert_eq!(scene["numerics"]["end_time_s"], 0.03);
+    assert_eq!(scene["capsules"][0]["membrane"]["modulus_n_per_m"], 0.02);
+    assert_eq!(scene["capsules"][0]["shape"]["diameter_mm"], 0.7);
+
+    // The zip holds the whole folder, the same bytes as the single downloads.
+    let zip = s.get(&format!("/api/runs/{id}/run.zip")).await;
+    assert_eq!((zip.status, zip.content_type.as_str()), (StatusCode::OK, "application/zip"));
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zip.body.clone())).unwrap();
+    let mut names: Vec<String> = archive.file_names().map(|n| n.unwrap().to_string()).collect();
+    names.sort();
+    assert_eq!(names, ["r-000001/log.csv", "r-000001/run.json", "r-000001/scene.json", "r-000001/summary.json"]);
+    let mut zipped_log = String::new();
+    std::io::Read::read_to_string(&mut archive.by_name("r-000001/log.csv").unwrap(), &mut zipped_log).unwrap();
+    assert_eq!(zipped_log, log.text());
+    assert_eq!(archive.by_name("r-000001/log.csv").unwrap().compression(), zip::CompressionMethod::Deflated);
+
+    // A finished run can be neither paused, resumed nor stopped.
+    for action in ["pause", "resume", "stop"] {
+        let a = s.post(&format!("/api/runs/{id}/{action}"), "").await;
+        assert_eq!(a.status, StatusCode::CONFLICT, "{action}");
+        let e = &a.json()["errors"][0];
+        assert_eq!((e["path"].as_str(), e["value"].as_str()), (Some("status"), Some("completed")), "{action}");
+        assert!(e["message"].as_str().unwrap().contains(action));
+    }
+
+    // DELETE removes it and its folder.
+    assert!(s.dir.join(&id).join("log.csv").exists());
+    let deleted = s.call(Method::DELETE, &format!("/api/runs/{id}"), None).await;
+    assert_eq!(deleted.status, StatusCode::NO_CONTENT);
+    assert!(!s.dir.join(&id).exists());
+    assert_eq!(s.get(&format!("/api/runs/{id}")).await.status, StatusCode::NOT_FOUND);
+    assert_eq!(s.get(&format!("/api/runs/{id}/log.csv")).await.status, StatusCode::NOT_FOUND);
+    assert_eq!(s.call(Method::DELETE, &format!("/api/runs/{id}"), None).await.status, StatusCode::NOT_FOUND);
+    assert_eq!(s.get("/api/runs").await.json()["runs"], json!([]));
+    // Ids are never reused.
+    assert_eq!(s.create(r#"{"end_time_s": 0.001}"#).await["id"], "r-000002");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_whole_scene_runs_as_given() {
+    let s = server("scene", 1);
+    // The straight channel in Stokes flow: one steady solve, plane Poiseuille flow.
+    let info = s.create(&scene("straight.json").to_string()).await;
+    let id = info["id"].as_str().unwrap();
+    assert_eq!((info["modulus_n_per_m"].clone(), info["ramp"].as_str()), (Value::Null, Some("none")));
+    let done = s.wait_for(id, Duration::from_secs(60), is_final).await;
+    assert_eq!((done["status"].as_str(), done["steps"].as_u64()), (Some("completed"), Some(1)), "{done}");
+    let exact = 12.0 * 1e-3 * 2.0845e-6 * 4.5e-3 / 1e-9;
+    let dp = done["peak_pressure_drop_pa"].as_f64().unwrap();
+    assert!((dp - exact).abs() < 1e-8 * exact, "dp {dp} vs {exact}");
+    let summary = s.get(&format!("/api/runs/{id}/summary.json")).await.json();
+    assert_eq!(summary["counters"]["solves"], 1);
+    assert_eq!(done["name"], "straight");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pause_resume_and_stop() {
+    let s = server("pause", 1);
+    let id = s.create(r#"{"end_time_s": 5}"#).await["id"].as_str().unwrap().to_string();
+    s.wait_for(&id, Duration::from_secs(60), |v| v["steps"].as_u64().unwrap() >= 2).await;
+    let paused = s.post(&format!("/api/runs/{id}/pause"), "").await;
+    assert_eq!(paused.status, StatusCode::OK);
+    assert_eq!(paused.json()["status"], "paused");
+    assert_eq!(s.post(&format!("/api/runs/{id}/pause"), "").await.status, StatusCode::CONFLICT);
+    // The step in progress ends; then nothing moves.
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let before = s.get(&format!("/api/runs/{id}")).await.json();
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let after = s.get(&format!("/api/runs/{id}")).await.json();
+    assert_eq!(after["status"], "paused");
+    assert_eq!((before["steps"].clone(), before["time_s"].clone()), (after["steps"].clone(), after["time_s"].clone()));
+    let log_rows = rows(&s.get(&format!("/api/runs/{id}/log.csv")).await.text()).len() as u64;
+    assert_eq!(log_rows, after["steps"].as_u64().unwrap(), "the log is downloadable while the run is paused");
+
+    let resumed = s.post(&format!("/api/runs/{id}/resume"), "").await;
+    assert_eq!((resumed.status, resumed.json()["status"].as_str()), (StatusCode::OK, Some("running")));
+    assert_eq!(s.post(&format!("/api/runs/{id}/resume"), "").await.status, StatusCode::CONFLICT);
+    let steps = after["steps"].as_u64().unwrap();
+    s.wait_for(&id, Duration::from_secs(60), |v| v["steps"].as_u64().unwrap() > steps).await;
+
+    let stopped = s.post(&format!("/api/runs/{id}/stop"), "").await;
+    assert_eq!(stopped.status, StatusCode::OK);
+    let stopped = stopped.json();
+    assert_eq!(stopped["status"], "stopped", "{stopped}");
+    assert!(stopped["reason"].as_str().unwrap().contains("stopped on request"));
+    assert!(stopped["time_s"].as_f64().unwrap() < 5.0);
+    let summary = s.get(&format!("/api/runs/{id}/summary.json")).await.json();
+    assert_eq!((summary["status"].as_str(), summary["steps"].as_u64()), (Some("stopped"), stopped["steps"].as_u64()));
+    for action in ["pause", "resume", "stop"] {
+        assert_eq!(s.post(&format!("/api/runs/{id}/{action}"), "").await.status, StatusCode::CONFLICT, "{action}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn runs_beyond_the_limit_wait_in_a_queue() {
+    let s = server("queue", 1);
+    let a = s.create(r#"{"end_time_s": 5}"#).await;
+    let b = s.create(r#"{"end_time_s": 0.01}"#).await;
+    let c = s.create(r#"{"end_time_s": 0.01}"#).await;
+    let d = s.create(r#"{"end_time_s": 0.01}"#).await;
+    let [a, b, c, d] = [a, b, c, d].map(|v| v["id"].as_str().unwrap().to_string());
+    for (id, place) in [(&b, 1), (&c, 2), (&d, 3)] {
+        let info = s.get(&format!("/api/runs/{id}")).await.json();
+        assert_eq!((info["status"].as_str(), info["queue_position"].as_u64()), (Some("queued"), Some(place)));
+    }
+    assert_eq!(s.get(&format!("/api/runs/{a}")).await.json()["queue_position"], Value::Null);
+    // Nothing to download before it starts; a queued run cannot be paused.
+    let log = s.get(&format!("/api/runs/{b}/log.csv")).await;
+    assert_eq!(log.status, StatusCode::NOT_FOUND);
+    assert!(log.json()["errors"][0]["message"].as_str().unwrap().contains("queued"));
+    assert_eq!(s.post(&format!("/api/runs/{b}/pause"), "").await.status, StatusCode::CONFLICT);
+    // Stopping or deleting a queued run moves the others up.
+    let stopped = s.post(&format!("/api/runs/{b}/stop"), "").await.json();
+    assert_eq!((stopped["status"].as_str(), stopped["queue_position"].clone()), (Some("stopped"), Value::Null));
+    assert_eq!(s.get(&format!("/api/runs/{c}")).await.json()["queue_position"], 1);
+    assert_eq!(s.call(Method::DELETE, &format!("/api/runs/{c}"), None).await.status, StatusCode::NO_CONTENT);
+    assert_eq!(s.get(&format!("/api/runs/{d}")).await.json()["queue_position"], 1);
+    // When the running one ends, the next starts and completes.
+    assert_eq!(s.post(&format!("/api/runs/{a}/stop"), "").await.json()["status"], "stopped");
+    let done = s.wait_for(&d, Duration::from_secs(60), is_final).await;
+    assert_eq!(done["status"], "completed", "{done}");
+    // Newest first.
+    let ids: Vec<String> = s.get("/api/runs").await.json()["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_str().unwrap().into())
+        .collect();
+    assert_eq!(ids, [d.clone(), b.clone(), a.clone()]);
+    assert!(!s.dir.join(&c).exists());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn unknown_ids_are_404() {
+    let s = server("ids", 1);
+    for id in ["r-999999", "r-", "nonsense", "..%2F..%2Fetc", "r-1%2F..", "r-00000000000000000000000001"] {
+        for (method, suffix) in [
+            (Method::GET, ""),
+            (Method::DELETE, ""),
+            (Method::POST, "/pause"),
+            (Method::POST, "/resume"),
+            (Method::POST, "/stop"),
+            (Method::GET, "/log.csv"),
+            (Method::GET, "/summary.json"),
+            (Method::GET, "/scene.json"),
+            (Method::GET, "/run.zip"),
+        ] {
+            let a = s.call(method.clone(), &format!("/api/runs/{id}{suffix}"), None).await;
+            assert_eq!(a.status, StatusCode::NOT_FOUND, "{method} {id}{suffix}");
+            let e = &a.json()["errors"][0];
+            assert_eq!(e["path"], "id", "{method} {id}{suffix}");
+            assert_eq!(e["message"], "no run with this id");
+        }
+    }
+}

@@ -1,0 +1,189 @@
+//! Restarts of the real binary on one data directory: a run that completed and one cut off by a kill are both
+//! listed after the restart (completed, interrupted) and their logs download; ids keep increasing even after
+//! the newest run is deleted; a run going when the server gets SIGTERM is stopped, and says so.
+
+use serde_json::Value;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Server {
+    child: Child,
+    url: String,
+    agent: ureq::Agent,
+}
+
+impl Server {
+    /// Starts `capflow serve` on a free port and reads the URL it prints.
+    fn start(dir: &Path, log_name: &str) -> Server {
+        let log = std::fs::File::create(dir.with_extension(log_name)).unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_capflow"))
+            .args(["serve", "--port", "0", "--no-default-run", "--max-runs", "2", "--data-dir"])
+            .arg(dir)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::from(log))
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        let url = line
+            .strip_prefix("capflow serving on ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .trim()
+            .to_string();
+        assert!(url.starts_with("http://127.0.0.1:") && url.ends_with('/'), "{url}");
+        let agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
+        Server { child, url, agent }
+    }
+
+    fn get(&self, path: &str) -> (u16, String) {
+        let mut r = self.agent.get(format!("{}{path}", self.url)).call().unwrap();
+        (r.status().as_u16(), r.body_mut().read_to_string().unwrap())
+    }
+
+    fn get_bytes(&self, path: &str) -> (u16, Vec<u8>) {
+        let mut r = self.agent.get(format!("{}{path}", self.url)).call().unwrap();
+        (r.status().as_u16(), r.body_mut().read_to_vec().unwrap())
+    }
+
+    fn json(&self, path: &str) -> Value {
+        let (status, body) = self.get(path);
+        assert_eq!(status, 200, "{path}: {body}");
+        serde_json::from_str(&body).unwrap()
+    }
+
+    fn post(&self, path: &str, body: &str) -> (u16, Value) {
+        let mut r = self.agent.post(format!("{}{path}", self.url)).send(body).unwrap();
+        let text = r.body_mut().read_to_string().unwrap();
+        (r.status().as_u16(), serde_json::from_str(&text).unwrap_or(Value::Null))
+    }
+
+    fn create(&self, body: &str) -> String {
+        let (status, v) = self.post("api/runs", body);
+        assert_eq!(status, 201, "{v}");
+        v["id"].as_str().unwrap().to_string()
+    }
+
+    fn wait_for(&self, id: &str, done: impl Fn(&Value) -> bool) -> Value {
+        let start = Instant::now();
+        loop {
+            let v = self.json(&format!("api/runs/{id}"));
+            if done(&v) {
+                return v;
+            }
+            assert!(start.elapsed() < Duration::from_secs(120), "timed out: {v}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// SIGKILL: nothing is written after it.
+    fn kill(mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+
+    /// SIGTERM: the server stops its runs and exits.
+    fn terminate(mut self) {
+        let pid = self.child.id().to_string();
+        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+        let start = Instant::now();
+        while self.child.try_wait().unwrap().is_none() {
+            assert!(start.elapsed() < Duration::from_secs(30), "the server did not exit after SIGTERM");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn log_times(csv: &str) -> Vec<f64> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let t = header.iter().position(|h| *h == "time_s").unwrap();
+    lines.map(|l| l.split(',').nth(t).unwrap().parse().unwrap()).collect()
+}
+
+fn ids(list: &Value) -> Vec<(String, String)> {
+    list["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| (r["id"].as_str().unwrap().to_string(), r["status"].as_str().unwrap().to_string()))
+        .collect()
+}
+
+#[test]
+fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("capflow-restart-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+
+    let first = Server::start(&dir, "first.log");
+    let done = first.create(r#"{"name": "finished", "end_time_s": 0.03}"#);
+    let cut = first.create(r#"{"name": "cut off", "end_time_s": 30}"#);
+    let done_info = first.wait_for(&done, |v| v["status"] == "completed");
+    first.wait_for(&cut, |v| v["steps"].as_u64().unwrap() >= 3);
+    let (status, partial) = first.get(&format!("api/runs/{cut}/log.csv"));
+    assert_eq!(status, 200);
+    assert!(log_times(&partial).len() >= 3, "the log of a running run downloads");
+    first.kill();
+
+    let second = Server::start(&dir, "second.log");
+    let list = second.json("api/runs");
+    assert_eq!(ids(&list), [(cut.clone(), "interrupted".into()), (done.clone(), "completed".into())]);
+    let (c, d) = (&list["runs"][0], &list["runs"][1]);
+    assert_eq!(d, &done_info, "the completed run is listed as it was");
+    assert_eq!(c["name"], "cut off");
+    assert!(c["reason"].as_str().unwrap().contains("server stopped"), "{c}");
+    // Its log, as far as it got; the list says how far.
+    let (status, log) = second.get(&format!("api/runs/{cut}/log.csv"));
+    assert_eq!(status, 200);
+    let times = log_times(&log);
+    assert!(times.len() >= 3 && times.windows(2).all(|w| w[1] > w[0]));
+    assert_eq!(c["steps"].as_u64().unwrap() as usize, times.len());
+    assert_eq!(c["time_s"].as_f64().unwrap(), *times.last().unwrap());
+    assert!(c["time_s"].as_f64().unwrap() < 30.0);
+    let (status, log) = second.get(&format!("api/runs/{done}/log.csv"));
+    assert_eq!(status, 200);
+    assert_eq!(log_times(&log).len() as u64, d["steps"].as_u64().unwrap());
+    // The zip of the interrupted run holds what was written, the summary that still says running included.
+    let (status, zip) = second.get_bytes(&format!("api/runs/{cut}/run.zip"));
+    assert_eq!(status, 200);
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zip)).unwrap();
+    let mut summary = String::new();
+    std::io::Read::read_to_string(&mut archive.by_name(&format!("{cut}/summary.json")).unwrap(), &mut summary).unwrap();
+    assert_eq!(serde_json::from_str::<Value>(&summary).unwrap()["status"], "running");
+    assert!(archive.by_name(&format!("{cut}/log.csv")).is_ok() && archive.by_name(&format!("{cut}/run.json")).is_ok());
+    // An interrupted run cannot be resumed.
+    for action in ["pause", "resume", "stop"] {
+        assert_eq!(second.post(&format!("api/runs/{cut}/{action}"), "").0, 409, "{action}");
+    }
+
+    // Ids keep increasing, even when the newest run is deleted before the next restart.
+    let going = second.create(r#"{"end_time_s": 30}"#);
+    let newest = second.create(r#"{"end_time_s": 0.001}"#);
+    assert_eq!((going.as_str(), newest.as_str()), ("r-000003", "r-000004"));
+    second.wait_for(&newest, |v| v["status"] == "completed");
+    let mut r = second.agent.delete(format!("{}api/runs/{newest}", second.url)).call().unwrap();
+    assert_eq!(r.status().as_u16(), 204, "{}", r.body_mut().read_to_string().unwrap());
+    second.wait_for(&going, |v| v["steps"].as_u64().unwrap() >= 1);
+    second.terminate();
+
+    let third = Server::start(&dir, "third.log");
+    let list = third.json("api/runs");
+    assert_eq!(
+        ids(&list),
+        [(going.clone(), "stopped".into()), (cut.clone(), "interrupted".into()), (done.clone(), "completed".into())]
+    );
+    let summary = third.json(&format!("api/runs/{going}/summary.json"));
+    assert_eq!(summary["status"], "stopped", "SIGTERM stops the runs, and their summaries say so");
+    assert_eq!(third.create(r#"{"end_time_s": 0.001}"#), "r-000005");
+    third.kill();
+}
