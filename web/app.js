@@ -83,7 +83,8 @@ function errorText(data, fallback) {
 
 function fmt(value, digits, unit = "") {
   if (value === null || value === undefined || !Number.isFinite(value)) return "—";
-  return `${Number(value).toFixed(digits)}${unit ? ` ${unit}` : ""}`;
+  const v = Math.abs(value) < 0.5 * 10 ** -digits ? 0 : Number(value); // no "-0.000"
+  return `${v.toFixed(digits)}${unit ? ` ${unit}` : ""}`;
 }
 
 function sig(value, digits = 4) {
@@ -173,7 +174,7 @@ class App {
     this.references = new Map(); // ramp -> Promise<{time_s, pressure_drop_pa}>
     this.current = null; // see watch()
     this.stream = null;
-    this.consoleErrors = [];
+    this.pageErrors = [];
     this.bindControls();
     this.exposeForTests();
   }
@@ -727,7 +728,13 @@ class App {
     const parts = [`${c.id}: ${c.status}`, `stream ${c.connection}`];
     if (c.connection === "connected" && c.status === "running") parts.push(`${fps} frames/s`);
     if (c.info.reason && FINISHED.has(c.status)) parts.push(c.info.reason);
+    if (this.pageErrors.length > 0) parts.unshift(`Page error: ${this.pageErrors[this.pageErrors.length - 1]}`);
     this.setStatusLine(parts.join(" · "));
+  }
+
+  pageError(message) {
+    this.pageErrors.push(message);
+    this.setStatusLine(`Page error: ${message}`);
   }
 
   setStatusLine(text) {
@@ -761,6 +768,7 @@ class App {
           areaChange: points(app.areaChart.get("current")),
           chartSeries: [...app.dpChart.series.keys()],
           runs: app.runs.map((r) => ({ ...r })),
+          pageErrors: [...app.pageErrors],
         };
       },
     });
@@ -768,4 +776,7 @@ class App {
 }
 
 const app = new App();
+// An error nobody caught still shows, in the status line (and in the state the tests read).
+window.addEventListener("error", (e) => app.pageError(e.message));
+window.addEventListener("unhandledrejection", (e) => app.pageError(String(e.reason?.message ?? e.reason)));
 app.start();

@@ -104,7 +104,15 @@ export class ChannelView {
     this.probe = null; // {x, y} in mm
     this.pending = false;
     this.image = null;
-    new ResizeObserver(() => this.resize()).observe(canvas.parentElement);
+    // Only a new width matters (the height follows from it); resizing on the next frame, not inside the
+    // observer's callback, keeps the canvas's own height change from looping back into the observer.
+    this.observedWidth = 0;
+    new ResizeObserver(() => {
+      const w = canvas.parentElement.clientWidth;
+      if (w === this.observedWidth) return;
+      this.observedWidth = w;
+      requestAnimationFrame(() => this.resize());
+    }).observe(canvas.parentElement);
   }
 
   /** Forgets the colour and arrow scales (a new run). */

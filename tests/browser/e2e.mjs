@@ -314,6 +314,7 @@ async function main() {
     await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: path.join(outDir, "page.png"), fullPage: true });
     log(`screenshot ${path.join(outDir, "page.png")}`);
+    for (const e of (await snap()).pageErrors) problems.push(`error event in the page: ${e}`);
     check(problems.length === 0, `the page reported problems:\n  ${problems.join("\n  ")}`);
     log("PASS");
   } finally {
