@@ -640,7 +640,7 @@ class App {
       watch.replaceChildren(name, id);
       watch.dataset.title = `${title}|${info.id}`;
     }
-    watch.setAttribute("aria-label", `watch ${info.id}`);
+    watch.title = `watch ${info.id}`;
     const status = info.status === "queued" && info.queue_position ? `queued (#${info.queue_position})` : info.status;
     const badge = q("c-status");
     badge.textContent = status;
