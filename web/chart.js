@@ -75,7 +75,7 @@ export class Series {
   }
 }
 
-const MARGIN = { left: 70, right: 14, top: 12, bottom: 40 };
+const MARGIN = { left: 70, right: 24, top: 12, bottom: 40 };
 
 /** A chart of y against time. */
 export class TimeChart {
