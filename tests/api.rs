@@ -237,6 +237,14 @@ async fn bad_inputs_are_refused_with_the_field_and_the_limit() {
             assert!(e["message"].as_str().unwrap().contains(w), "{what}: {w:?} not in {e}");
         }
     }
+    // The short form's errors carry the short form's values (the fit is checked on the capsule's centre).
+    let a = s.post("/api/runs", r#"{"diameter_mm": 5}"#).await.json();
+    assert!(a["errors"].as_array().unwrap().iter().all(|e| e["path"] == "diameter_mm" && e["value"] == "5"), "{a}");
+    let a = s.post("/api/runs", r#"{"modulus_n_per_m": -0.5}"#).await.json();
+    assert_eq!(
+        (a["errors"][0]["path"].as_str(), a["errors"][0]["value"].as_str()),
+        (Some("modulus_n_per_m"), Some("-0.5"))
+    );
     // Malformed JSON names line and column.
     let a = s.post("/api/runs", "{\n  \"version\": 1,\n  \"channel\": {,\n}").await;
     assert_eq!(a.status, StatusCode::BAD_REQUEST);

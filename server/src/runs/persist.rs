@@ -33,17 +33,18 @@ pub struct Parameters {
     pub capsules: usize,
 }
 
-fn kebab<T: Serialize>(v: &T) -> String {
-    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
-}
-
 impl Parameters {
+    /// The name of a unit enum as the scene file spells it (`paper-x2`, `tanh`).
+    pub fn kebab<T: Serialize>(v: &T) -> String {
+        serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
+    }
+
     /// The parameters of `scene`.
     pub fn of(scene: &Scene) -> Self {
         let capsule = scene.capsules.first();
         let mesh = &scene.numerics.mesh;
         let resolution = match mesh.resolution {
-            Some(r) if mesh.refinement == 1 => kebab(&r),
+            Some(r) if mesh.refinement == 1 => Self::kebab(&r),
             _ => {
                 let (nx, ny) = mesh.elements();
                 format!("{nx}x{ny}")
@@ -55,7 +56,7 @@ impl Parameters {
                 ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => Some(diameter_mm),
                 ShapeSpec::Ellipse { .. } => None,
             }),
-            ramp: kebab(&scene.inflow.ramp.kind),
+            ramp: Self::kebab(&scene.inflow.ramp.kind),
             resolution,
             end_time_s: scene.numerics.end_time_s,
             capsules: scene.capsules.len(),

@@ -83,7 +83,7 @@ pub fn parse_submission(body: &str) -> Result<Submission, ApiError> {
     };
     let mut errors = server_limits(&scene);
     if short {
-        errors.iter_mut().for_each(|e| e.path = short_form_path(&e.path));
+        errors.iter_mut().for_each(|e| to_short_form(e, &scene));
     }
     if !errors.is_empty() {
         return Err(invalid(errors));
@@ -166,31 +166,39 @@ fn short_form_scene(body: &str) -> Result<Scene, ApiError> {
     if errors.is_empty() {
         Ok(scene)
     } else {
-        errors.iter_mut().for_each(|e| e.path = short_form_path(&e.path));
+        errors.iter_mut().for_each(|e| to_short_form(e, &scene));
         Err(invalid(errors))
     }
 }
 
-/// The short-form field behind a scene path, so the form can show the error beside the field it came from.
-fn short_form_path(path: &str) -> String {
-    let short = if path == "capsules[0].membrane.modulus_n_per_m" {
-        "modulus_n_per_m"
-    } else if path.starts_with("capsules[0]") {
-        // The diameter's own range, and "does not fit in the channel" (reported on the capsule or its centre):
-        // the short form sets nothing else of the capsule.
-        "diameter_mm"
-    } else if path == "numerics.end_time_s" {
-        "end_time_s"
-    } else if path.starts_with("numerics.mesh") {
-        "resolution"
-    } else if path.starts_with("inflow.ramp") {
-        "ramp"
-    } else if path == "numerics.coupling" {
-        "coupling"
+/// Reports a scene error under the short-form field it came from, with that field's value, so the form can
+/// show it beside the field: "does not fit in the channel" is reported on the capsule's centre, but the
+/// short form only sets its diameter.
+fn to_short_form(e: &mut FieldError, scene: &Scene) {
+    let capsule = scene.capsules.first();
+    let (short, value) = if e.path == "capsules[0].membrane.modulus_n_per_m" {
+        ("modulus_n_per_m", capsule.map(|c| c.membrane.modulus_n_per_m.to_string()))
+    } else if e.path.starts_with("capsules[0]") {
+        let diameter = capsule.and_then(|c| match c.shape {
+            ShapeSpec::Circle { diameter_mm } => Some(diameter_mm.to_string()),
+            _ => None,
+        });
+        ("diameter_mm", diameter)
+    } else if e.path == "numerics.end_time_s" {
+        ("end_time_s", Some(scene.numerics.end_time_s.to_string()))
+    } else if e.path.starts_with("numerics.mesh") {
+        ("resolution", scene.numerics.mesh.resolution.map(|r| Parameters::kebab(&r)))
+    } else if e.path.starts_with("inflow.ramp") {
+        ("ramp", Some(Parameters::kebab(&scene.inflow.ramp.kind)))
+    } else if e.path == "numerics.coupling" {
+        ("coupling", Some(Parameters::kebab(&scene.numerics.coupling)))
     } else {
-        path
+        return;
     };
-    short.to_string()
+    e.path = short.to_string();
+    if let Some(v) = value {
+        e.value = v;
+    }
 }
 
 /// The server's own limits, tighter than the scene format's.
@@ -239,10 +247,11 @@ mod tests {
         assert_eq!(e.status, StatusCode::UNPROCESSABLE_ENTITY);
         assert_eq!(e.errors[0].path, "modulus_n_per_m");
         let e = parse_submission(r#"{"diameter_mm": 2.0}"#).unwrap_err();
-        assert!(e.errors.iter().any(|e| e.path == "diameter_mm" && e.message.contains("does not fit")), "{e:?}");
+        assert!(e.errors.iter().all(|e| e.path == "diameter_mm" && e.value == "2"), "{e:?}");
+        assert!(e.errors.iter().any(|e| e.message.contains("does not fit")), "{e:?}");
         let e = parse_submission(r#"{"end_time_s": 100}"#).unwrap_err();
         assert_eq!(e.errors[0].path, "end_time_s");
         let e = parse_submission(r#"{"resolution": "paper-x8"}"#).unwrap_err();
-        assert_eq!(e.errors[0].path, "resolution");
+        assert_eq!((e.errors[0].path.as_str(), e.errors[0].value.as_str()), ("resolution", "paper-x8"));
     }
 }
