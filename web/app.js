@@ -268,6 +268,9 @@ class App {
   onStatus(message) {
     this.setCurrentStatus(message.status);
     Object.assign(this.current.info, message);
+    if (FINISHED.has(message.status) && this.current.frames === 0) {
+      this.view.setPlaceholder("no field kept for this run (it ended before the server restarted): its log is charted below");
+    }
     if (FINISHED.has(message.status) || message.status === "running") this.refreshRuns();
   }
 
@@ -298,6 +301,7 @@ class App {
     merge(this.areaChart.get("current"), csv.column("capsule1_area_change_pct"));
     this.dpChart.requestDraw();
     this.areaChart.requestDraw();
+    this.renderNumbers();
   }
 
   loadReference(ramp) {
@@ -707,13 +711,18 @@ class App {
     const c = this.current;
     const h = c?.header;
     const end = h?.end_time_s ?? c?.info.end_time_s;
-    el.time.textContent = h ? fmt(h.time_s, 3) : "—";
+    // Without a frame (a run that ended before a restart of the server), the log's last row stands in.
+    const dpSeries = this.dpChart.get("current");
+    const areaSeries = this.areaChart.get("current");
+    const last = (series) => (series?.length ? series.ys[series.length - 1] : null);
+    const time = h ? h.time_s : (c?.info.time_s ?? null);
+    el.time.textContent = fmt(time, 3);
     el.end.textContent = end ? `of ${fmt(end, 2)} s` : "";
     el.progress.max = end || 1;
-    el.progress.value = h ? Math.min(h.time_s, end || 1) : 0;
-    el.dp.textContent = h ? sig(h.pressure_drop_pa, 4) : "—";
+    el.progress.value = Number.isFinite(time) ? Math.min(time, end || 1) : 0;
+    el.dp.textContent = sig(h && h.step > 0 ? h.pressure_drop_pa : last(dpSeries), 4);
     const cap = h?.capsules?.[0];
-    el.area.textContent = cap ? fmt(cap.area_change_pct, 3) : "—";
+    el.area.textContent = fmt(cap ? cap.area_change_pct : last(areaSeries), 3);
     el.centroid.textContent = cap?.centroid_mm ? fmt(cap.centroid_mm[0], 3) : "—";
     const status = c?.status ?? "none";
     const label = status === "queued" && c?.info.queue_position ? `queued #${c.info.queue_position}` : status;

@@ -102,6 +102,7 @@ export class ChannelView {
     this.range = null; // [min, max] Pa, widened as frames come, reset by reset()
     this.speedMax = null; // mm/s, the largest |u| seen: its arrow spans 0.95 of the arrow spacing
     this.probe = null; // {x, y} in mm
+    this.placeholder = "waiting for the first frame…";
     this.pending = false;
     this.image = null;
     // Only a new width matters (the height follows from it); resizing on the next frame, not inside the
@@ -115,9 +116,10 @@ export class ChannelView {
     }).observe(canvas.parentElement);
   }
 
-  /** Forgets the colour and arrow scales (a new run). */
+  /** Forgets the frame and the colour and arrow scales (a new run). */
   reset() {
     this.frame = null;
+    this.placeholder = "waiting for the first frame…";
     this.range = null;
     this.speedMax = null;
     this.requestDraw();
@@ -144,6 +146,12 @@ export class ChannelView {
   setFrame(frame) {
     this.frame = frame;
     this.widenScales();
+    this.requestDraw();
+  }
+
+  /** The text shown in the channel while there is no frame. */
+  setPlaceholder(text) {
+    this.placeholder = text;
     this.requestDraw();
   }
 
@@ -383,7 +391,7 @@ export class ChannelView {
       ctx.fillStyle = this.colors.ink;
       ctx.font = this.colors.font;
       ctx.textAlign = "center";
-      ctx.fillText("waiting for the first frame…", ...this.toPx((m.xMin + m.xMax) / 2, 0));
+      ctx.fillText(this.placeholder, ...this.toPx((m.xMin + m.xMax) / 2, 0));
       ctx.textAlign = "start";
     }
   }
@@ -551,7 +559,7 @@ export class ChannelView {
     const barH = 14;
     ctx.fillText(label, 0, barY + barH / 2);
     if (!this.range) {
-      ctx.fillText("(no frame yet)", barX, barY + barH / 2);
+      ctx.fillText(this.mesh ? "(no field to show)" : "(no frame yet)", barX, barY + barH / 2);
       return;
     }
     const grad = ctx.createLinearGradient(barX, 0, barX + barW, 0);
