@@ -21,7 +21,7 @@ struct Server {
 fn server(name: &str, max_runs: usize) -> Server {
     let dir = std::env::temp_dir().join(format!("capflow-api-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let manager = RunManager::open(&dir, max_runs).unwrap();
+    let manager = RunManager::open(&dir, max_runs).unwrap().with_max_queued(3);
     Server { router: app::router(AppState::new(manager)), dir }
 }
 
@@ -421,6 +421,10 @@ async fn runs_beyond_the_limit_wait_in_a_queue() {
     let b = s.create(r#"{"end_time_s": 0.01}"#).await;
     let c = s.create(r#"{"end_time_s": 0.01}"#).await;
     let d = s.create(r#"{"end_time_s": 0.01}"#).await;
+    // Three wait: the queue (of 3 in these tests) is full.
+    let full = s.post("/api/runs", r#"{"end_time_s": 0.01}"#).await;
+    assert_eq!(full.status, StatusCode::TOO_MANY_REQUESTS, "{}", full.text());
+    assert!(full.json()["errors"][0]["message"].as_str().unwrap().contains("3 runs are waiting"));
     let [a, b, c, d] = [a, b, c, d].map(|v| v["id"].as_str().unwrap().to_string());
     for (id, place) in [(&b, 1), (&c, 2), (&d, 3)] {
         let info = s.get(&format!("/api/runs/{id}")).await.json();

@@ -1,6 +1,8 @@
-//! Restarts of the real binary on one data directory: a run that completed and one cut off by a kill are both
-//! listed after the restart (completed, interrupted) and their logs download; ids keep increasing even after
-//! the newest run is deleted; a run going when the server gets SIGTERM is stopped, and says so.
+//! The real server binary. Restarts on one data directory: a run that completed and one cut off by a kill are
+//! both listed after the restart (completed, interrupted) and their logs download; ids keep increasing even
+//! after the newest run is deleted; a run going when the server gets SIGTERM is stopped, and says so. And how it
+//! starts: no subcommand is `serve` (environment variables read, case C4 started at once); a non-loopback
+//! address is refused without `--allow-remote`.
 
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
@@ -17,14 +19,15 @@ struct Server {
 impl Server {
     /// Starts `capflow serve` on a free port and reads the URL it prints.
     fn start(dir: &Path, log_name: &str) -> Server {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_capflow"));
+        command.args(["serve", "--port", "0", "--no-default-run", "--max-runs", "2", "--data-dir"]).arg(dir);
+        Server::spawn(command, dir, log_name)
+    }
+
+    /// Starts the server as `command` says and reads the URL it prints.
+    fn spawn(mut command: Command, dir: &Path, log_name: &str) -> Server {
         let log = std::fs::File::create(dir.with_extension(log_name)).unwrap();
-        let mut child = Command::new(env!("CARGO_BIN_EXE_capflow"))
-            .args(["serve", "--port", "0", "--no-default-run", "--max-runs", "2", "--data-dir"])
-            .arg(dir)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::from(log))
-            .spawn()
-            .unwrap();
+        let mut child = command.stdout(Stdio::piped()).stderr(Stdio::from(log)).spawn().unwrap();
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
         let url = line
@@ -186,4 +189,39 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     assert_eq!(summary["status"], "stopped", "SIGTERM stops the runs, and their summaries say so");
     assert_eq!(third.create(r#"{"end_time_s": 0.001}"#), "r-000005");
     third.kill();
+}
+
+#[test]
+fn no_subcommand_serves_case_c4_and_remote_addresses_need_a_flag() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("capflow-serve-default-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut command = Command::new(env!("CARGO_BIN_EXE_capflow"));
+    command.env("CAPFLOW_PORT", "0").env("CAPFLOW_DATA_DIR", &dir).env_remove("CAPFLOW_ADDR");
+    let server = Server::spawn(command, &dir, "default.log");
+    let list = server.json("api/runs");
+    let runs = list["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1, "{list}");
+    let c4 = &runs[0];
+    assert_eq!((c4["id"].as_str(), c4["name"].as_str()), (Some("r-000001"), Some("c4")));
+    assert!(matches!(c4["status"].as_str(), Some("running" | "completed")), "{c4}");
+    assert_eq!((c4["modulus_n_per_m"].as_f64(), c4["diameter_mm"].as_f64()), (Some(0.01), Some(0.7)));
+    assert_eq!(c4["end_time_s"], 1.0);
+    assert!(dir.join("r-000001/scene.json").exists(), "the data directory comes from CAPFLOW_DATA_DIR");
+    let (status, page) = server.get("");
+    assert_eq!(status, 200);
+    assert!(page.to_lowercase().contains("<html") || page.contains("no page"));
+    server.kill();
+
+    for (args, env) in [(vec!["serve", "--addr", "0.0.0.0", "--port", "0"], None), (vec!["serve"], Some("0.0.0.0"))] {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_capflow"));
+        command.args(&args).env("CAPFLOW_DATA_DIR", &dir);
+        if let Some(addr) = env {
+            command.env("CAPFLOW_ADDR", addr).env("CAPFLOW_PORT", "0");
+        }
+        let out = command.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?} {env:?}: {err}");
+        assert!(err.contains("--allow-remote") && err.contains("0.0.0.0"), "{err}");
+        assert!(out.stdout.is_empty(), "nothing is served");
+    }
 }

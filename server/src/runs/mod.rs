@@ -161,6 +161,9 @@ pub enum RunsError {
         /// What was asked (`pause`, `resume`, `stop`).
         action: &'static str,
     },
+    /// Too many runs are waiting already.
+    #[error("{0} runs are waiting for a free slot already, the most this server queues; stop or delete one, or wait")]
+    QueueFull(usize),
     /// The data directory could not be written.
     #[error("{what}: {source}")]
     Io {
@@ -351,8 +354,12 @@ pub struct RunManager {
 struct Inner {
     data_dir: PathBuf,
     max_active: usize,
+    max_queued: usize,
     registry: Mutex<Registry>,
 }
+
+/// The most runs waiting at once, by default: each waits with its scene in memory and a folder on disk.
+pub const MAX_QUEUED: usize = 64;
 
 #[derive(Debug, Default)]
 struct Registry {
@@ -385,9 +392,18 @@ impl RunManager {
             inner: Arc::new(Inner {
                 data_dir: data_dir.to_path_buf(),
                 max_active: max_active.max(1),
+                max_queued: MAX_QUEUED,
                 registry: Mutex::new(registry),
             }),
         })
+    }
+
+    /// The same manager with at most `max_queued` runs waiting (before any run is submitted).
+    pub fn with_max_queued(mut self, max_queued: usize) -> Self {
+        if let Some(inner) = Arc::get_mut(&mut self.inner) {
+            inner.max_queued = max_queued;
+        }
+        self
     }
 
     /// The largest number of simulations run at once.
@@ -403,10 +419,14 @@ impl RunManager {
     /// Creates the run's folder and queues it; it starts at once when a slot is free.
     ///
     /// # Errors
-    /// [`RunsError::Io`] when the folder cannot be written.
+    /// [`RunsError::QueueFull`] when no slot is free and the queue is full; [`RunsError::Io`] when the folder
+    /// cannot be written.
     pub fn submit(&self, submission: Submission) -> Result<RunInfo, RunsError> {
         let Submission { scene, name, parameters } = submission;
         let mut reg = lock(&self.inner.registry);
+        if reg.active >= self.inner.max_active && reg.queue.len() >= self.inner.max_queued {
+            return Err(RunsError::QueueFull(reg.queue.len()));
+        }
         let number = reg.last_id + 1;
         let id = persist::id_string(number);
         let dir = self.inner.data_dir.join(&id);
