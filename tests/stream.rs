@@ -325,7 +325,6 @@ async fn an_unknown_run_has_no_stream() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "needs the capsule coupling from main"]
 async fn the_membrane_moves_with_the_flow() {
     let (addr, manager) = server("moves").await;
     let id = submit(&manager, r#"{"end_time_s": 0.2}"#);

@@ -152,44 +152,31 @@ impl Default for FrameHeader {
     }
 }
 
-/// The capsules' frame entries. This is the one place to switch to the solver's richer per-capsule
-/// diagnostics (pressure inside and outside, area change) once it has them.
+/// The capsules' frame entries, from the solver's per-capsule diagnostics.
 fn capsule_frames(sim: &Simulation) -> Vec<CapsuleFrame> {
-    sim.membranes()
-        .iter()
-        .map(|m| {
-            let d = m.diagnostics();
+    sim.capsule_diagnostics()
+        .into_iter()
+        .map(|c| {
+            let d = &c.membrane;
             CapsuleFrame {
                 points: d.points,
                 area_mm2: d.area_m2 * MM_PER_M * MM_PER_M,
-                area_change_pct: None,
+                area_change_pct: Some(c.area_change_pct),
                 perimeter_mm: d.perimeter_m * MM_PER_M,
                 centroid_mm: d.centroid_m.map(|c| c * MM_PER_M),
                 taylor_deformation: d.taylor_deformation,
                 tension_max_n_per_m: d.max_tension_n_per_m,
                 tension_min_n_per_m: d.min_tension_n_per_m,
-                pressure_inside_pa: None,
-                pressure_outside_pa: None,
+                pressure_inside_pa: c.pressure_inside_pa.is_finite().then_some(c.pressure_inside_pa),
+                pressure_outside_pa: c.pressure_outside_pa.is_finite().then_some(c.pressure_outside_pa),
             }
         })
         .collect()
 }
 
-/// The nodal pressure (Pa): the pressure is discontinuous, so each node gets the mean of the values of the
-/// elements around it (as the VTK writer does).
+/// The nodal pressure (Pa), with the capsules' own pressures inside them.
 fn nodal_pressure(sim: &Simulation) -> Vec<f32> {
-    let p = sim.problem();
-    let x = sim.solution();
-    let n = p.mesh.nodes.len();
-    let mut sum = vec![0.0f64; n];
-    let mut count = vec![0u32; n];
-    for (e, nodes) in p.mesh.elements.iter().enumerate() {
-        for &node in nodes {
-            sum[node] += p.pressure_at(x, e, p.mesh.nodes[node]);
-            count[node] += 1;
-        }
-    }
-    sum.iter().zip(&count).map(|(s, &c)| (s / f64::from(c.max(1))) as f32).collect()
+    sim.nodal_pressure().into_iter().map(|p| p as f32).collect()
 }
 
 /// The frame of the simulation's current state, encoded. `step` and `pressure_drop_pa` come from the last

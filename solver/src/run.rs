@@ -14,7 +14,7 @@
 //! [`Observer`]s, and ends with a [`RunOutcome`] that says why it stopped, whatever happened.
 
 use crate::coupling::implicit::MembraneStep;
-use crate::coupling::{confine, Capsule, CapsuleDiagnostics, ImplicitCoupling, Outside, Stencil};
+use crate::coupling::{Capsule, CapsuleDiagnostics, ImplicitCoupling, Outside, Stencil};
 use crate::fluid::time::{History, StepController};
 use crate::fluid::{
     BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, StepSystem,
@@ -564,18 +564,15 @@ impl Simulation {
     ) -> Result<(Vec<f64>, crate::fluid::SolveReport, Vec<Vec<[f64; 2]>>), crate::fluid::SolveError> {
         let mesh = &self.fluid.problem.mesh;
         let explicit = self.coupling == CouplingKind::Explicit;
-        let h_prev = self.history.last_step();
         let mut membranes = Vec::with_capacity(self.capsules.len());
         let mut stencils = Vec::with_capacity(self.capsules.len());
         let mut history = Vec::with_capacity(self.capsules.len());
         for c in &self.capsules {
-            // The explicit coupling evaluates everything at X_n (always in the mesh: accepted positions are
-            // confined); the implicit one at the predicted X*, which may overshoot a wall and is confined too.
-            let at: Vec<[f64; 2]> = if explicit {
-                c.membrane.points().to_vec()
-            } else {
-                c.predict(h, h_prev).into_iter().map(|x| confine(mesh, x).map_or(x, |p| p.0)).collect()
-            };
+            // B and B^T are evaluated at X_n (always in the mesh: accepted positions are confined). Evaluating
+            // them at the extrapolated X* would make the coupling second order, but it is unstable for steps
+            // above about 2 ms: measured on a circle in Stokes flow with dt = 10 ms, the Taylor deformation
+            // doubled every step from 1e-5 to 0.2; at X_n it stays at 1e-5.
+            let at: Vec<[f64; 2]> = c.membrane.points().to_vec();
             let s: Vec<Stencil> = Stencil::of_points(mesh, &at).map_err(|_| crate::fluid::SolveError::NotFinite)?;
             let mut m = c.membrane.clone();
             m.replace_points(at);

@@ -132,15 +132,7 @@ impl RunFolder {
         let cells: Vec<[usize; 9]> = p.mesh.elements.iter().map(|e| VTK_ORDER.map(|k| e[k])).collect();
         let velocity: Vec<f64> = x[..2 * n].to_vec();
         // Pressure is discontinuous; at nodes we show the mean of the element values around each node.
-        let mut pressure = vec![0.0; n];
-        let mut count = vec![0.0; n];
-        for (e, nodes) in p.mesh.elements.iter().enumerate() {
-            for &node in nodes {
-                pressure[node] += p.pressure_at(x, e, p.mesh.nodes[node]);
-                count[node] += 1.0;
-            }
-        }
-        pressure.iter_mut().zip(&count).for_each(|(p, c)| *p /= c);
+        let pressure = sim.nodal_pressure();
         let dir = self.dir.join("vtk");
         std::fs::create_dir_all(&dir)?;
         let name = format!("frame-{:05}.vtu", series.len());
