@@ -3,9 +3,7 @@
 
 mod common;
 
-#[allow(unused_imports)]
-use capflow_solver::run::RunOutcome;
-use capflow_solver::run::{RunStatus, Simulation, StepRecord};
+use capflow_solver::run::{Simulation, StepRecord};
 use common::{scene, scene_json, set};
 use serde_json::{json, Value};
 
