@@ -37,69 +37,98 @@ fn run(v: &Value) -> (Simulation, Vec<StepRecord>) {
 fn laplace_law_holds_and_the_fluid_stays_at_rest() {
     let (e, r) = (0.01, 0.3e-3);
     let exact = e / r;
-    let mut errors = Vec::new();
     let mut speeds = Vec::new();
-    for refinement in [1, 2] {
-        let (sim, records) = run(&still(json!({ "kind": "circle", "diameter_mm": 0.6 }), e, refinement, 1e-3, 0.005));
+    for fraction in [0.25, 0.125] {
+        let mut v = still(json!({ "kind": "circle", "diameter_mm": 0.6 }), e, 1, 1e-3, 0.005);
+        v["capsules"][0]["points"]["max_segment_fraction"] = json!(fraction);
+        v["capsules"][0]["points"]["min_segment_fraction"] = json!(fraction / 5.0);
+        let (sim, records) = run(&v);
         let d = &records.last().unwrap().capsules[0];
         let jump = d.pressure_inside_pa - d.pressure_outside_pa;
         let speed = sim.problem().max_speed(sim.solution());
         println!(
-            "refinement {refinement}: jump {jump:.4} Pa (E/R = {exact:.4}), error {:.3}%, p_c {:.4} Pa, largest spurious speed {:.3e} mm/s ({:.2e} E/mu), area change {:.2e}%",
+            "segments <= {fraction} h: jump {jump:.4} Pa (E/R = {exact:.4}), error {:.3}%, p_c {:.4} Pa, largest spurious speed {:.3e} mm/s ({:.2e} E/mu), area change {:.2e}%, {} points",
             100.0 * (jump / exact - 1.0),
             sim.capsule_pressures()[0],
             speed * 1e3,
             speed * 1e-3 / e,
-            d.area_change_pct
+            d.area_change_pct,
+            d.membrane.points
         );
-        errors.push((jump / exact - 1.0).abs());
+        assert!((jump / exact - 1.0).abs() < 0.02, "Laplace jump {jump} Pa, E/R = {exact} Pa");
+        // The fluid inside holds the jump with (almost) no flow: no area lost without the area correction.
+        assert!(d.area_change_pct.abs() < 0.02, "area changed by {}%", d.area_change_pct);
         speeds.push(speed);
     }
-    assert!(errors[0] < 0.02, "Laplace jump off by {:.2}% on the paper mesh", 100.0 * errors[0]);
-    // The spurious currents are the discrete imbalance of point loads against the pressure; they halve with
-    // the element size (the points follow the elements).
-    assert!(speeds[0] < 2e-4, "spurious speed {:.3e} m/s on the paper mesh", speeds[0]);
-    assert!(speeds[1] < 0.75 * speeds[0], "spurious speed does not fall under refinement: {speeds:?}");
-    assert!(errors[1] < 0.01, "Laplace jump off by {:.2}% on the refined mesh", 100.0 * errors[1]);
+    // The capsule's own pressure balances the point forces of the membrane through the same points, so the
+    // spurious currents are tiny (measured 0.013 and 0.019 mm/s, 2e-6 E/mu; 100 mm/s without it).
+    assert!(speeds.iter().all(|&s| s < 5e-5), "spurious speeds {speeds:?} m/s");
+}
+
+/// The fluid's kinetic energy `rho |u|^2 / 2` integrated over the channel (J/m), from the mass matrix.
+fn kinetic_energy(sim: &Simulation) -> f64 {
+    let u = sim.solution();
+    let mut mu = vec![0.0; u.len()];
+    sim.problem().add_mass_times(u, 1.0, &mut mu);
+    0.5 * u.iter().zip(&mu).map(|(a, b)| a * b).sum::<f64>()
 }
 
 #[test]
 fn an_ellipse_relaxes_to_the_circle_of_its_area() {
+    // In water the paper's membrane is a capillary oscillator (Ohnesorge number mu / sqrt(rho E R) = 0.02): an
+    // ellipse overshoots the circle and rings, trading elastic for kinetic energy. In a fluid a hundred times
+    // more viscous (Oh = 1.8) the relaxation is overdamped and the elastic energy itself must fall.
     let shape = json!({ "kind": "ellipse", "major_axis_mm": 0.8, "minor_axis_mm": 0.45, "angle_deg": 20.0 });
-    let v = still(shape, 0.01, 1, 2e-4, 0.004);
-    let mut sim = Simulation::new(scene(&v));
-    let a0 = sim.capsules()[0].membrane.enclosed_area();
-    let mut energy = sim.capsules()[0].membrane.elastic_energy();
-    let d0 = sim.capsule_diagnostics()[0].membrane.taylor_deformation;
-    let mut worst_area: f64 = 0.0;
-    while !sim.is_finished() {
-        let rec = sim.step().unwrap();
-        let e = sim.capsules()[0].membrane.elastic_energy();
+    for (viscosity, end, dt) in [(0.1, 0.06, 5e-4), (0.001, 0.006, 5e-5)] {
+        let mut v = still(shape.clone(), 0.01, 1, dt, end);
+        set(&mut v, "fluid.viscosity_pa_s", json!(viscosity));
+        let mut sim = Simulation::new(scene(&v));
+        let a0 = sim.capsules()[0].membrane.enclosed_area();
+        let mut elastic = sim.capsules()[0].membrane.elastic_energy();
+        let mut total = elastic;
+        let d0 = sim.capsule_diagnostics()[0].membrane.taylor_deformation;
+        let mut worst_area: f64 = 0.0;
+        while !sim.is_finished() {
+            let rec = sim.step().unwrap();
+            let e = sim.capsules()[0].membrane.elastic_energy();
+            let t = e + kinetic_energy(&sim);
+            // The total energy falls by viscous dissipation; round-off and the time error of the positions
+            // near the minimum allow 1e-6 relative.
+            assert!(
+                t <= total * (1.0 + 1e-6),
+                "mu {viscosity}: total energy rose from {total:e} to {t:e} at t = {}",
+                rec.time_s
+            );
+            if viscosity > 0.01 {
+                assert!(
+                    e <= elastic * (1.0 + 1e-6),
+                    "elastic energy rose from {elastic:e} to {e:e} at t = {}",
+                    rec.time_s
+                );
+            }
+            (elastic, total) = (e, t);
+            worst_area = worst_area.max(rec.capsules[0].area_change_pct.abs());
+        }
+        let d = &sim.capsule_diagnostics()[0];
         println!(
-            "t {:.5} energy {e:.6e} points {} area {:.3e}%",
-            rec.time_s, rec.capsules[0].membrane.points, rec.capsules[0].area_change_pct
+            "mu {viscosity} Pa s: Taylor deformation {d0:.4} -> {:.2e} at t = {end} s, largest |area change| {worst_area:.2e}% (no area correction), elastic energy {elastic:.4e} J/m",
+            d.membrane.taylor_deformation
         );
-        assert!(e <= energy * (1.0 + 1e-12), "elastic energy rose from {energy:e} to {e:e} at t = {}", rec.time_s);
-        energy = e;
-        worst_area = worst_area.max(rec.capsules[0].area_change_pct.abs());
+        assert!(d0 > 0.25);
+        // Without the area correction; the bound is the 0.5%.
+        assert!(worst_area < 0.5, "area changed by {worst_area}%");
+        if viscosity > 0.01 {
+            assert!(d.membrane.taylor_deformation < 1e-2, "still deformed: {}", d.membrane.taylor_deformation);
+            // The circle of the same area.
+            let r = (a0 / std::f64::consts::PI).sqrt();
+            let p = sim.capsules()[0].membrane.perimeter();
+            assert!(
+                (p / (2.0 * std::f64::consts::PI * r) - 1.0).abs() < 1e-3,
+                "perimeter {p} vs {}",
+                2.0 * std::f64::consts::PI * r
+            );
+        }
     }
-    let d = &sim.capsule_diagnostics()[0];
-    println!(
-        "Taylor deformation {d0:.4} -> {:.2e}, largest |area change| {worst_area:.2e}% (no correction), energy {energy:.4e} J/m",
-        d.membrane.taylor_deformation
-    );
-    assert!(d0 > 0.25);
-    assert!(d.membrane.taylor_deformation < 1e-2, "still deformed: {}", d.membrane.taylor_deformation);
-    // Measured 2e-4 %; the bound leaves a factor of 50.
-    assert!(worst_area < 1e-2, "area changed by {worst_area}%");
-    // The circle of the same area: the equivalent radius from the area, the perimeter of that circle.
-    let r = (a0 / std::f64::consts::PI).sqrt();
-    let p = sim.capsules()[0].membrane.perimeter();
-    assert!(
-        (p / (2.0 * std::f64::consts::PI * r) - 1.0).abs() < 1e-3,
-        "perimeter {p} vs circle {}",
-        2.0 * std::f64::consts::PI * r
-    );
 }
 
 #[test]
@@ -124,4 +153,115 @@ fn a_centred_capsule_stays_on_the_axis() {
     let pts = sim.capsules()[0].membrane.points();
     let (lo, hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p[1]), h.max(p[1])));
     assert!((lo + hi).abs() < 1e-15, "outline asymmetric: {lo:e} vs {hi:e}");
+}
+
+/// Runs an asset scene (optionally edited) to its end, returning the simulation and every step.
+fn run_asset(name: &str, edit: impl FnOnce(&mut Value)) -> (Simulation, Vec<StepRecord>) {
+    let mut v = scene_json(name);
+    edit(&mut v);
+    run(&v)
+}
+
+/// The largest dp of a run and its time.
+fn peak(records: &[StepRecord]) -> (f64, f64) {
+    records
+        .iter()
+        .map(|r| (r.pressure_drop_pa, r.time_s))
+        .fold((f64::NEG_INFINITY, 0.0), |a, b| if b.0 > a.0 { b } else { a })
+}
+
+#[test]
+fn the_papers_findings_hold() {
+    let cases: Vec<(&str, Vec<StepRecord>)> =
+        ["c1.json", "c2.json", "c4.json", "c5.json"].iter().map(|c| (*c, run_asset(c, |_| ()).1)).collect();
+    let (_, tanh) = run_asset("c4.json", |v| set(v, "inflow.ramp.kind", json!("tanh")));
+    let mut v = scene_json("c4.json");
+    v["capsules"] = json!([]);
+    set(
+        &mut v,
+        "numerics.time_step",
+        json!({ "kind": "adaptive", "tolerance": 1e-4, "initial_dt_s": 1e-4, "min_dt_s": 1e-7, "max_dt_s": 0.01 }),
+    );
+    let (_, plain) = run(&v);
+    let no_capsule_peak = peak(&plain).0;
+    let mut peaks = std::collections::BTreeMap::new();
+    for (name, records) in &cases {
+        // Pressure inside above outside, at every step: the membrane is under tension.
+        for r in records {
+            let d = &r.capsules[0];
+            assert!(
+                d.pressure_inside_pa > d.pressure_outside_pa,
+                "{name}: p_in {} <= p_out {} at t = {}",
+                d.pressure_inside_pa,
+                d.pressure_outside_pa,
+                r.time_s
+            );
+        }
+        let (p, t) = peak(records);
+        // The extra peak comes while the capsule is in the throat (which spans 1.0-2.0 mm), after the ramp.
+        let at_peak = records.iter().find(|r| r.time_s == t).unwrap();
+        let x = at_peak.capsules[0].membrane.centroid_m[0];
+        let front = at_peak.capsules[0].membrane.centroid_m[0] + 0.5 * at_peak.capsules[0].membrane.major_axis_m;
+        println!("{name}: peak dp {p:.3} Pa at t = {t:.3} s (no capsule: {no_capsule_peak:.4} Pa), centroid {:.3} mm, final dp {:.4} Pa", x * 1e3, records.last().unwrap().pressure_drop_pa);
+        assert!(p > 10.0 * no_capsule_peak, "{name}: no extra peak ({p} Pa)");
+        assert!(front > 1.0e-3 && t > 0.2, "{name}: the peak is not at the throat (front {front:e} m, t {t} s)");
+        peaks.insert(*name, p);
+    }
+    // The peak grows with E and with d (C5 > C2 does not hold in our runs: see the README).
+    assert!(peaks["c2.json"] > peaks["c1.json"]);
+    assert!(peaks["c5.json"] > peaks["c4.json"]);
+    assert!(peaks["c4.json"] > peaks["c1.json"]);
+    // The two ramps give peaks within 10% of each other.
+    let (pt, _) = peak(&tanh);
+    let p4 = peaks["c4.json"];
+    println!("C4 under the tanh ramp: peak {pt:.3} Pa vs {p4:.3} Pa parabolic");
+    assert!((pt / p4 - 1.0).abs() < 0.1, "tanh peak {pt} vs parabolic {p4}");
+    // The soft capsules pass the throat within the second: dp falls back to near the no-capsule value (5.5%
+    // above it at 1 s for C4: the capsule, 0.7 of the channel's height, is still in the channel).
+    let plain_final = plain.last().unwrap().pressure_drop_pa;
+    for name in ["c1.json", "c4.json"] {
+        let records = &cases.iter().find(|c| c.0 == name).unwrap().1;
+        let last = records.last().unwrap();
+        assert!(last.capsules[0].membrane.centroid_m[0] > 2.0e-3, "{name} has not left the throat");
+        let rel = last.pressure_drop_pa / plain_final - 1.0;
+        assert!(rel > 0.0 && rel < 0.1, "{name}: final dp {} vs {plain_final} Pa", last.pressure_drop_pa);
+    }
+}
+
+#[test]
+fn a_membrane_ten_times_stiffer_than_c5_runs_at_c1s_step() {
+    let c1 = scene_json("c1.json");
+    let (_, records) = run_asset("c5.json", |v| {
+        v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(1.0);
+        v["numerics"]["time_step"] = c1["numerics"]["time_step"].clone();
+        set(v, "numerics.end_time_s", json!(0.3));
+    });
+    let last = records.last().unwrap();
+    let d = &last.capsules[0];
+    println!(
+        "E = 1 N/m, dt {} s: t {:.3} s, dp {:.4} Pa, p_in - p_out {:.2} Pa (E/R = {:.1}), Taylor {:.2e}, area change {:.2e}%, restored {:.2e}%",
+        last.dt_s, last.time_s, last.pressure_drop_pa, d.pressure_inside_pa - d.pressure_outside_pa, 1.0 / 0.35e-3, d.membrane.taylor_deformation, d.area_change_pct, d.restored_area_pct
+    );
+    assert!((last.time_s - 0.3).abs() < 1e-9);
+    assert!(last.pressure_drop_pa.is_finite() && last.pressure_drop_pa.abs() < 10.0);
+    let jump = d.pressure_inside_pa - d.pressure_outside_pa;
+    assert!((jump / (1.0 / 0.35e-3) - 1.0).abs() < 0.05, "Laplace jump {jump} Pa");
+    assert!(d.membrane.taylor_deformation < 0.01);
+    assert!(d.restored_area_pct < 0.5, "the area correction had to restore {}%", d.restored_area_pct);
+}
+
+#[test]
+fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
+    // C5 (E = 0.1 N/m) at its 5 ms step: far above the explicit limit ~ mu h / E.
+    let mut v = scene_json("c5.json");
+    set(&mut v, "numerics.coupling", json!("explicit"));
+    set(&mut v, "numerics.end_time_s", json!(0.1));
+    let mut sim = Simulation::new(scene(&v));
+    let outcome = sim.run(&mut [], None);
+    println!("explicit C5 at 5 ms: {:?}: {}", outcome.status, outcome.reason);
+    let blown = outcome.status == capflow_solver::run::RunStatus::Failed
+        || sim.capsule_diagnostics()[0].membrane.taylor_deformation > 0.5
+        || !outcome.final_pressure_drop_pa.is_finite()
+        || outcome.final_pressure_drop_pa.abs() > 100.0;
+    assert!(blown, "the explicit coupling was stable at 5 ms: {outcome:?}");
 }

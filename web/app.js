@@ -166,7 +166,7 @@ class App {
     });
     this.areaChart = new TimeChart($("area-chart"), {
       xLabel: "t (s)", yLabel: "area change (%)", unit: "%", legend: $("area-legend"), readout: $("area-readout"),
-      yIncludesZero: true, emptyText: "no area change reported (yet) for this run",
+      yIncludesZero: true, minSpan: 0.02, emptyText: "no area change reported (yet) for this run",
     });
     this.runs = [];
     this.rows = new Map(); // run id -> <tr>

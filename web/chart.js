@@ -159,6 +159,12 @@ export class TimeChart {
       lo = Math.min(Number.isFinite(lo) ? lo : 0, 0);
       hi = Math.max(Number.isFinite(hi) ? hi : 0, 0);
     }
+    // A quantity that stays at round-off (the area change with the area correction) gets a readable axis.
+    const minSpan = this.options.minSpan || 0;
+    if (hi - lo < minSpan) {
+      lo = Math.min(lo, -minSpan / 2);
+      hi = Math.max(hi, minSpan / 2);
+    }
     if (hi - lo < 1e-12) {
       const pad = hi === 0 ? 1 : Math.max(Math.abs(hi) * 0.1, 1e-6);
       return [lo - pad, hi + pad];

@@ -590,6 +590,11 @@ impl Simulation {
             history: &history,
             c: if explicit { 1.0 / h } else { a0 / h },
             explicit,
+            contact: (self.scene.numerics.wall_contact_range > 0.0).then_some(crate::coupling::WallContact {
+                geometry: mesh.geometry,
+                range_elements: self.scene.numerics.wall_contact_range,
+                ny: mesh.ny,
+            }),
         };
         let (u, pc, report) = self.implicit.solve(&mut self.fluid, system, &self.nonlinear, step)?;
         self.capsule_pressures = pc;

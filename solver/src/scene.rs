@@ -496,6 +496,9 @@ pub struct NumericsSpec {
     pub nonlinear: NonlinearSpec,
     /// Fluid–membrane coupling; implicit by default.
     pub coupling: CouplingKind,
+    /// Range of the membrane-wall repulsion, in local element heights across the channel (dimensionless);
+    /// 1 by default, 0 turns it off. See `coupling::contact`.
+    pub wall_contact_range: f64,
 }
 
 impl Default for NumericsSpec {
@@ -506,6 +509,7 @@ impl Default for NumericsSpec {
             end_time_s: 1.0,
             nonlinear: NonlinearSpec::default(),
             coupling: CouplingKind::default(),
+            wall_contact_range: 1.0,
         }
     }
 }
@@ -513,6 +517,12 @@ impl Default for NumericsSpec {
 impl NumericsSpec {
     fn check(&self, c: &mut Checker, channel: Option<&ChannelGeometry>) {
         self.mesh.check(c, channel);
+        c.num(
+            "numerics.wall_contact_range",
+            self.wall_contact_range,
+            |v| (0.0..=4.0).contains(&v),
+            "must be in [0, 4] (element heights; 0 turns the wall repulsion off)",
+        );
         let end_time = c.num(
             "numerics.end_time_s",
             self.end_time_s,

@@ -148,6 +148,12 @@ fn short_form_scene(body: &str) -> Result<Scene, ApiError> {
     }
     if let Some(t) = form.end_time_s {
         scene.numerics.end_time_s = t;
+        // A run shorter than C4's fixed step takes one step of its whole length.
+        if let capflow_solver::scene::TimeStepSpec::Fixed { dt_s } = &mut scene.numerics.time_step {
+            if t > 0.0 && *dt_s > t {
+                *dt_s = t;
+            }
+        }
     }
     if let Some(c) = form.coupling {
         scene.numerics.coupling = c;

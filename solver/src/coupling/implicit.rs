@@ -25,15 +25,16 @@
 //! counted); the fluid-only explicit coupling never needs it.
 //!
 //! *The capsule's pressure.* Each capsule adds one more unknown, `p_c`, a pressure that is constant inside the
-//! membrane and zero outside, with its equation: no net flux of the fluid velocity through the membrane,
+//! membrane and zero outside, with its equation: the membrane points, moving with the interpolated velocity,
+//! do not change the enclosed area,
 //!
 //! ```text
-//! momentum:    ... - p_c G = ...          G_(a,c) = integral over the membrane of phi_a n_c ds
-//! constraint:  -G . u = 0                 (the area enclosed by the membrane does not change)
+//! momentum:    ... - p_c G = ...          G_(a,c) = sum_k phi_a(X_k) dA/dX_k,c   (see flux_weights)
+//! constraint:  -G . u = 0                 (dA/dt = 0)
 //! ```
 //!
 //! the same pairing as the element pressures, `-(p, div v)`, for the pressure `p_c chi` (chi the indicator of
-//! the inside): `(chi, div v) = integral of v . n over the membrane`. Without it the discontinuous element
+//! the inside), `(chi, div v)` being the flux of `v` out of the membrane, here the discrete one. Without it the discontinuous element
 //! pressure cannot represent the Laplace jump `E / R` across a membrane that cuts the elements; the unbalanced
 //! part of the membrane force drives spurious currents of about 1% of `E / mu` (100 mm/s for `E = 0.01 N/m`
 //! on the paper mesh, thirty times the flow) and the divergence of those currents inside the cut elements
@@ -44,13 +45,12 @@
 //! linear and one solve is exact; with the linearly implicit scheme, one solve of the system linearised about
 //! the extrapolated velocity and `X*` keeps second order; otherwise Newton iterates to the tolerance.
 
-use super::{locate, Stencil};
+use super::{Stencil, WallContact};
 use crate::fem::element::Q2_NODES;
 use crate::fem::SparsityPattern;
 use crate::fluid::{Convection, FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
 use crate::linalg::SparseLu;
-use crate::membrane::Membrane;
-use crate::mesh::Mesh;
+use crate::membrane::{JacobianBlock, Membrane};
 use crate::scene::NonlinearScheme;
 use std::collections::BTreeMap;
 
@@ -68,6 +68,8 @@ pub struct MembraneStep<'a> {
     /// Forces taken at the given positions and kept (the paper's explicit coupling), instead of at the unknown
     /// end-of-step positions.
     pub explicit: bool,
+    /// The membrane-wall repulsion, if on.
+    pub contact: Option<WallContact>,
 }
 
 /// The solver of the bordered fluid-membrane system, with the LU and the pattern it was analysed for.
@@ -86,33 +88,22 @@ fn band(m: &Membrane) -> usize {
     }
 }
 
-/// Gauss-Legendre points and weights on [0, 1], four of them: exact for the degree-4 integrand `phi n` along a
-/// straight segment inside one element; a segment crossing an element edge is integrated to its length
-/// (at most half an element) to the fourth power.
-const SEGMENT_GAUSS: [(f64, f64); 4] = [
-    (0.069_431_844_202_973_71, 0.173_927_422_568_726_93),
-    (0.330_009_478_207_571_87, 0.326_072_577_431_273_07),
-    (0.669_990_521_792_428_1, 0.326_072_577_431_273_07),
-    (0.930_568_155_797_026_3, 0.173_927_422_568_726_93),
-];
-
-/// `G_(a,c) = integral over the closed polygon of phi_a n_c ds` (m), by velocity dof; `n` the outward normal
-/// of a counter-clockwise polygon. `G . u` is the flux of `u` out of the polygon.
-pub fn flux_weights(mesh: &Mesh, points: &[[f64; 2]]) -> Vec<(usize, f64)> {
+/// `G_(a,c) = sum_k phi_a(X_k) dA/dX_k,c` (m), by velocity dof: `G . u` is the rate of change of the polygon's
+/// area `A` when each point moves with the interpolated velocity `U(X_k)`. Constraining it to zero keeps the
+/// discrete area, the very quantity the diagnostics measure, and `p_c G` is the pressure `p_c` acting on the
+/// polygon through the same points as the membrane force: for a regular polygon under uniform tension the two
+/// balance point by point (`dP/dX_k` is parallel to `dA/dX_k`), so the Laplace state has no spurious flow.
+/// (Integrating `phi n` along the segments instead, the continuous flux, leaves the trapezoidal difference
+/// between the two: measured 0.1% of the area per millisecond for a relaxing ellipse.)
+pub fn flux_weights(stencils: &[Stencil], points: &[[f64; 2]]) -> Vec<(usize, f64)> {
     let mut g: BTreeMap<usize, f64> = BTreeMap::new();
     let n = points.len();
-    for k in 0..n {
-        let (a, b) = (points[k], points[(k + 1) % n]);
-        // Outward normal times segment length.
-        let nl = [b[1] - a[1], a[0] - b[0]];
-        for (t, w) in SEGMENT_GAUSS {
-            let x = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
-            let Ok(loc) = locate(mesh, x) else { continue };
-            let s = Stencil::new(mesh, loc);
-            for q in 0..Q2_NODES {
-                for c in 0..2 {
-                    *g.entry(s.dof(q, c)).or_insert(0.0) += w * s.phi[q] * nl[c];
-                }
+    for (k, s) in stencils.iter().enumerate() {
+        let (prev, next) = (points[(k + n - 1) % n], points[(k + 1) % n]);
+        let grad = [0.5 * (next[1] - prev[1]), 0.5 * (prev[0] - next[0])];
+        for q in 0..Q2_NODES {
+            for c in 0..2 {
+                *g.entry(s.dof(q, c)).or_insert(0.0) += s.phi[q] * grad[c];
             }
         }
     }
@@ -196,12 +187,8 @@ impl ImplicitCoupling {
         let inertia = fluid.problem.params.inertia;
         let n_f = fluid.problem.n_dofs();
         let n_vel = fluid.problem.n_velocity_dofs();
-        let flux: Vec<Vec<(usize, f64)>> = step
-            .membranes
-            .iter()
-            .zip(step.stencils)
-            .map(|(m, _)| flux_weights(&fluid.problem.mesh, m.points()))
-            .collect();
+        let flux: Vec<Vec<(usize, f64)>> =
+            step.membranes.iter().zip(step.stencils).map(|(m, s)| flux_weights(s, m.points())).collect();
         let n_m: usize = 2 * step.stencils.iter().map(Vec::len).sum::<usize>();
         let pattern = Self::pattern_for(fluid, &step, &flux);
         if self.pattern.as_ref().is_none_or(|p| !p.same_as(&pattern)) {
@@ -221,8 +208,16 @@ impl ImplicitCoupling {
         }
         let mut pc = vec![0.0; flux.len()];
         // Forces of the explicit coupling: at the given positions, once.
+        let contact = step.contact;
+        let forces_of = |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| {
+            let mut f = m.forces();
+            if let Some(c) = &contact {
+                c.add(m, &mut f, jacobian);
+            }
+            f
+        };
         let fixed_forces: Vec<Vec<[f64; 2]>> =
-            if step.explicit { step.membranes.iter().map(Membrane::forces).collect() } else { Vec::new() };
+            if step.explicit { step.membranes.iter().map(|m| forces_of(m, None)).collect() } else { Vec::new() };
         let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
         let one_solve =
             settings.scheme == NonlinearScheme::LinearlyImplicit || (!inertia && (linear_law || step.explicit));
@@ -257,7 +252,13 @@ impl ImplicitCoupling {
             for (mi, ((membrane, stencils), history)) in
                 step.membranes.iter().zip(step.stencils).zip(step.history).enumerate()
             {
-                let forces = if step.explicit { fixed_forces[mi].clone() } else { membrane.forces() };
+                let mut blocks = Vec::new();
+                let forces = if step.explicit {
+                    fixed_forces[mi].clone()
+                } else {
+                    blocks = membrane.force_jacobian();
+                    forces_of(membrane, Some(&mut blocks))
+                };
                 for (k, s) in stencils.iter().enumerate() {
                     s.spread([-forces[k][0], -forces[k][1]], &mut f, d);
                     let x = membrane.points()[k];
@@ -272,7 +273,7 @@ impl ImplicitCoupling {
                     }
                 }
                 if !step.explicit {
-                    for (i, j, kij) in membrane.force_jacobian() {
+                    for (i, j, kij) in blocks {
                         let s = &stencils[i];
                         for a in 0..Q2_NODES {
                             for r in 0..2 {

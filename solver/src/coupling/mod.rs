@@ -30,13 +30,16 @@
 //! * [`location`]: which element holds `X_k`, and where in it (exact on the mapped mesh).
 //! * [`capsule`]: one capsule in time: its membrane, the previous positions the time scheme needs,
 //!   refinement, the per-step diagnostics.
-//! * [`implicit`]: the coupling implicit in the membrane position, for stiff membranes.
+//! * [`contact`]: the membrane-wall repulsion that stands in for the unresolved lubrication film.
+//! * [`implicit`]: the coupled step (implicit in the membrane position, or the paper's explicit coupling).
 
 pub mod capsule;
+pub mod contact;
 pub mod implicit;
 pub mod location;
 
 pub use capsule::{Capsule, CapsuleDiagnostics};
+pub use contact::WallContact;
 pub use implicit::ImplicitCoupling;
 pub use location::{confine, locate, Location, Outside};
 
