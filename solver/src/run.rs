@@ -245,7 +245,9 @@ impl Simulation {
         let reference_dp = (!capsules.is_empty())
             .then(|| {
                 let reference = FluidProblem::new(mesh, params, BoundaryData::Channel(flow));
-                Self::reference_pressure_drop(reference, &nonlinear, velocity_scale)
+                // Newton whatever the scene's scheme: a linearly implicit steady solve from rest would be Stokes.
+                let newton = NonlinearSettings { scheme: crate::scene::NonlinearScheme::Newton, ..nonlinear };
+                Self::reference_pressure_drop(reference, &newton, velocity_scale)
             })
             .flatten();
         Simulation {

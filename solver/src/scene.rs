@@ -1710,7 +1710,7 @@ mod tests {
             (
                 |v| v["capsules"][0]["points"] = json!({ "min_segment_fraction": 0.6 }),
                 "capsules[0].points.min_segment_fraction",
-                "< capsules[0].points.max_segment_fraction = 0.5",
+                "< capsules[0].points.max_segment_fraction = 0.125",
             ),
             (
                 |v| v["capsules"][0]["points"] = json!({ "max_segment_fraction": 3 }),

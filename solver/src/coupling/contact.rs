@@ -108,7 +108,9 @@ mod tests {
         let mut f2 = vec![[0.0; 2]; 4];
         c.add(&m2, &mut f2, None);
         let fd = (f2[2][1] - f[2][1]) / eps;
-        // The length share changes too (reference-free), so compare to 1%.
-        assert!((fd - j[0].2[1][1]).abs() < 1e-2 * fd.abs(), "{fd} vs {}", j[0].2[1][1]);
+        // The block leaves out the change of the point's length share (here d(length)/dy = 1/2, a 5% term
+        // for this coarse square, O(ds/delta) smaller on a refined membrane); with it the two agree.
+        let length_term = -(0.01 / delta) * (delta / (0.5 * delta) - 1.0) * 0.5;
+        assert!((fd - (j[0].2[1][1] + length_term)).abs() < 1e-4 * fd.abs(), "{fd} vs {}", j[0].2[1][1]);
     }
 }
