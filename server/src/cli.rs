@@ -18,6 +18,8 @@ pub enum Command {
     Serve(ServeArgs),
     /// Run one scene to its end time and write its run folder (log.csv, summary.json, scene.json, vtk/).
     Run(RunArgs),
+    /// Run the cases of a sweep file on several threads, then write a results table (Markdown, CSV) and plots.
+    Sweep(SweepArgs),
     /// Check a scene file and print the plan it leads to, without running it.
     Check {
         /// The scene file (JSON).
@@ -90,4 +92,22 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SweepArgs {
+    /// The sweep file (JSON): its cases (scene, overrides) and figures, e.g. assets/sweeps/table1.json.
+    pub sweep: PathBuf,
+    /// The folder of the run folders and the report; default `runs/sweep-<sweep name>`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Cases run at once, each on one core. Default: the number of cores.
+    #[arg(long, short)]
+    pub jobs: Option<usize>,
+    /// Override every scene's end time (s), for a short trial of the whole sweep.
+    #[arg(long)]
+    pub end_time_s: Option<f64>,
+    /// Do not run: rebuild results.md, results.csv and the figures from the run folders already in the folder.
+    #[arg(long)]
+    pub report_only: bool,
 }

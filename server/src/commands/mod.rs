@@ -4,6 +4,7 @@ mod bench;
 mod bench_serve;
 mod run;
 mod serve;
+mod sweep;
 
 use crate::cli::{BenchCommand, Cli, Command};
 use anyhow::Context;
@@ -19,6 +20,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Some(Command::Serve(args)) => serve::serve(args),
         Some(Command::Run(args)) => run::run(args),
+        Some(Command::Sweep(args)) => sweep::sweep(args),
         Some(Command::Check { scene }) => check(&scene),
         Some(Command::Bench { what: BenchCommand::Fluid { max_refinement, max_run_refinement } }) => {
             bench::fluid(max_refinement, max_run_refinement)
