@@ -1,0 +1,190 @@
+//! `capflow sweep` as a user meets it: a small sweep (the straight channel without and with a capsule, 0.05 s)
+//! runs on two threads and leaves a results table with a row per case and finite numbers, the no-capsule case
+//! with zero extra pressure, and figures that name the cases; `--report-only` rebuilds the same table from the
+//! folders; a bad sweep file is refused with the field at fault.
+
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn capflow(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_capflow")).args(args).output().expect("run capflow")
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("capflow-sweep-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Two cases on the straight channel (Stokes, no ramp): without a capsule (one steady solve) and with a capsule
+/// added by an override, on a fixed 5 ms step.
+fn small_sweep(dir: &Path) -> PathBuf {
+    let scene = root().join("assets/scenes/straight.json");
+    let sweep = json!({
+        "version": 1,
+        "name": "small",
+        "cases": [
+            {"name": "straight", "scene": scene},
+            {"name": "straight-capsule", "scene": scene, "overrides": {
+                "capsules": [{"shape": {"kind": "circle", "diameter_mm": 0.6}, "centre_mm": [1.0, 0.0],
+                              "membrane": {"modulus_n_per_m": 0.01}}],
+                "numerics.time_step": {"kind": "fixed", "dt_s": 0.005}
+            }}
+        ]
+    });
+    let p = dir.join("small.json");
+    std::fs::write(&p, sweep.to_string()).unwrap();
+    p
+}
+
+/// results.csv as a list of maps column -> cell.
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    (header, rows)
+}
+
+fn cell<'a>(header: &[String], row: &'a [String], column: &str) -> &'a str {
+    let i = header.iter().position(|h| h == column).unwrap_or_else(|| panic!("no column {column}: {header:?}"));
+    &row[i]
+}
+
+fn number(header: &[String], row: &[String], column: &str) -> f64 {
+    let v: f64 = cell(header, row, column).parse().unwrap_or_else(|e| panic!("{column} of {row:?}: {e}"));
+    assert!(v.is_finite(), "{column} of {row:?} is {v}");
+    v
+}
+
+#[test]
+fn a_small_sweep_writes_its_table_and_figures() {
+    let dir = temp_dir("small");
+    let sweep = small_sweep(&dir);
+    let out = dir.join("out");
+    let args =
+        ["sweep", sweep.to_str().unwrap(), "--out", out.to_str().unwrap(), "--jobs", "2", "--end-time-s", "0.05"];
+    let o = capflow(&args);
+    assert!(o.status.success(), "exit {:?}\n{}", o.status.code(), String::from_utf8_lossy(&o.stderr));
+
+    let (header, rows) = read_csv(&out.join("results.csv"));
+    for column in [
+        "case",
+        "status",
+        "peak_dp_pa",
+        "peak_time_s",
+        "extra_dp_vs_no_capsule_run_pa",
+        "extra_dp_vs_no_capsule_run_time_s",
+        "extra_dp_vs_steady_pa",
+        "final_area_change_pct",
+        "max_abs_area_change_pct",
+        "final_dp_vs_no_capsule_pct",
+        "steps",
+        "mean_step_wall_ms",
+        "numeric_factorisations",
+        "wall_time_s",
+    ] {
+        assert!(header.iter().any(|h| h == column), "no column {column} in {header:?}");
+    }
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    assert!(rows.iter().all(|r| r.len() == header.len()));
+    let (plain, capsule) = (&rows[0], &rows[1]);
+    assert_eq!(cell(&header, plain, "case"), "straight");
+    assert_eq!(cell(&header, capsule, "case"), "straight-capsule");
+    for row in &rows {
+        assert_eq!(cell(&header, row, "status"), "completed");
+        assert_eq!(cell(&header, row, "baseline"), "straight");
+        for column in ["peak_dp_pa", "peak_time_s", "extra_dp_vs_no_capsule_run_pa", "final_dp_vs_no_capsule_pct"] {
+            number(&header, row, column);
+        }
+        assert!(number(&header, row, "steps") >= 1.0);
+        assert!(number(&header, row, "numeric_factorisations") >= 1.0);
+        assert!(number(&header, row, "wall_time_s") > 0.0);
+        assert!(number(&header, row, "mean_step_wall_ms") > 0.0);
+    }
+    // The straight channel is exact Poiseuille flow: dp = 12 mu q L / H^3.
+    let poiseuille = 12.0 * 1e-3 * 2.0845e-6 * 4.5e-3 / 1e-9;
+    assert!((number(&header, plain, "peak_dp_pa") - poiseuille).abs() < 1e-8 * poiseuille);
+    assert!(number(&header, plain, "extra_dp_vs_no_capsule_run_pa").abs() < 1e-12);
+    assert_eq!(cell(&header, plain, "final_area_change_pct"), "", "no capsule, no area");
+    // The capsule: 10 steps of 5 ms, a pressure above the capsule-free one, an area kept.
+    assert_eq!(number(&header, capsule, "steps"), 10.0);
+    assert_eq!(number(&header, capsule, "end_time_s"), 0.05);
+    assert!(number(&header, capsule, "extra_dp_vs_no_capsule_run_pa") > 0.0);
+    assert!(number(&header, capsule, "max_abs_area_change_pct") < 5.0);
+    number(&header, capsule, "final_area_change_pct");
+
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("| straight-capsule | completed |"), "{md}");
+    assert!(md.contains("Total sweep wall time"), "{md}");
+    // plotters writes each text on a line of its own between <text ...> and </text>.
+    let texts = |svg: &str| -> Vec<String> {
+        let text = std::fs::read_to_string(out.join(svg)).unwrap_or_else(|e| panic!("{svg}: {e}"));
+        assert!(text.starts_with("<svg") && text.trim_end().ends_with("</svg>"), "{svg}");
+        text.lines().map(|l| l.trim().to_string()).collect()
+    };
+    let has = |lines: &[String], s: &str| lines.iter().any(|l| l == s);
+    let dp = texts("dp.svg");
+    for label in ["straight", "straight-capsule", "pressure drop dp (Pa)", "time t (s)"] {
+        assert!(has(&dp, label), "dp.svg has no {label:?}");
+    }
+    let area = texts("area.svg");
+    assert!(has(&area, "straight-capsule") && has(&area, "area change of capsule 1 (%)"));
+    assert!(!has(&area, "straight"), "the no-capsule case has no area curve");
+
+    // The report again from the folders, without running: the same table.
+    std::fs::remove_file(out.join("results.csv")).unwrap();
+    let o = capflow(&["sweep", sweep.to_str().unwrap(), "--out", out.to_str().unwrap(), "--report-only"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (header2, rows2) = read_csv(&out.join("results.csv"));
+    assert_eq!((header2, rows2), (header, rows));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_sweep_file_names_the_field() {
+    let dir = temp_dir("bad");
+    let scene = root().join("assets/scenes/straight.json");
+    let cases: Vec<(Value, &[&str])> = vec![
+        (json!({"version": 1, "cases": [{"name": "a", "scene": scene, "colour": 1}]}), &["cases[0]", "colour"]),
+        (json!({"version": 2, "cases": [{"name": "a", "scene": scene}]}), &["version", "must be 1"]),
+        (json!({"version": 1, "cases": [{"name": "a/b", "scene": scene}]}), &["cases[0].name"]),
+        (json!({"version": 1, "cases": [{"name": "a", "scene": "nowhere.json"}]}), &["cases[0].scene", "nowhere"]),
+        (
+            json!({"version": 1, "cases": [{"name": "a", "scene": scene, "overrides": {"inflow.ramp.kindd": "tanh"}}]}),
+            &["cases[0].scene", "inflow.ramp", "kindd"],
+        ),
+        (
+            json!({"version": 1, "cases": [{"name": "a", "scene": scene,
+                   "overrides": {"channel.constriction_ratio": 1.5}}]}),
+            &["cases[0].scene", "channel.constriction_ratio", "1.5"],
+        ),
+        (
+            json!({"version": 1, "cases": [{"name": "a", "scene": scene, "baseline": "b"}]}),
+            &["cases[0].baseline", "\"b\""],
+        ),
+        (
+            json!({"version": 1, "cases": [{"name": "a", "scene": scene}],
+                   "figures": [{"file": "x.svg", "quantity": "pressure-drop", "cases": ["z"]}]}),
+            &["figures[0].cases[0]", "\"z\""],
+        ),
+    ];
+    for (k, (sweep, expected)) in cases.iter().enumerate() {
+        let p = dir.join(format!("bad-{k}.json"));
+        std::fs::write(&p, sweep.to_string()).unwrap();
+        let o = capflow(&["sweep", p.to_str().unwrap(), "--out", dir.join("out").to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "case {k}: {err}");
+        for e in *expected {
+            assert!(err.contains(e), "case {k}: {e:?} not in {err}");
+        }
+    }
+    assert!(!dir.join("out").exists(), "nothing is run or written for an invalid sweep");
+    let _ = std::fs::remove_dir_all(&dir);
+}
