@@ -133,6 +133,10 @@ pub fn figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::R
         Quantity::AreaChange => "area change of capsule 1 (%)",
     };
 
+    // Room for the longest tick label (about 8 px a character at 15 px) and the axis title beside it.
+    let widest = [y_lo, y_hi, 0.5 * (y_lo + y_hi)].map(|v| tick(v, y_hi - y_lo).len()).into_iter().max().unwrap_or(4);
+    let label_px = 34 + 8 * widest as u32;
+
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
@@ -142,7 +146,7 @@ pub fn figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::R
             .caption(&spec.title, (FONT, 22))
             .margin(14)
             .x_label_area_size(52)
-            .y_label_area_size(92)
+            .y_label_area_size(label_px)
             .build_cartesian_2d(0.0..t_max, y_lo..y_hi)?;
         chart
             .configure_mesh()
