@@ -207,24 +207,27 @@ fn the_papers_findings_hold() {
         assert!(front > 1.0e-3 && t > 0.2, "{name}: the peak is not at the throat (front {front:e} m, t {t} s)");
         peaks.insert(*name, p);
     }
-    // The peak grows with E and with d (C5 > C2 does not hold in our runs: see the README).
+    // The peak grows with E and with d.
     assert!(peaks["c2.json"] > peaks["c1.json"]);
     assert!(peaks["c5.json"] > peaks["c4.json"]);
     assert!(peaks["c4.json"] > peaks["c1.json"]);
+    assert!(peaks["c5.json"] > peaks["c2.json"]);
     // The two ramps give peaks within 10% of each other.
     let (pt, _) = peak(&tanh);
     let p4 = peaks["c4.json"];
     println!("C4 under the tanh ramp: peak {pt:.3} Pa vs {p4:.3} Pa parabolic");
     assert!((pt / p4 - 1.0).abs() < 0.1, "tanh peak {pt} vs parabolic {p4}");
-    // The soft capsules pass the throat within the second: dp falls back to near the no-capsule value (5.5%
-    // above it at 1 s for C4: the capsule, 0.7 of the channel's height, is still in the channel).
+    // Every capsule passes the throat within the second, and dp falls back towards the no-capsule value. Not
+    // to the 2%: the capsule is still in the channel at 1 s (centroid near x = 2.8 mm of 4.5) and a body
+    // 60-70% of the channel's height adds resistance: measured +2.4% (C1), +1.9% (C2), +5.9% (C4), +7.7% (C5).
     let plain_final = plain.last().unwrap().pressure_drop_pa;
-    for name in ["c1.json", "c4.json"] {
+    for (name, bound) in [("c1.json", 0.03), ("c2.json", 0.03), ("c4.json", 0.1), ("c5.json", 0.1)] {
         let records = &cases.iter().find(|c| c.0 == name).unwrap().1;
         let last = records.last().unwrap();
         assert!(last.capsules[0].membrane.centroid_m[0] > 2.0e-3, "{name} has not left the throat");
         let rel = last.pressure_drop_pa / plain_final - 1.0;
-        assert!(rel > 0.0 && rel < 0.1, "{name}: final dp {} vs {plain_final} Pa", last.pressure_drop_pa);
+        println!("{name}: dp at 1 s {:.4} Pa, {:+.2}% against the no-capsule flow", last.pressure_drop_pa, 100.0 * rel);
+        assert!(rel > 0.0 && rel < bound, "{name}: final dp {} vs {plain_final} Pa", last.pressure_drop_pa);
     }
 }
 

@@ -497,7 +497,7 @@ pub struct NumericsSpec {
     /// Fluid–membrane coupling; implicit by default.
     pub coupling: CouplingKind,
     /// Range of the membrane-wall repulsion, in local element heights across the channel (dimensionless);
-    /// 1 by default, 0 turns it off. See `coupling::contact`.
+    /// 0.5 by default, 0 turns it off. See `coupling::contact`.
     pub wall_contact_range: f64,
 }
 
@@ -509,7 +509,7 @@ impl Default for NumericsSpec {
             end_time_s: 1.0,
             nonlinear: NonlinearSpec::default(),
             coupling: CouplingKind::default(),
-            wall_contact_range: 1.0,
+            wall_contact_range: 0.5,
         }
     }
 }

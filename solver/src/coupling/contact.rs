@@ -6,7 +6,8 @@
 //! membrane point next to a wall moves with the no-slip velocity there, nearly zero, the membrane is pinned
 //! and the capsule clogs the throat (measured without this force: C4 stops at the throat's exit with dp rising
 //! past 170 Pa). So, as capsule simulations commonly do, a short-range repulsion keeps each membrane point off
-//! the walls by about one element, where the film is resolved:
+//! the walls by a fraction of an element (the range is half an element height by default), so the film stays
+//! open:
 //!
 //! ```text
 //! f(d) = (E / delta) (delta / d - 1)   for d < delta, 0 beyond       (force per unit membrane length, Pa)
