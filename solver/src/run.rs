@@ -62,7 +62,7 @@ pub enum RunError {
         cause: String,
     },
     /// A capsule left the channel through the inlet or the outlet.
-    #[error("capsule {capsule} left the channel at t = {t_s:.6} s: a membrane point is {cause}; shorten numerics.end_time_s or move the capsule upstream")]
+    #[error("capsule {capsule} left the channel at t = {t_s:.6} s: a membrane point is {cause} (if the capsule was far from the inlet and outlet, the membrane blew up: the step is too large for the explicit coupling); shorten numerics.end_time_s or move the capsule upstream")]
     CapsuleLeft {
         /// Time reached (s).
         t_s: f64,

@@ -304,19 +304,12 @@ impl ImplicitCoupling {
                         values[pattern.position(r, dof)] -= w;
                     }
                 }
-                // Dirichlet dofs are known: their flux moves to the right-hand side of the constraint, so the
-                // constraint row only couples to free dofs (as the element pressure rows do through the
-                // identity rows).
+                // The residual counts the flux of every dof, the prescribed ones included (they are part of
+                // the iterate); the Jacobian row only the free ones, whose updates are the unknowns.
                 f[r] = -outflow;
             }
             fluid.problem.counters.matrix_assemblies += 1;
-            let norm = f[..n_f]
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| !fluid.problem.is_dirichlet(*i))
-                .map(|(_, v)| v * v)
-                .sum::<f64>()
-                .sqrt();
+            let norm = fluid.problem.free_residual_norm(&f);
             report.residuals.push(norm);
             if !norm.is_finite() {
                 return Err(SolveError::NotFinite);

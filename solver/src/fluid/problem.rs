@@ -173,6 +173,12 @@ impl FluidProblem {
         self.is_dirichlet[i]
     }
 
+    /// The Euclidean norm of the free (non-Dirichlet) entries of the residual `f` over the fluid dofs (N/m per
+    /// unit width); entries beyond the fluid dofs are ignored.
+    pub fn free_residual_norm(&self, f: &[f64]) -> f64 {
+        f.iter().zip(&self.is_dirichlet).filter(|(_, d)| !**d).map(|(v, _)| v * v).sum::<f64>().sqrt()
+    }
+
     pub(crate) fn n_qp(&self) -> usize {
         self.rule.points.len()
     }

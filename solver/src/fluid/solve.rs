@@ -176,13 +176,7 @@ impl FluidSolver {
             self.problem.add_convection(Convection::Newton(&u), None, Some(&mut f));
             self.problem.counters.vector_assemblies += 1;
             f.iter_mut().zip(&b).for_each(|(f, b)| *f -= b);
-            let norm = f
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| !self.problem.is_dirichlet(*i))
-                .map(|(_, v)| v * v)
-                .sum::<f64>()
-                .sqrt();
+            let norm = self.problem.free_residual_norm(&f);
             report.residuals.push(norm);
             if !norm.is_finite() {
                 return Err(SolveError::NotFinite);

@@ -4,7 +4,7 @@
 //! that is killed still leaves everything it computed, and a summary whose status says `running` tells that it
 //! was cut off. Users read millimetres and seconds; every column names its unit.
 
-use super::vtk::{write_vtu, Field, PvdSeries, QuadMesh};
+use super::vtk::{write_polylines_vtp, write_vtu, Field, PvdSeries, QuadMesh};
 use crate::fem::Q2_NODES;
 use crate::plan::Plan;
 use crate::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord};
@@ -135,14 +135,28 @@ impl RunFolder {
         let pressure = sim.nodal_pressure();
         let dir = self.dir.join("vtk");
         std::fs::create_dir_all(&dir)?;
-        let name = format!("frame-{:05}.vtu", series.len());
+        let index = series.len();
+        let name = format!("frame-{index:05}.vtu");
         write_vtu(
             &dir.join(&name),
             &QuadMesh { points_m: &p.mesh.nodes, cells: &cells },
             &[Field::vector2("velocity_m_per_s", &velocity), Field::scalar("pressure_pa", &pressure)],
             &[],
         )?;
-        series.push(time_s, &name, 0)
+        series.push(time_s, &name, 0)?;
+        if !sim.capsules().is_empty() {
+            // The membranes as closed polylines (the first point repeated), a second block of the same frame.
+            let curves: Vec<Vec<[f64; 2]>> = sim
+                .membranes()
+                .iter()
+                .map(|m| m.points().iter().chain(m.points().first()).copied().collect())
+                .collect();
+            let refs: Vec<&[[f64; 2]]> = curves.iter().map(Vec::as_slice).collect();
+            let name = format!("membranes-{index:05}.vtp");
+            write_polylines_vtp(&dir.join(&name), &refs, &[])?;
+            series.push(time_s, &name, 1)?;
+        }
+        Ok(())
     }
 }
 
