@@ -42,7 +42,7 @@ fn scenes() -> anyhow::Result<Vec<(&'static str, Scene)>> {
     let parse = |v: serde_json::Value| Scene::from_json_str(&v.to_string()).map_err(|e| anyhow::anyhow!("{e}"));
     Ok(vec![
         ("no capsule, Stokes, fixed dt = 1 ms, 3 s (cheap steps)", parse(fast)?),
-        ("C4, Navier-Stokes, adaptive dt, 0.3 s", parse(c4)?),
+        ("C4 (moving capsule), Navier-Stokes, dt = 5 ms, 0.3 s", parse(c4)?),
     ])
 }
 
