@@ -555,8 +555,8 @@ impl Simulation {
 
     /// Solves one step with the capsules: explicitly (the paper's: forces at `X_n`, then
     /// `X_{n+1} = X_n + dt U(X_n)`) or implicitly in the positions, both with the capsules' pressures (see
-    /// [`crate::coupling::implicit`]). Returns
-    /// the fluid solution, the report, and each capsule's new positions (not yet accepted).
+    /// [`crate::coupling::implicit`]). Returns the fluid solution, the report, and each capsule's new positions
+    /// (not yet accepted).
     #[allow(clippy::type_complexity)]
     fn coupled_solve(
         &mut self,
@@ -574,11 +574,8 @@ impl Simulation {
             // them at the extrapolated X* would make the coupling second order, but it is unstable for steps
             // above about 2 ms: measured on a circle in Stokes flow with dt = 10 ms, the Taylor deformation
             // doubled every step from 1e-5 to 0.2; at X_n it stays at 1e-5.
-            let at: Vec<[f64; 2]> = c.membrane.points().to_vec();
-            let s: Vec<Stencil> = Stencil::of_points(mesh, &at).map_err(|_| crate::fluid::SolveError::NotFinite)?;
-            let mut m = c.membrane.clone();
-            m.replace_points(at);
-            membranes.push(m);
+            let s: Vec<Stencil> = c.stencils(mesh).map_err(|_| crate::fluid::SolveError::NotFinite)?;
+            membranes.push(c.membrane.clone());
             stencils.push(s);
             history.push(if explicit {
                 c.membrane.points().iter().map(|x| [x[0] / h, x[1] / h]).collect()

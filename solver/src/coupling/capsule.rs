@@ -102,19 +102,6 @@ impl Capsule {
         self.initial_area_m2
     }
 
-    /// The predicted positions at `t_n + h`: linear extrapolation from `X_{n-1}` (a step of `h_prev` ago), or
-    /// `X_n` before the first step.
-    pub fn predict(&self, h: f64, h_prev: Option<f64>) -> Vec<[f64; 2]> {
-        let x = self.membrane.points();
-        match (&self.previous, h_prev) {
-            (Some(prev), Some(hp)) => {
-                let w = h / hp;
-                x.iter().zip(prev).map(|(x, p)| [x[0] + w * (x[0] - p[0]), x[1] + w * (x[1] - p[1])]).collect()
-            }
-            _ => x.to_vec(),
-        }
-    }
-
     /// The BDF history term `-(a1 X_n + a2 X_{n-1}) / h` (m/s).
     pub fn history_term(&self, a1: f64, a2: f64, h: f64) -> Vec<[f64; 2]> {
         let x = self.membrane.points();

@@ -11,8 +11,9 @@
 //! ```
 //!
 //! the kinematics being the same BDF formula as the fluid's. `B` (spreading) and `B^T` (interpolation) are
-//! evaluated at the predicted positions `X*` (linear extrapolation from `X_n`, `X_{n-1}`): freezing them
-//! there costs `O(dt^3)` per step, keeps second order, and keeps the system's sparsity fixed during the step.
+//! evaluated at `X_n`, which keeps the system's sparsity fixed during the step and is stable at any step; it
+//! makes the position of the coupling first order in `dt` (at the extrapolated `X*` it would be second order,
+//! but that was unstable above 2 ms steps, see `crate::run`).
 //! Newton's method on the whole system has the Jacobian
 //!
 //! ```text
@@ -39,11 +40,11 @@
 //! part of the membrane force drives spurious currents of about 1% of `E / mu` (100 mm/s for `E = 0.01 N/m`
 //! on the paper mesh, thirty times the flow) and the divergence of those currents inside the cut elements
 //! drains the capsule (measured: 9% of its area in the first millisecond). With `p_c` the jump is carried
-//! exactly and the flux through the membrane vanishes; see the README for the numbers.
+//! exactly and the flux through the membrane vanishes; see `docs/capsule.md` for the numbers.
 //!
 //! With Stokes flow and a membrane whose force is linear in `X` (the paper's law without bending) the system is
 //! linear and one solve is exact; with the linearly implicit scheme, one solve of the system linearised about
-//! the extrapolated velocity and `X*` keeps second order; otherwise Newton iterates to the tolerance.
+//! the extrapolated velocity and `X_n`; otherwise Newton iterates to the tolerance.
 
 use super::{Stencil, WallContact};
 use crate::fem::element::Q2_NODES;
@@ -56,8 +57,7 @@ use std::collections::BTreeMap;
 
 /// The membrane side of one step.
 pub struct MembraneStep<'a> {
-    /// Each capsule's membrane with its points at the positions where `B` is evaluated (m): `X*` for the
-    /// implicit coupling, `X_n` for the explicit one. On return they hold `X_{n+1}`.
+    /// Each capsule's membrane at `X_n` (m), where `B` is evaluated; on return they hold `X_{n+1}`.
     pub membranes: &'a mut [Membrane],
     /// Each point's stencil at those positions.
     pub stencils: &'a [Vec<Stencil>],
