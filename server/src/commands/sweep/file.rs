@@ -74,6 +74,9 @@ pub enum Quantity {
     PressureDrop,
     /// The area change of capsule 1 (%).
     AreaChange,
+    /// The area the solver's area correction has put back into capsule 1 so far (%): the fluid the discrete
+    /// coupling let through the membrane, which the correction hides from the area change.
+    RestoredArea,
 }
 
 /// One figure (SVG) written next to the results.
@@ -400,7 +403,7 @@ fn check_figures(file: &SweepFile, cases: &[Case], figures: &[FigureSpec], probl
         for (k, name) in f.cases.iter().enumerate() {
             match file.cases.iter().position(|c| &c.name == name) {
                 None => problems.push(format!("{at}.cases[{k}]"), format!("{name:?} is not a case of this sweep")),
-                Some(j) if f.quantity == Quantity::AreaChange && cases.get(j).is_some_and(|c| !c.has_capsule()) => {
+                Some(j) if f.quantity != Quantity::PressureDrop && cases.get(j).is_some_and(|c| !c.has_capsule()) => {
                     problems.push(format!("{at}.cases[{k}]"), format!("{name:?} has no capsule: no area to draw"))
                 }
                 Some(_) => {}

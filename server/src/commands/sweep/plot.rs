@@ -86,6 +86,7 @@ fn points(d: &CaseData, quantity: Quantity) -> Vec<(f64, f64)> {
     let values: &[f64] = match quantity {
         Quantity::PressureDrop => &d.dp_pa,
         Quantity::AreaChange => d.area_change_pct.as_deref().unwrap_or(&[]),
+        Quantity::RestoredArea => d.restored_area_series.as_deref().unwrap_or(&[]),
     };
     d.time_s.iter().zip(values).map(|(&t, &v)| (t, v)).filter(|(t, v)| t.is_finite() && v.is_finite()).collect()
 }
@@ -125,12 +126,13 @@ pub fn figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::R
     let (lo, hi) = all().fold((0.0f64, 0.0f64), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
     let pad = if hi > lo { 0.08 * (hi - lo) } else { 1.0 };
     let (y_lo, y_hi) = match spec.quantity {
-        Quantity::PressureDrop if lo >= 0.0 => (0.0, hi + pad),
+        Quantity::PressureDrop | Quantity::RestoredArea if lo >= 0.0 => (0.0, hi + pad),
         _ => (lo - pad, hi + pad),
     };
     let y_desc = match spec.quantity {
         Quantity::PressureDrop => "pressure drop dp (Pa)",
         Quantity::AreaChange => "area change of capsule 1 (%)",
+        Quantity::RestoredArea => "area restored by the correction (%)",
     };
 
     // Room for the longest tick label (about 8 px a character at 15 px) and the axis title beside it.

@@ -30,6 +30,8 @@ pub struct CaseData {
     /// Log column `capsule1_restored_area_pct` at the last row (%): the area the solver's area correction put
     /// back over the run, the leak it hid.
     pub restored_area_pct: Option<f64>,
+    /// The same column over time (%), when the run has a capsule.
+    pub restored_area_series: Option<Vec<f64>>,
     /// The summary's numbers (`None` when it could not be read).
     pub summary: Option<Value>,
     /// Log column `wall_time_s` at the last row (s).
@@ -77,6 +79,7 @@ fn parse_log(text: &str, data: &mut CaseData) -> Result<(), String> {
     let wall = column("wall_time_s");
     let restored = column("capsule1_restored_area_pct");
     let mut areas = Vec::new();
+    let mut restored_series = Vec::new();
     for line in lines {
         let row: Vec<&str> = line.split(',').collect();
         if row.len() != header.len() {
@@ -90,12 +93,14 @@ fn parse_log(text: &str, data: &mut CaseData) -> Result<(), String> {
         }
         if let Some(r) = restored {
             data.restored_area_pct = Some(num(r));
+            restored_series.push(num(r));
         }
         if let Some(w) = wall {
             data.last_wall_time_s = Some(num(w));
         }
     }
     data.area_change_pct = area.map(|_| areas);
+    data.restored_area_series = restored.map(|_| restored_series);
     Ok(())
 }
 
