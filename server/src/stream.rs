@@ -155,7 +155,7 @@ impl Default for FrameHeader {
 /// The capsules' frame entries, from the solver's per-capsule diagnostics.
 fn capsule_frames(sim: &Simulation) -> Vec<CapsuleFrame> {
     sim.capsule_diagnostics()
-        .into_iter()
+        .iter()
         .map(|c| {
             let d = &c.membrane;
             CapsuleFrame {

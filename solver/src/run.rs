@@ -206,6 +206,9 @@ pub struct Simulation {
     extra: Option<(f64, f64)>,
     capsule_extremes: Vec<(f64, f64)>,
     capsule_pressures: Vec<f64>,
+    /// The capsules' diagnostics at the last accepted step, computed once there (the pressure means loop over
+    /// the mesh) for the log, the frames and the summary alike.
+    capsule_diagnostics: Vec<CapsuleDiagnostics>,
 }
 
 impl Simulation {
@@ -250,6 +253,7 @@ impl Simulation {
                 Self::reference_pressure_drop(reference, &newton, velocity_scale)
             })
             .flatten();
+        let capsule_diagnostics = capsules.iter().map(|c| c.diagnostics(&problem, &vec![0.0; n], 0.0)).collect();
         Simulation {
             plan,
             fluid: FluidSolver::new(problem),
@@ -269,6 +273,7 @@ impl Simulation {
             extra: None,
             capsule_extremes: vec![(0.0, 0.0); scene.capsules.len()],
             capsule_pressures: vec![0.0; scene.capsules.len()],
+            capsule_diagnostics,
             scene,
         }
     }
@@ -313,13 +318,9 @@ impl Simulation {
         &self.capsules
     }
 
-    /// Each capsule's diagnostics now (SI units).
-    pub fn capsule_diagnostics(&self) -> Vec<CapsuleDiagnostics> {
-        self.capsules
-            .iter()
-            .zip(&self.capsule_pressures)
-            .map(|(c, &pc)| c.diagnostics(&self.fluid.problem, self.history.current(), pc))
-            .collect()
+    /// Each capsule's diagnostics at the last accepted step, or at the start (SI units).
+    pub fn capsule_diagnostics(&self) -> &[CapsuleDiagnostics] {
+        &self.capsule_diagnostics
     }
 
     /// Each capsule's own pressure `p_c` (Pa): the constant the pressure jumps by across its membrane on top
@@ -533,7 +534,13 @@ impl Simulation {
                 self.extra = Some((dp - reference, t));
             }
         }
-        let capsules = self.capsule_diagnostics();
+        self.capsule_diagnostics = self
+            .capsules
+            .iter()
+            .zip(&self.capsule_pressures)
+            .map(|(c, &pc)| c.diagnostics(&self.fluid.problem, self.history.current(), pc))
+            .collect();
+        let capsules = self.capsule_diagnostics.clone();
         for (ext, d) in self.capsule_extremes.iter_mut().zip(&capsules) {
             ext.0 = ext.0.max(d.area_change_pct.abs());
             ext.1 = ext.1.max(d.membrane.taylor_deformation);
@@ -625,7 +632,7 @@ impl Simulation {
                         final_area_change_pct: 100.0 * (d.area_m2 / c.initial_area_m2() - 1.0),
                         max_abs_area_change_pct: ext.0,
                         final_points: d.points,
-                        wall_contacts: c.diagnostics(&self.fluid.problem, self.history.current(), 0.0).wall_contacts,
+                        wall_contacts: c.wall_contacts(),
                         max_taylor_deformation: ext.1,
                     }
                 })

@@ -97,6 +97,11 @@ impl Capsule {
         self.previous.as_deref()
     }
 
+    /// Points moved back from a wall so far.
+    pub fn wall_contacts(&self) -> u64 {
+        self.wall_contacts
+    }
+
     /// Enclosed area at `t = 0` (m^2).
     pub fn initial_area_m2(&self) -> f64 {
         self.initial_area_m2
