@@ -4,11 +4,14 @@
 
 mod common;
 
+use capflow_solver::fem::SymmetricElimination;
 use capflow_solver::fluid::norms::{error_norms, ExactSolution};
 use capflow_solver::fluid::problem::{BodyForce, FluidParameters, FluidProblem};
 use capflow_solver::fluid::{BoundaryData, FluidSolver, NonlinearSettings, StepSystem};
 use capflow_solver::geometry::{ChannelGeometry, ThroatShape};
+use capflow_solver::linalg::SparseLu;
 use capflow_solver::mesh::Mesh;
+use capflow_solver::plan::WorkCounters;
 use capflow_solver::run::Simulation;
 use capflow_solver::scene::NonlinearScheme;
 use serde_json::json;
@@ -182,6 +185,33 @@ fn discrete_velocity_is_divergence_free_element_by_element() {
     let worst = p.divergence_moments(&x).iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(worst < 1e-11 * scale, "largest element divergence moment {worst:e}, scale {scale:e}");
     // The constant mode is the element's net outflux: mass is conserved in every element.
+}
+
+#[test]
+fn the_symmetric_stokes_factorisation_agrees_with_the_lu() {
+    // The Stokes solve factorises L D L^T of the matrix with its Dirichlet rows and columns eliminated; that
+    // is only right if the free block is symmetric and the lifting of the Dirichlet columns is complete. The
+    // LU of the full (unsymmetric, identity-row) matrix is the reference.
+    let problem = manufactured_problem(2, false);
+    let values = problem.linear_operator(0.0);
+    let elimination = SymmetricElimination::new(&problem.pattern, |i| problem.is_dirichlet(i));
+    let largest = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let asymmetry = elimination.asymmetry(&problem.pattern, &values);
+    assert!(asymmetry <= 1e-15 * largest, "free block asymmetry {asymmetry:e} of {largest:e}");
+    let mut b = vec![0.0; problem.n_dofs()];
+    problem.add_external_loads(0.0, &mut b);
+    problem.set_dirichlet_values(0.0, &mut b);
+    let mut reference = b.clone();
+    let mut lu = SparseLu::new();
+    let mut counters = WorkCounters::default();
+    lu.factorize(&problem.pattern, &values, &mut counters).unwrap();
+    lu.solve_in_place(&mut reference, &mut counters).unwrap();
+    let (_, x, _) = steady(problem, 1e-12);
+    let scale = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let diff = reference.iter().zip(&x).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    // Both are direct solves of a matrix with condition ~1e8: they agree to a few hundred ulps of the largest
+    // unknown.
+    assert!(diff < 1e-12 * scale, "LDL^T and LU differ by {diff:e} (largest unknown {scale:e})");
 }
 
 #[test]

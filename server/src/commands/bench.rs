@@ -1,13 +1,15 @@
 //! `capflow bench fluid`: what the flow solver costs on the paper mesh and its refinements.
 //!
-//! For each mesh: unknowns, matrix and LU sizes, the time of each phase of a steady Stokes solve (setup and
-//! assembly, symbolic analysis, numeric factorisation, triangular solves), one Navier-Stokes Jacobian assembly,
+//! For each mesh: unknowns, matrix and factor sizes, the time of each phase of a steady Stokes solve (setup and
+//! assembly, symbolic analysis, numeric L D L^T factorisation, triangular solves) and of a whole steady Stokes
+//! scene, one Navier-Stokes Jacobian assembly,
 //! the heap memory held, the steady Navier-Stokes pressure drop, and the wall time of one second of the ramped
 //! no-capsule flow. Ratios between meshes are measured in one run, so the machine's load affects them alike.
 
 use crate::alloc;
+use capflow_solver::fem::SymmetricElimination;
 use capflow_solver::fluid::problem::Convection;
-use capflow_solver::linalg::{LuKind, SparseLu};
+use capflow_solver::linalg::{LuKind, SparseLdlt, SparseLu};
 use capflow_solver::plan::WorkCounters;
 use capflow_solver::run::Simulation;
 use capflow_solver::scene::{Resolution, Scene};
@@ -48,36 +50,65 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
         "capflow bench fluid: steady Stokes phases, one Navier-Stokes Jacobian, 1 s of the ramped flow (one core)\n"
     );
     println!(
-        "| mesh | unknowns | Stokes matrix nnz | LU MiB (~nnz) | setup+assembly ms | symbolic ms | numeric ms | solve ms | \
-         Stokes solve ms | NS Jacobian ms | peak MiB | steady NS dp (Pa) | 1 s ramped flow: wall s (steps) |"
+        "| mesh | unknowns | Stokes matrix nnz | L D L^T MiB | setup+assembly ms | symbolic ms | numeric ms | solve ms | \
+         Stokes solve ms | steady Stokes scene ms | NS Jacobian ms | peak MiB | steady NS dp (Pa) | 1 s ramped flow: wall s (steps) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut dps = Vec::new();
     for &r in &refinements {
         alloc::reset_peak();
         let base = alloc::live_bytes();
-        let t = Instant::now();
-        let mut sim = Simulation::new(scene(r, false, true)?);
-        let t_setup = ms(t);
-        let p = &mut sim.fluid.problem;
-        let (n, nnz) = (p.n_dofs(), p.pattern.nnz());
-        let mut counters = WorkCounters::default();
-        let values = p.linear_operator(0.0);
-        let mut lu = SparseLu::new();
-        let t = Instant::now();
-        lu.analyze(&p.pattern, &mut counters)?;
-        let t_sym = ms(t);
-        let before = alloc::live_bytes();
-        let t = Instant::now();
-        lu.factorize(&p.pattern, &values, &mut counters)?;
-        let t_num = ms(t);
-        let lu_bytes = alloc::live_bytes().saturating_sub(before);
-        let mut rhs = vec![0.0; n];
-        p.set_dirichlet_values(1.0, &mut rhs);
-        let t = Instant::now();
-        lu.solve_in_place(&mut rhs, &mut counters)?;
-        let t_solve = ms(t);
-        drop((lu, values));
+        // The phases of the Stokes solve as the solver does them (crate::fluid::solve): eliminate the Dirichlet
+        // columns, order and analyse, factorise L D L^T, solve. Small meshes take milliseconds, so they are
+        // repeated and the median of each phase is reported (the first repetition pays the page faults).
+        let repeats = if r == 1 {
+            7
+        } else if r == 2 {
+            3
+        } else {
+            1
+        };
+        let mut phases: Vec<[f64; 5]> = Vec::new();
+        let mut rhs = Vec::new();
+        let (mut n, mut nnz, mut l_bytes) = (0, 0, 0);
+        for _ in 0..repeats {
+            let t = Instant::now();
+            let sim = Simulation::new(scene(r, false, true)?);
+            let t_setup = ms(t);
+            let p = &sim.fluid.problem;
+            (n, nnz) = (p.n_dofs(), p.pattern.nnz());
+            let mut counters = WorkCounters::default();
+            let t = Instant::now();
+            let values = p.linear_operator(0.0);
+            let elimination = SymmetricElimination::new(&p.pattern, |i| p.is_dirichlet(i));
+            let upper = elimination.values(&values);
+            let signs = (0..n).map(|i| if i < p.n_velocity_dofs() { 1 } else { -1 }).collect();
+            let mut ldlt = SparseLdlt::new(signs);
+            ldlt.analyze(&elimination.upper, &mut counters)?;
+            let t_sym = ms(t);
+            let t = Instant::now();
+            ldlt.factorize(&elimination.upper, &upper, &mut counters)?;
+            let t_num = ms(t);
+            rhs = vec![0.0; n];
+            p.set_dirichlet_values(1.0, &mut rhs);
+            let t = Instant::now();
+            elimination.lift(&values, &mut rhs);
+            ldlt.solve_in_place(&mut rhs, &mut counters)?;
+            let t_solve = ms(t);
+            l_bytes = ldlt.factor_len() * std::mem::size_of::<f64>();
+            drop((ldlt, values, upper, elimination, sim));
+            // The same solve end to end, as `capflow run` does it for a steady Stokes scene.
+            let t = Instant::now();
+            let mut sim = Simulation::new(scene(r, false, true)?);
+            sim.step()?;
+            phases.push([t_setup, t_sym, t_num, t_solve, ms(t)]);
+        }
+        let median = |k: usize| {
+            let mut v: Vec<f64> = phases.iter().map(|p| p[k]).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let (t_setup, t_sym, t_num, t_solve, t_scene) = (median(0), median(1), median(2), median(3), median(4));
         let mut sim = Simulation::new(scene(r, false, false)?);
         let p = &mut sim.fluid.problem;
         let mut jac = p.linear_operator(0.0);
@@ -97,16 +128,18 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
             "-".to_string()
         };
         println!(
-            "| paper x{r} ({}x{}) | {n} | {nnz} | {:.1} (~{:.2e}) | {t_setup:.1} | {t_sym:.1} | {t_num:.1} | {t_solve:.2} | {:.1} | {t_jac:.1} | {:.0} | {dp:.7} | {run} |",
+            "| paper x{r} ({}x{}) | {n} | {nnz} | {:.1} | {t_setup:.1} | {t_sym:.1} | {t_num:.1} | {t_solve:.2} | {:.1} | {t_scene:.1} | {t_jac:.1} | {:.0} | {dp:.7} | {run} |",
             52 * r,
             13 * r,
-            mib(lu_bytes),
-            lu_bytes as f64 / 12.0,
+            mib(l_bytes),
             t_sym + t_num + t_solve,
             mib(peak),
         );
     }
-    println!("\nLU variants on the steady Stokes matrix (numeric factorisation ms / heap held by the factors MiB):\n");
+    println!(
+        "\nLU variants on the steady Stokes matrix (numeric factorisation ms / heap held by the factors MiB), \
+         what the Stokes solve used before L D L^T; Navier-Stokes matrices are unsymmetric and still use the LU:\n"
+    );
     println!("| mesh | auto | simplicial | supernodal | auto, Dirichlet dofs eliminated |");
     println!("|---|---|---|---|---|");
     for &r in refinements.iter().filter(|&&r| r <= 4) {
@@ -160,6 +193,9 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
             println!("  paper x{r}: dp error {:.3e} relative", (dp - converged).abs() / converged);
         }
     }
-    println!("\nLU MiB: heap held by the factors (values and indices); ~nnz assumes 12 bytes per entry.");
+    println!(
+        "\nL D L^T MiB: the values of L (8 bytes per entry); symbolic ms includes the elimination of the Dirichlet \
+         columns and the ordering. Steady Stokes scene ms: Simulation::new and its one solve, end to end."
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -175,9 +175,99 @@ impl SparsityPattern {
     }
 }
 
+/// A matrix whose prescribed (Dirichlet) rows hold the identity, made symmetric by also eliminating those
+/// dofs' columns: their entries in the free rows move to the right-hand side. What is left is the free-free
+/// block, stored as its upper triangle beside a unit diagonal for the prescribed dofs, so the dof numbering is
+/// unchanged and a symmetric factorisation sees no coupling to the prescribed dofs (no fill through them).
+#[derive(Clone, Debug)]
+pub struct SymmetricElimination {
+    /// The upper triangle (diagonal included) of the eliminated matrix.
+    pub upper: SparsityPattern,
+    /// For each entry of `upper`, its position in the full pattern's value array.
+    from: Vec<usize>,
+    /// `(position in the full values, free row, prescribed column)` of each entry moved to the right-hand side.
+    lifted: Vec<(usize, usize, usize)>,
+}
+
+impl SymmetricElimination {
+    /// The elimination of the dofs for which `fixed` holds from a matrix over `full`, whose values must be
+    /// symmetric on the free dofs (checked by [`Self::asymmetry`] in tests, not here).
+    pub fn new(full: &SparsityPattern, fixed: impl Fn(usize) -> bool) -> Self {
+        let n = full.dim();
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let (mut row_idx, mut from, mut lifted) = (Vec::new(), Vec::new(), Vec::new());
+        col_ptr.push(0);
+        for c in 0..n {
+            for k in full.col_ptr[c]..full.col_ptr[c + 1] {
+                let r = full.row_idx[k];
+                match (fixed(r), fixed(c)) {
+                    (false, false) if r <= c => {
+                        row_idx.push(r);
+                        from.push(k);
+                    }
+                    (true, true) if r == c => {
+                        row_idx.push(r);
+                        from.push(k);
+                    }
+                    (false, true) => lifted.push((k, r, c)),
+                    _ => {}
+                }
+            }
+            col_ptr.push(row_idx.len());
+        }
+        SymmetricElimination { upper: SparsityPattern { n, col_ptr, row_idx }, from, lifted }
+    }
+
+    /// The values of the eliminated upper triangle, from `values` over the full pattern.
+    pub fn values(&self, values: &[f64]) -> Vec<f64> {
+        self.from.iter().map(|&k| values[k]).collect()
+    }
+
+    /// Moves the prescribed columns to the right-hand side: `b_free -= A_(free, fixed) b_fixed`, where `b`
+    /// already holds the prescribed values on the fixed rows (as the identity rows imply).
+    pub fn lift(&self, values: &[f64], b: &mut [f64]) {
+        for &(k, r, c) in &self.lifted {
+            b[r] -= values[k] * b[c];
+        }
+    }
+
+    /// The largest `|a_rc - a_cr|` over the free-free entries of `values` (zero for a symmetric matrix).
+    pub fn asymmetry(&self, full: &SparsityPattern, values: &[f64]) -> f64 {
+        let mut worst = 0.0f64;
+        for c in 0..self.upper.n {
+            for k in self.upper.col_ptr[c]..self.upper.col_ptr[c + 1] {
+                let r = self.upper.row_idx[k];
+                if r != c {
+                    worst = worst.max((values[self.from[k]] - values[full.position(c, r)]).abs());
+                }
+            }
+        }
+        worst
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn symmetric_elimination_moves_the_prescribed_columns_to_the_right_hand_side() {
+        // [[1, 0, 0], [2, 4, 1], [3, 1, 5]] with dof 0 prescribed (identity row) to 2: the free block is
+        // [[4, 1], [1, 5]] and the right-hand side loses 2 * column 0.
+        let entries = [(0, 0, 1.0), (1, 0, 2.0), (2, 0, 3.0), (1, 1, 4.0), (2, 1, 1.0), (1, 2, 1.0), (2, 2, 5.0)];
+        let (p, order) = SparsityPattern::from_triplets(3, &entries);
+        let values = order(&entries.iter().map(|e| e.2).collect::<Vec<_>>());
+        let elim = SymmetricElimination::new(&p, |i| i == 0);
+        let upper: Vec<(usize, usize, f64)> = (0..3)
+            .flat_map(|c| (elim.upper.col_ptr()[c]..elim.upper.col_ptr()[c + 1]).map(move |k| (k, c)))
+            .map(|(k, c)| (elim.upper.row_idx()[k], c, elim.values(&values)[k]))
+            .collect();
+        assert_eq!(upper, vec![(0, 0, 1.0), (1, 1, 4.0), (1, 2, 1.0), (2, 2, 5.0)]);
+        let mut b = vec![2.0, 10.0, 20.0];
+        elim.lift(&values, &mut b);
+        assert_eq!(b, vec![2.0, 6.0, 14.0]);
+        assert_eq!(elim.asymmetry(&p, &values), 0.0);
+    }
 
     #[test]
     fn triplets_build_the_same_matrix() {

@@ -3,15 +3,18 @@
 //! Every case has the form `L u + N(u) = b`, with `L = c M + S` (`c = a0/dt` from the BDF formula, or 0 when
 //! steady) and `N` the convective term. What is solved depends on the plan:
 //!
-//! * Stokes (`N = 0`): one linear solve. `L` only changes with `c`, so with a fixed step the LU is reused for
-//!   the whole run.
+//! * Stokes (`N = 0`): one linear solve. `L` only changes with `c`, so with a fixed step the factorisation is
+//!   reused for the whole run. `L` is symmetric once the Dirichlet columns are eliminated too, so it is
+//!   factorised as `L D L^T` (`crate::linalg::SparseLdlt`): on the paper mesh a third of the LU's time and a
+//!   sixth of its memory (`capflow bench fluid`).
 //! * Navier-Stokes, linearly implicit: `N(u) ~ (rho w . grad u, v)` with `w` extrapolated from the last two
 //!   steps (second order), one Oseen solve per step.
 //! * Navier-Stokes, Newton (the paper's choice): iterate `J du = -F(u)`, `J = L + N'(u)`, from the predictor;
 //!   one assembly, factorisation and solve per iteration, quadratic convergence near the solution.
 
 use super::problem::{Convection, FluidProblem};
-use crate::linalg::{LinalgError, SparseLu};
+use crate::fem::SymmetricElimination;
+use crate::linalg::{LinalgError, SparseLdlt, SparseLu};
 use crate::scene::NonlinearScheme;
 
 /// Settings of the nonlinear solve.
@@ -85,6 +88,7 @@ pub struct FluidSolver {
     /// The discrete problem.
     pub problem: FluidProblem,
     lu: SparseLu,
+    symmetric: Option<(SymmetricElimination, SparseLdlt)>,
     factored: Option<Factored>,
     linear: Option<(f64, Vec<f64>)>,
 }
@@ -92,7 +96,7 @@ pub struct FluidSolver {
 impl FluidSolver {
     /// Wraps a problem; nothing is factorised yet.
     pub fn new(problem: FluidProblem) -> Self {
-        FluidSolver { problem, lu: SparseLu::new(), factored: None, linear: None }
+        FluidSolver { problem, lu: SparseLu::new(), symmetric: None, factored: None, linear: None }
     }
 
     /// The values of `c M + S`, cached for the last `c`.
@@ -131,13 +135,21 @@ impl FluidSolver {
     }
 
     fn linear_solve(&mut self, c: f64, mut b: Vec<f64>) -> Result<(Vec<f64>, SolveReport), SolveError> {
+        self.linear_operator(c);
+        let values = &self.linear.as_ref().expect("cached").1;
+        let problem = &mut self.problem;
+        let (elimination, ldlt) = self.symmetric.get_or_insert_with(|| {
+            let elimination = SymmetricElimination::new(&problem.pattern, |i| problem.is_dirichlet(i));
+            let n_vel = problem.n_velocity_dofs();
+            let signs = (0..problem.n_dofs()).map(|i| if i < n_vel { 1 } else { -1 }).collect();
+            (elimination, SparseLdlt::new(signs))
+        });
         if self.factored != Some(Factored::Linear(c)) {
-            self.linear_operator(c);
-            let values = &self.linear.as_ref().expect("cached").1;
-            self.lu.factorize(&self.problem.pattern, values, &mut self.problem.counters)?;
+            ldlt.factorize(&elimination.upper, &elimination.values(values), &mut problem.counters)?;
             self.factored = Some(Factored::Linear(c));
         }
-        self.lu.solve_in_place(&mut b, &mut self.problem.counters)?;
+        elimination.lift(values, &mut b);
+        ldlt.solve_in_place(&mut b, &mut problem.counters)?;
         Ok((b, SolveReport { iterations: 1, ..Default::default() }))
     }
 

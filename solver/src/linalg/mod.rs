@@ -1,9 +1,15 @@
-//! The sparse direct solver behind a small interface: faer's LU with partial pivoting.
+//! The sparse direct solvers behind a small interface: faer's LU with partial pivoting for the unsymmetric
+//! matrices (Navier-Stokes Jacobians, the bordered fluid-membrane system), and [`SparseLdlt`], a symmetric
+//! `L D L^T` for the symmetric saddle-point matrices (Stokes, `c M + S`), at a third of the LU's cost.
 //!
 //! The symbolic analysis (fill-reducing column ordering and elimination structure) depends only on the
 //! sparsity pattern, which never changes during a run, so it is done once; each change of the matrix values
 //! costs one numeric factorisation, and each right-hand side one pair of triangular solves. The counters in
 //! [`WorkCounters`] record each of these so tests can check that no work is repeated.
+
+mod ldlt;
+
+pub use ldlt::SparseLdlt;
 
 use crate::fem::SparsityPattern;
 use crate::plan::WorkCounters;
