@@ -268,3 +268,96 @@ fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
         || outcome.final_pressure_drop_pa.abs() > 100.0;
     assert!(blown, "the explicit coupling was stable at 5 ms: {outcome:?}");
 }
+
+/// One coupled step from the state of `sim`, solved by the bordered system and by the condensed one (the
+/// membrane positions eliminated). Returns the largest velocity difference relative to the largest speed, the
+/// largest position difference relative to the step's largest displacement, and the capsule pressures.
+fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
+    use capflow_solver::coupling::condensed::CondensedCoupling;
+    use capflow_solver::coupling::implicit::MembraneStep;
+    use capflow_solver::coupling::{ImplicitCoupling, WallContact};
+    use capflow_solver::fluid::{FluidSolver, NonlinearSettings, StepSystem};
+    let scene = &sim.scene;
+    let nl = &scene.numerics.nonlinear;
+    let settings = NonlinearSettings { scheme: nl.scheme, tolerance: nl.tolerance, max_iterations: nl.max_iterations };
+    let capsule = &sim.capsules()[0];
+    let h = 0.005;
+    let [a0, a1, a2] = sim.history.coefficients(h);
+    let solve = |condensed: bool| {
+        // A fresh solver of the same scene, so neither path reuses the other's factorisation.
+        let mut fluid: FluidSolver = Simulation::new(scene.clone()).fluid;
+        let problem = &fluid.problem;
+        let mut rhs = vec![0.0; problem.n_dofs()];
+        problem.add_mass_times(sim.history.current(), -a1 / h, &mut rhs);
+        if let Some(prev) = sim.history.previous() {
+            problem.add_mass_times(prev, -a2 / h, &mut rhs);
+        }
+        let t = sim.time() + h;
+        let predicted = sim.history.predict(h);
+        let extrapolated = sim.history.extrapolate_linear(h);
+        let system = StepSystem {
+            c: a0 / h,
+            rhs: &rhs,
+            t_s: t,
+            guess: &predicted,
+            extrapolated: &extrapolated,
+            velocity_scale: 1e-3,
+        };
+        let mesh = &problem.mesh;
+        let mut membranes = vec![capsule.membrane.clone()];
+        let stencils = vec![capsule.stencils(mesh).unwrap()];
+        let history = vec![capsule.history_term(a1, a2, h)];
+        let contact = Some(WallContact { geometry: mesh.geometry, range_elements: 0.5, ny: mesh.ny });
+        let step = MembraneStep {
+            membranes: &mut membranes,
+            stencils: &stencils,
+            history: &history,
+            c: a0 / h,
+            explicit: false,
+            contact,
+        };
+        let (u, pc, _) = if condensed {
+            CondensedCoupling::new().solve(&mut fluid, system, &settings, step)
+        } else {
+            ImplicitCoupling::new().solve_bordered(&mut fluid, system, &settings, step)
+        }
+        .expect("coupled step");
+        (u, pc[0], membranes[0].points().to_vec())
+    };
+    let (ub, pb, xb) = solve(false);
+    let (uc, pcc, xc) = solve(true);
+    let n_vel = sim.problem().n_velocity_dofs();
+    let speed = ub[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let du = ub[..n_vel].iter().zip(&uc).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let moved =
+        xb.iter().zip(capsule.membrane.points()).fold(0.0f64, |m, (a, b)| m.max((a[0] - b[0]).hypot(a[1] - b[1])));
+    let dx = xb.iter().zip(&xc).fold(0.0f64, |m, (a, b)| m.max((a[0] - b[0]).hypot(a[1] - b[1])));
+    (du / speed, dx / moved, [pb, pcc])
+}
+
+#[test]
+fn eliminating_the_membrane_positions_solves_the_same_system() {
+    // The condensed system is the bordered one with the kinematic rows eliminated exactly, so both give the
+    // same step to round-off (the condition number of the bordered matrix, ~1e10, costs digits). Checked mid
+    // passage (capsule in the throat, wall repulsion active) for the semi-implicit Navier-Stokes step of
+    // Table 1, for Stokes with the paper's (linear) law, and for Stokes with the neo-Hookean law (Newton; at
+    // 0.15 s, before the throat: with this law C2's capsule later makes Newton fail at 5 ms steps, by either
+    // path alike).
+    let cases = [
+        ("navier-stokes", "semi-implicit", "paper", 0.35),
+        ("stokes", "newton", "paper", 0.35),
+        ("stokes", "newton", "neo-hookean", 0.15),
+    ];
+    for (model, scheme, law, end) in cases {
+        let mut v = scene_json("c2.json");
+        set(&mut v, "fluid.model", json!(model));
+        set(&mut v, "numerics.nonlinear.scheme", json!(scheme));
+        set(&mut v, "numerics.end_time_s", json!(end));
+        v["capsules"][0]["membrane"]["law"] = json!(law);
+        let (sim, _) = run(&v);
+        let (du, dx, [pb, pc]) = bordered_against_condensed(&sim);
+        println!("{model}, {scheme}, {law}: velocity {du:.2e}, positions {dx:.2e}, p_c {pb:.6} vs {pc:.6} Pa");
+        assert!(du < 1e-8 && dx < 1e-8, "{model} {scheme} {law}: velocity {du:e}, positions {dx:e}");
+        assert!((pb - pc).abs() < 1e-8 * pb.abs(), "{model} {scheme} {law}: p_c {pb} vs {pc}");
+    }
+}

@@ -85,3 +85,18 @@ fn the_linearly_implicit_scheme_factorises_once_per_step() {
     assert_eq!(c.numeric_factorisations, attempts, "{c:?}");
     assert_eq!(c.solves, attempts);
 }
+
+#[test]
+fn the_semi_implicit_scheme_at_a_fixed_step_factorises_once_per_step_size() {
+    // Convection explicit: the matrix is the Stokes one for Navier-Stokes too, so a fixed-step run factorises
+    // it twice (BDF1 for the first step, BDF2 after) and never again, and does no Newton iteration.
+    let (_, out) = run(|s| {
+        common::set(s, "numerics.end_time_s", json!(0.05));
+        common::set(s, "numerics.time_step", json!({"kind": "fixed", "dt_s": 0.005}));
+        common::set(s, "numerics.nonlinear.scheme", json!("semi-implicit"));
+    });
+    let c = out.counters;
+    assert_eq!(c.steps_accepted, 10, "{c:?}");
+    assert_eq!((c.symbolic_factorisations, c.numeric_factorisations, c.newton_iterations), (1, 2, 0), "{c:?}");
+    assert_eq!(c.solves, c.steps_accepted);
+}

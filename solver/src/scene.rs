@@ -796,6 +796,13 @@ pub enum NonlinearScheme {
     Newton,
     /// One linear solve per step, the nonlinear terms linearised about the previous step (`"linearly-implicit"`).
     LinearlyImplicit,
+    /// The convective term explicit, at the velocity extrapolated from the last two steps, the rest implicit
+    /// (`"semi-implicit"`, the IMEX BDF2 scheme): second order like the others, and the matrix of every step is
+    /// the symmetric Stokes one, `a0/dt M + S` (plus the membrane's symmetric stiffness), factorised `L D L^T` at
+    /// a third of an LU's cost and, without capsules and at a fixed step, once for the whole run. Stable while
+    /// the viscous term dominates (`dt |u|^2 / nu` of order one or less; at the paper's Re ~ 2 that allows
+    /// steps of ~30 ms).
+    SemiImplicit,
 }
 
 /// The nonlinear solver of each time step.

@@ -9,7 +9,7 @@
 use crate::alloc;
 use capflow_solver::fem::SymmetricElimination;
 use capflow_solver::fluid::problem::Convection;
-use capflow_solver::linalg::{LuKind, SparseLdlt, SparseLu};
+use capflow_solver::linalg::{saddle_point_order, LuKind, SparseLdlt, SparseLu};
 use capflow_solver::plan::WorkCounters;
 use capflow_solver::run::Simulation;
 use capflow_solver::scene::{Resolution, Scene};
@@ -82,9 +82,10 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
             let values = p.linear_operator(0.0);
             let elimination = SymmetricElimination::new(&p.pattern, |i| p.is_dirichlet(i));
             let upper = elimination.values(&values);
-            let signs = (0..n).map(|i| if i < p.n_velocity_dofs() { 1 } else { -1 }).collect();
-            let mut ldlt = SparseLdlt::new(signs);
-            ldlt.analyze(&elimination.upper, &mut counters)?;
+            let signs: Vec<i8> = (0..n).map(|i| if i < p.n_velocity_dofs() { 1 } else { -1 }).collect();
+            let order = saddle_point_order(&elimination.upper, &signs)?;
+            let mut ldlt = SparseLdlt::new();
+            ldlt.analyze(&elimination.upper, &order, &mut counters)?;
             let t_sym = ms(t);
             let t = Instant::now();
             ldlt.factorize(&elimination.upper, &upper, &mut counters)?;

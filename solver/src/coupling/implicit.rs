@@ -46,6 +46,7 @@
 //! linear and one solve is exact; with the linearly implicit scheme, one solve of the system linearised about
 //! the extrapolated velocity and `X_n`; otherwise Newton iterates to the tolerance.
 
+use super::condensed::{fluid_part_is_symmetric, CondensedCoupling};
 use super::{Stencil, WallContact};
 use crate::fem::element::Q2_NODES;
 use crate::fem::SparsityPattern;
@@ -77,6 +78,7 @@ pub struct MembraneStep<'a> {
 pub struct ImplicitCoupling {
     lu: SparseLu,
     pattern: Option<SparsityPattern>,
+    condensed: CondensedCoupling,
 }
 
 /// The band half-width of a membrane's force Jacobian: neighbours for stretching, next neighbours for bending.
@@ -108,6 +110,12 @@ pub fn flux_weights(stencils: &[Stencil], points: &[[f64; 2]]) -> Vec<(usize, f6
         }
     }
     g.into_iter().collect()
+}
+
+/// True when one linear solve finishes the step: a linearised scheme, or a linear problem (Stokes flow and a
+/// linear membrane law, or forces fixed by the explicit coupling); otherwise Newton iterates.
+pub(crate) fn one_solve(settings: &NonlinearSettings, inertia: bool, linear_law: bool, explicit: bool) -> bool {
+    settings.scheme != NonlinearScheme::Newton || (!inertia && (linear_law || explicit))
 }
 
 impl ImplicitCoupling {
@@ -183,6 +191,24 @@ impl ImplicitCoupling {
         settings: &NonlinearSettings,
         step: MembraneStep,
     ) -> Result<(Vec<f64>, Vec<f64>, SolveReport), SolveError> {
+        if fluid_part_is_symmetric(fluid, settings) {
+            return self.condensed.solve(fluid, system, settings, step);
+        }
+        self.solve_bordered(fluid, system, settings, step)
+    }
+
+    /// [`ImplicitCoupling::solve`] by the bordered system whatever the fluid, without eliminating the positions
+    /// (what `solve` does for unsymmetric fluid parts; public so the two can be compared).
+    ///
+    /// # Errors
+    /// As [`ImplicitCoupling::solve`].
+    pub fn solve_bordered(
+        &mut self,
+        fluid: &mut FluidSolver,
+        system: StepSystem,
+        settings: &NonlinearSettings,
+        step: MembraneStep,
+    ) -> Result<(Vec<f64>, Vec<f64>, SolveReport), SolveError> {
         let StepSystem { c, rhs, t_s, guess, extrapolated, velocity_scale } = system;
         let inertia = fluid.problem.params.inertia;
         let n_f = fluid.problem.n_dofs();
@@ -198,6 +224,9 @@ impl ImplicitCoupling {
         let pattern = self.pattern.as_ref().expect("just set");
         let mut b = rhs.to_vec();
         fluid.problem.set_dirichlet_values(t_s, &mut b);
+        if inertia && settings.scheme == NonlinearScheme::SemiImplicit {
+            fluid.problem.subtract_convection(extrapolated, &mut b);
+        }
         fluid.problem.counters.vector_assemblies += 1;
 
         let mut u = guess.to_vec();
@@ -219,8 +248,7 @@ impl ImplicitCoupling {
         let fixed_forces: Vec<Vec<[f64; 2]>> =
             if step.explicit { step.membranes.iter().map(|m| forces_of(m, None)).collect() } else { Vec::new() };
         let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
-        let one_solve =
-            settings.scheme == NonlinearScheme::LinearlyImplicit || (!inertia && (linear_law || step.explicit));
+        let one_solve = one_solve(settings, inertia, linear_law, step.explicit);
         let lin = fluid.problem.linear_operator(c);
         let mut report = SolveReport::default();
         let n = pattern.dim();
@@ -239,7 +267,9 @@ impl ImplicitCoupling {
                     fluid.problem.add_convection(Convection::Oseen(extrapolated), Some(&mut jac), None);
                     fluid.problem.pattern.mul_vec(&jac, &u, &mut fluid_part);
                 }
-                (false, _) => fluid.problem.pattern.mul_vec(&lin, &u, &mut fluid_part),
+                (false, _) | (true, NonlinearScheme::SemiImplicit) => {
+                    fluid.problem.pattern.mul_vec(&lin, &u, &mut fluid_part)
+                }
             }
             fluid.problem.counters.vector_assemblies += 1;
             f[..n_f].iter_mut().zip(&fluid_part).zip(&b).for_each(|((f, a), b)| *f = a - b);

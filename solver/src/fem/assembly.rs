@@ -55,6 +55,19 @@ impl SparsityPattern {
         (SparsityPattern { n, col_ptr, row_idx }, move |v: &[f64]| order.iter().map(|&k| v[k]).collect())
     }
 
+    /// The pattern with these compressed columns.
+    ///
+    /// # Panics
+    /// If the arrays are inconsistent or the rows of a column are not strictly increasing.
+    pub fn from_sorted_columns(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> Self {
+        assert!(col_ptr.len() == n + 1 && col_ptr[n] == row_idx.len(), "column pointers of an {n} x {n} pattern");
+        for c in 0..n {
+            let rows = &row_idx[col_ptr[c]..col_ptr[c + 1]];
+            assert!(rows.windows(2).all(|w| w[0] < w[1]) && rows.iter().all(|&r| r < n), "rows of column {c}");
+        }
+        SparsityPattern { n, col_ptr, row_idx }
+    }
+
     /// This `n x n` pattern bordered to `(n + m) x (n + m)`: column `c` of the result holds this pattern's rows
     /// of column `c` (none for `c >= n`) and the rows `extra[c]` (any order, duplicates allowed), which must be
     /// `>= n` for `c < n`. So the entries of an original column stay a prefix of the new column, and a value

@@ -322,6 +322,14 @@ impl FluidProblem {
         }
     }
 
+    /// `b -= (rho w . grad w, v)`: the convective term at a known field `w`, moved to the right-hand side (the
+    /// semi-implicit scheme). Dirichlet rows are left alone.
+    pub fn subtract_convection(&mut self, w: &[f64], b: &mut [f64]) {
+        let mut n = vec![0.0; b.len()];
+        self.add_convection(Convection::Newton(w), None, Some(&mut n));
+        b.iter_mut().zip(&n).for_each(|(b, n)| *b -= n);
+    }
+
     /// Adds the external loads at time `t_s` to `rhs`: the body force and the outlet traction, if any.
     pub fn add_external_loads(&self, t_s: f64, rhs: &mut [f64]) {
         if let Some(f) = &self.body_force {

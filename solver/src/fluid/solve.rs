@@ -9,12 +9,14 @@
 //!   sixth of its memory (`capflow bench fluid`).
 //! * Navier-Stokes, linearly implicit: `N(u) ~ (rho w . grad u, v)` with `w` extrapolated from the last two
 //!   steps (second order), one Oseen solve per step.
+//! * Navier-Stokes, semi-implicit: `N(w)` with the extrapolated `w` moved to the right-hand side, then the
+//!   Stokes solve above (symmetric, reused while the step is fixed).
 //! * Navier-Stokes, Newton (the paper's choice): iterate `J du = -F(u)`, `J = L + N'(u)`, from the predictor;
 //!   one assembly, factorisation and solve per iteration, quadratic convergence near the solution.
 
 use super::problem::{Convection, FluidProblem};
 use crate::fem::SymmetricElimination;
-use crate::linalg::{LinalgError, SparseLdlt, SparseLu};
+use crate::linalg::{saddle_point_order, LinalgError, SparseLdlt, SparseLu};
 use crate::scene::NonlinearScheme;
 
 /// Settings of the nonlinear solve.
@@ -120,11 +122,18 @@ impl FluidSolver {
         let mut b = rhs.to_vec();
         self.problem.set_dirichlet_values(t_s, &mut b);
         self.problem.counters.vector_assemblies += 1;
+        // A steady problem has no previous step to linearise about or extrapolate from: Newton, whatever the
+        // scheme of the time steps.
+        let scheme = if c == 0.0 { NonlinearScheme::Newton } else { settings.scheme };
         let result = if !self.problem.params.inertia {
             self.linear_solve(c, b)
         } else {
-            match settings.scheme {
+            match scheme {
                 NonlinearScheme::LinearlyImplicit => self.oseen_solve(c, b, extrapolated),
+                NonlinearScheme::SemiImplicit => {
+                    self.problem.subtract_convection(extrapolated, &mut b);
+                    self.linear_solve(c, b)
+                }
                 NonlinearScheme::Newton => self.newton_solve(c, b, guess, settings, velocity_scale),
             }
         }?;
@@ -139,11 +148,14 @@ impl FluidSolver {
         let values = &self.linear.as_ref().expect("cached").1;
         let problem = &mut self.problem;
         let (elimination, ldlt) = self.symmetric.get_or_insert_with(|| {
-            let elimination = SymmetricElimination::new(&problem.pattern, |i| problem.is_dirichlet(i));
-            let n_vel = problem.n_velocity_dofs();
-            let signs = (0..problem.n_dofs()).map(|i| if i < n_vel { 1 } else { -1 }).collect();
-            (elimination, SparseLdlt::new(signs))
+            (SymmetricElimination::new(&problem.pattern, |i| problem.is_dirichlet(i)), SparseLdlt::new())
         });
+        if ldlt.needs_analysis() {
+            let n_vel = problem.n_velocity_dofs();
+            let signs: Vec<i8> = (0..problem.n_dofs()).map(|i| if i < n_vel { 1 } else { -1 }).collect();
+            let order = saddle_point_order(&elimination.upper, &signs)?;
+            ldlt.analyze(&elimination.upper, &order, &mut problem.counters)?;
+        }
         if self.factored != Some(Factored::Linear(c)) {
             ldlt.factorize(&elimination.upper, &elimination.values(values), &mut problem.counters)?;
             self.factored = Some(Factored::Linear(c));

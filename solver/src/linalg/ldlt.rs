@@ -30,31 +30,42 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, Par, Side};
 
 /// A sparse `L D L^T` factorisation of a symmetric saddle-point matrix, given by its upper triangle.
+#[derive(Default)]
 pub struct SparseLdlt {
     symbolic: Option<SymbolicCholesky<usize>>,
     factor: Vec<f64>,
-    signs: Vec<i8>,
     factorised: bool,
     scratch: Option<MemBuffer>,
 }
 
 impl SparseLdlt {
-    /// An empty solver for a matrix whose pivot `i` must have the sign `signs[i]` (`+1` for the velocities,
-    /// `-1` for the pressures).
-    pub fn new(signs: Vec<i8>) -> Self {
-        SparseLdlt { symbolic: None, factor: Vec::new(), signs, factorised: false, scratch: None }
+    /// An empty solver; [`SparseLdlt::analyze`] comes first.
+    pub fn new() -> Self {
+        Self::default()
     }
 
-    /// Orders and analyses the pattern `upper` (the upper triangle, diagonal included) unless done.
+    /// True until [`SparseLdlt::analyze`] has run (or after [`SparseLdlt::forget_analysis`]).
+    pub fn needs_analysis(&self) -> bool {
+        self.symbolic.is_none()
+    }
+
+    /// Analyses the pattern `upper` (the upper triangle, diagonal included) for elimination in `order`
+    /// (`order[k]` is the dof eliminated `k`-th, see [`saddle_point_order`]), unless done.
     ///
     /// # Errors
-    /// [`LinalgError::Symbolic`] when the ordering or the analysis fails.
-    pub fn analyze(&mut self, upper: &SparsityPattern, counters: &mut WorkCounters) -> Result<(), LinalgError> {
+    /// [`LinalgError::Symbolic`] when the analysis fails.
+    pub fn analyze(
+        &mut self,
+        upper: &SparsityPattern,
+        order: &[usize],
+        counters: &mut WorkCounters,
+    ) -> Result<(), LinalgError> {
         if self.symbolic.is_some() {
             return Ok(());
         }
-        let (fwd, inv) = saddle_point_order(upper, &self.signs)?;
-        let perm = PermRef::new_checked(&fwd, &inv, upper.dim());
+        let mut inv = vec![0usize; order.len()];
+        order.iter().enumerate().for_each(|(k, &i)| inv[i] = k);
+        let perm = PermRef::new_checked(order, &inv, upper.dim());
         let s = factorize_symbolic_cholesky(
             view(upper),
             Side::Upper,
@@ -65,20 +76,26 @@ impl SparseLdlt {
         counters.symbolic_factorisations += 1;
         self.factor = vec![0.0; s.len_val()];
         self.symbolic = Some(s);
+        self.scratch = None;
         Ok(())
     }
 
-    /// Factorises the matrix whose upper triangle has `values` over `upper`.
+    /// Forgets the analysis, for a matrix whose pattern has changed.
+    pub fn forget_analysis(&mut self) {
+        self.symbolic = None;
+        self.factorised = false;
+    }
+
+    /// Factorises the matrix whose upper triangle has `values` over `upper`, the pattern last analysed.
     ///
     /// # Errors
-    /// [`LinalgError`] when the analysis fails or a pivot is exactly zero.
+    /// [`LinalgError::NotFactorised`] before [`SparseLdlt::analyze`]; [`LinalgError::Numeric`] on failure.
     pub fn factorize(
         &mut self,
         upper: &SparsityPattern,
         values: &[f64],
         counters: &mut WorkCounters,
     ) -> Result<(), LinalgError> {
-        self.analyze(upper, counters)?;
         let symbolic = self.symbolic.as_ref().ok_or(LinalgError::NotFactorised)?;
         let req = symbolic
             .factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default())
@@ -121,9 +138,14 @@ impl SparseLdlt {
     }
 }
 
-/// The elimination order: minimum degree, with each negative-sign dof moved behind its last positive-sign
-/// neighbour, so that it is never eliminated while its pivot is still the zero of the diagonal block.
-fn saddle_point_order(upper: &SparsityPattern, signs: &[i8]) -> Result<(Vec<usize>, Vec<usize>), LinalgError> {
+/// The elimination order of a saddle-point matrix given by its upper pattern: minimum degree, with each dof of
+/// negative sign (`signs[i] < 0`, the pressures) moved behind its last neighbour of positive sign (the
+/// velocities), so that it is never eliminated while its pivot is still the zero of the diagonal block.
+/// `order[k]` is the dof eliminated `k`-th.
+///
+/// # Errors
+/// [`LinalgError::Symbolic`] when the minimum-degree ordering fails.
+pub fn saddle_point_order(upper: &SparsityPattern, signs: &[i8]) -> Result<Vec<usize>, LinalgError> {
     let n = upper.dim();
     let (mut fwd, mut inv) = (vec![0usize; n], vec![0usize; n]);
     let nnz = upper.nnz();
@@ -149,11 +171,7 @@ fn saddle_point_order(upper: &SparsityPattern, signs: &[i8]) -> Result<(Vec<usiz
     }
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by_key(|&i| (key[i], i));
-    for (k, &i) in order.iter().enumerate() {
-        fwd[k] = i;
-        inv[i] = k;
-    }
-    Ok((fwd, inv))
+    Ok(order)
 }
 
 fn view(pattern: &SparsityPattern) -> SymbolicSparseColMatRef<'_, usize> {
@@ -187,7 +205,9 @@ mod tests {
         let signs = vec![-1, -1, 1, 1, 1, 1, 1, 1];
         // A minimum-degree order alone puts a pressure first; the saddle-point order puts each after its
         // velocities.
-        let (_, inv) = saddle_point_order(&upper, &signs).unwrap();
+        let order = saddle_point_order(&upper, &signs).unwrap();
+        let mut inv = vec![0; n];
+        order.iter().enumerate().for_each(|(k, &i)| inv[i] = k);
         assert!(inv[0] > inv[2].max(inv[3]) && inv[1] > inv[5].max(inv[6]), "{inv:?}");
         let x: Vec<f64> = (0..n).map(|i| 1.0 + i as f64 * 0.5).collect();
         let mut b = vec![0.0; n];
@@ -197,8 +217,9 @@ mod tests {
                 b[*c] += v * x[*r];
             }
         }
-        let mut ldlt = SparseLdlt::new(signs);
+        let mut ldlt = SparseLdlt::new();
         let mut counters = WorkCounters::default();
+        ldlt.analyze(&upper, &order, &mut counters).unwrap();
         ldlt.factorize(&upper, &values, &mut counters).unwrap();
         ldlt.solve_in_place(&mut b, &mut counters).unwrap();
         for (got, want) in b.iter().zip(&x) {

@@ -9,7 +9,7 @@
 
 mod ldlt;
 
-pub use ldlt::SparseLdlt;
+pub use ldlt::{saddle_point_order, SparseLdlt};
 
 use crate::fem::SparsityPattern;
 use crate::plan::WorkCounters;
