@@ -62,7 +62,7 @@ pub enum RunError {
         cause: String,
     },
     /// A capsule left the channel through the inlet or the outlet.
-    #[error("capsule {capsule} left the channel at t = {t_s:.6} s: a membrane point is {cause} (if the capsule was far from the inlet and outlet, the membrane blew up: the step is too large for the explicit coupling); shorten numerics.end_time_s or move the capsule upstream")]
+    #[error("capsule {capsule} left the channel at t = {t_s:.6} s: a membrane point is {cause} (a capsule leaving through the outlet is taken out of the flow in the last element column; a point anywhere else outside means the capsule reached the inlet, or the membrane blew up: the step is too large for the explicit coupling)")]
     CapsuleLeft {
         /// Time reached (s).
         t_s: f64,
@@ -165,6 +165,10 @@ pub struct CapsuleSummary {
     pub wall_contacts: u64,
     /// Largest Taylor deformation over the run.
     pub max_taylor_deformation: f64,
+    /// When the capsule left through the outlet (s); `None` while it is in the channel. The "final" figures
+    /// above are then those of its last step in the channel.
+    #[serde(default)]
+    pub left_through_outlet_s: Option<f64>,
 }
 
 /// Something that watches a run: the run log, the VTK series, the server's frame publisher.
@@ -253,7 +257,8 @@ impl Simulation {
                 Self::reference_pressure_drop(reference, &newton, velocity_scale)
             })
             .flatten();
-        let capsule_diagnostics = capsules.iter().map(|c| c.diagnostics(&problem, &vec![0.0; n], 0.0)).collect();
+        let capsule_diagnostics =
+            capsules.iter().enumerate().map(|(i, c)| c.diagnostics(i + 1, &problem, &vec![0.0; n], 0.0)).collect();
         Simulation {
             plan,
             fluid: FluidSolver::new(problem),
@@ -308,17 +313,19 @@ impl Simulation {
         self.history.current()
     }
 
-    /// The capsules' membranes, in the scene's order (positions in m).
+    /// The membranes of the capsules in the channel, in the scene's order (positions in m); the same capsules,
+    /// in the same order, as [`Simulation::capsule_diagnostics`].
     pub fn membranes(&self) -> Vec<&Membrane> {
-        self.capsules.iter().map(|c| &c.membrane).collect()
+        self.capsules.iter().filter(|c| c.in_channel()).map(|c| &c.membrane).collect()
     }
 
-    /// The capsules, in the scene's order.
+    /// All the scene's capsules, in its order, those that have left through the outlet included.
     pub fn capsules(&self) -> &[Capsule] {
         &self.capsules
     }
 
-    /// Each capsule's diagnostics at the last accepted step, or at the start (SI units).
+    /// The diagnostics of each capsule in the channel at the last accepted step, or at the start (SI units);
+    /// each names its capsule's number in the scene.
     pub fn capsule_diagnostics(&self) -> &[CapsuleDiagnostics] {
         &self.capsule_diagnostics
     }
@@ -346,7 +353,7 @@ impl Simulation {
         for (i, v) in pressure.iter_mut().enumerate() {
             *v /= count[i];
             for (c, pc) in self.capsules.iter().zip(&self.capsule_pressures) {
-                if c.membrane.contains(p.mesh.nodes[i]) {
+                if c.in_channel() && c.membrane.contains(p.mesh.nodes[i]) {
                     *v += pc;
                 }
             }
@@ -416,7 +423,7 @@ impl Simulation {
                 extrapolated: &extrapolated,
                 velocity_scale: self.velocity_scale,
             };
-            let result = if self.capsules.is_empty() {
+            let result = if !self.capsules.iter().any(Capsule::in_channel) {
                 self.fluid.solve(system, &self.nonlinear).map(|(u, r)| (u, r, Vec::new()))
             } else {
                 self.coupled_solve(system, h, [a0, a1, a2])
@@ -474,7 +481,13 @@ impl Simulation {
                 return Err(RunError::Diverged { t_s: t + h, cause: "a membrane position is not finite".into() });
             }
             let mesh = &self.fluid.problem.mesh;
-            for (i, (capsule, new)) in self.capsules.iter_mut().zip(positions).enumerate() {
+            let in_channel = self.capsules.iter_mut().enumerate().filter(|(_, c)| c.in_channel());
+            for ((i, capsule), new) in in_channel.zip(positions) {
+                if Capsule::reaches_outlet(mesh, &new) {
+                    capsule.leave(t + h);
+                    self.capsule_pressures[i] = 0.0;
+                    continue;
+                }
                 capsule.accept(mesh, new, h).map_err(|cause| RunError::CapsuleLeft {
                     t_s: t + h,
                     capsule: i + 1,
@@ -538,10 +551,13 @@ impl Simulation {
             .capsules
             .iter()
             .zip(&self.capsule_pressures)
-            .map(|(c, &pc)| c.diagnostics(&self.fluid.problem, self.history.current(), pc))
+            .enumerate()
+            .filter(|(_, (c, _))| c.in_channel())
+            .map(|(i, (c, &pc))| c.diagnostics(i + 1, &self.fluid.problem, self.history.current(), pc))
             .collect();
         let capsules = self.capsule_diagnostics.clone();
-        for (ext, d) in self.capsule_extremes.iter_mut().zip(&capsules) {
+        for d in &capsules {
+            let ext = &mut self.capsule_extremes[d.capsule - 1];
             ext.0 = ext.0.max(d.area_change_pct.abs());
             ext.1 = ext.1.max(d.membrane.taylor_deformation);
         }
@@ -576,7 +592,7 @@ impl Simulation {
         let mut membranes = Vec::with_capacity(self.capsules.len());
         let mut stencils = Vec::with_capacity(self.capsules.len());
         let mut history = Vec::with_capacity(self.capsules.len());
-        for c in &self.capsules {
+        for c in self.capsules.iter().filter(|c| c.in_channel()) {
             // B and B^T are evaluated at X_n (always in the mesh: accepted positions are confined). Evaluating
             // them at the extrapolated X* would make the coupling second order, but it is unstable for steps
             // above about 2 ms: measured on a circle in Stokes flow with dt = 10 ms, the Taylor deformation
@@ -603,7 +619,10 @@ impl Simulation {
             }),
         };
         let (u, pc, report) = self.implicit.solve(&mut self.fluid, system, &self.nonlinear, step)?;
-        self.capsule_pressures = pc;
+        let in_channel = self.capsule_pressures.iter_mut().zip(&self.capsules).filter(|(_, c)| c.in_channel());
+        for ((slot, _), p) in in_channel.zip(pc) {
+            *slot = p;
+        }
         Ok((u, report, membranes.into_iter().map(|m| m.points().to_vec()).collect()))
     }
 
@@ -634,6 +653,7 @@ impl Simulation {
                         final_points: d.points,
                         wall_contacts: c.wall_contacts(),
                         max_taylor_deformation: ext.1,
+                        left_through_outlet_s: c.left_at_s(),
                     }
                 })
                 .collect(),

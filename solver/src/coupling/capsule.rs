@@ -34,11 +34,15 @@ pub struct Capsule {
     conserve_area: bool,
     /// Sum of `|area restored|` over the run (m^2): what the discrete velocity lost (or gained).
     restored_area_m2: f64,
+    /// When the capsule left through the outlet (s), if it has.
+    left_at_s: Option<f64>,
 }
 
 /// The per-step diagnostics of one capsule, as logged. SI units.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CapsuleDiagnostics {
+    /// The capsule's number in the scene, from 1.
+    pub capsule: usize,
     /// Shape and tensions.
     #[serde(flatten)]
     pub membrane: MembraneDiagnostics,
@@ -89,6 +93,7 @@ impl Capsule {
             wall_contacts: 0,
             conserve_area: false,
             restored_area_m2: 0.0,
+            left_at_s: None,
         }
     }
 
@@ -100,6 +105,31 @@ impl Capsule {
     /// Points moved back from a wall so far.
     pub fn wall_contacts(&self) -> u64 {
         self.wall_contacts
+    }
+
+    /// True until the capsule has left through the outlet.
+    pub fn in_channel(&self) -> bool {
+        self.left_at_s.is_none()
+    }
+
+    /// When the capsule left through the outlet (s), if it has.
+    pub fn left_at_s(&self) -> Option<f64> {
+        self.left_at_s
+    }
+
+    /// True when positions `new` (m) put the capsule's front into the last column of elements before the
+    /// outlet. The do-nothing outlet cannot let a membrane through (points beyond it have no element, and the
+    /// outlet's zero traction would not hold the membrane's force), so the capsule is taken out of the flow
+    /// there, a whole element before any point could leave.
+    pub fn reaches_outlet(mesh: &Mesh, new: &[[f64; 2]]) -> bool {
+        let last_column = mesh.geometry.length_m / mesh.nx as f64;
+        new.iter().any(|x| x[0] > mesh.geometry.length_m - last_column)
+    }
+
+    /// Takes the capsule out of the flow at `t_s` (s): it no longer moves, loads the fluid or shows in the
+    /// diagnostics; its membrane keeps the last positions it had in the channel.
+    pub fn leave(&mut self, t_s: f64) {
+        self.left_at_s = Some(t_s);
     }
 
     /// Enclosed area at `t = 0` (m^2).
@@ -187,11 +217,13 @@ impl Capsule {
 
     /// The diagnostics now, with the pressures of the fluid solution `x` of `problem` and the capsule's own
     /// pressure `p_c` (Pa, the constant added inside the membrane, see [`crate::coupling::implicit`]).
-    pub fn diagnostics(&self, problem: &FluidProblem, x: &[f64], p_c: f64) -> CapsuleDiagnostics {
+    /// `number` is the capsule's number in the scene, from 1.
+    pub fn diagnostics(&self, number: usize, problem: &FluidProblem, x: &[f64], p_c: f64) -> CapsuleDiagnostics {
         let membrane = self.membrane.diagnostics();
         let (inside, outside) = mean_pressures(problem, x, &self.membrane);
         let inside = inside + p_c;
         CapsuleDiagnostics {
+            capsule: number,
             area_change_pct: 100.0 * (membrane.area_m2 / self.initial_area_m2 - 1.0),
             membrane,
             centroid_velocity_m_per_s: self.centroid_velocity_m_per_s,

@@ -144,7 +144,7 @@ impl RunFolder {
             &[],
         )?;
         series.push(time_s, &name, 0)?;
-        if !sim.capsules().is_empty() {
+        if !sim.membranes().is_empty() {
             // The membranes as closed polylines (the first point repeated), a second block of the same frame.
             let curves: Vec<Vec<[f64; 2]>> = sim
                 .membranes()
@@ -187,7 +187,12 @@ impl Observer for RunFolder {
                 r.rejected,
                 r.wall_time_s
             )?;
-            for d in &r.capsules {
+            // A capsule that has left through the outlet has no diagnostics: its cells stay empty.
+            for number in 1..=sim.capsules().len() {
+                let Some(d) = r.capsules.iter().find(|d| d.capsule == number) else {
+                    write!(log, "{}", ",".repeat(CAPSULE_COLUMNS.len()))?;
+                    continue;
+                };
                 let m = &d.membrane;
                 write!(
                     log,

@@ -92,7 +92,10 @@ fn parse_log(text: &str, data: &mut CaseData) -> Result<(), String> {
             areas.push(num(a));
         }
         if let Some(r) = restored {
-            data.restored_area_pct = Some(num(r));
+            // Empty once the capsule has left through the outlet: the last value in the channel is the final one.
+            if num(r).is_finite() {
+                data.restored_area_pct = Some(num(r));
+            }
             restored_series.push(num(r));
         }
         if let Some(w) = wall {
