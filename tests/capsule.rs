@@ -205,6 +205,14 @@ fn the_papers_findings_hold() {
                 r.time_s
             );
         }
+        // Issue 3's test 5: the area change stays below 0.5% in every case. The capsule pressure holds the
+        // end-of-step area exactly (crate::coupling::area); what is left is refinement between steps (points
+        // inserted on the smooth outline), made up at the next step: measured below 3e-4%.
+        let worst =
+            records.iter().flat_map(|r| r.capsules.first()).map(|d| d.area_change_pct.abs()).fold(0.0, f64::max);
+        let made_up = records.iter().flat_map(|r| r.capsules.first()).map(|d| d.restored_area_pct).fold(0.0, f64::max);
+        println!("{name}: largest |area change| {worst:.1e}%, area the exact constraint made up over the passage {made_up:.2}%");
+        assert!(worst < 1e-3, "{name}: area changed by {worst}% (the issue asks for below 0.5%)");
         let (p, t) = peak(records);
         // The extra peak comes while the capsule is in the throat (which spans 1.0-2.0 mm), after the ramp.
         let at_peak = records.iter().find(|r| r.time_s == t).unwrap();
@@ -337,6 +345,7 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
             c: a0 / h,
             explicit: false,
             contact,
+            target_areas: &[capsule.target_area()],
         };
         let (u, pc, _) = if condensed {
             CondensedCoupling::new().solve(&mut fluid, system, &settings, step)

@@ -482,13 +482,15 @@ impl Simulation {
             }
             let mesh = &self.fluid.problem.mesh;
             let in_channel = self.capsules.iter_mut().enumerate().filter(|(_, c)| c.in_channel());
-            for ((i, capsule), new) in in_channel.zip(positions) {
+            for (((i, capsule), new), made_up) in
+                in_channel.zip(positions).zip(report.area_made_up_m2.iter().copied().chain(std::iter::repeat(0.0)))
+            {
                 if Capsule::reaches_outlet(mesh, &new) {
                     capsule.leave(t + h);
                     self.capsule_pressures[i] = 0.0;
                     continue;
                 }
-                capsule.accept(mesh, new, h).map_err(|cause| RunError::CapsuleLeft {
+                capsule.accept(mesh, new, h, made_up).map_err(|cause| RunError::CapsuleLeft {
                     t_s: t + h,
                     capsule: i + 1,
                     cause,
@@ -606,10 +608,13 @@ impl Simulation {
                 c.history_term(a1, a2, h)
             });
         }
+        let target_areas: Vec<Option<f64>> =
+            self.capsules.iter().filter(|c| c.in_channel()).map(Capsule::target_area).collect();
         let step = MembraneStep {
             membranes: &mut membranes,
             stencils: &stencils,
             history: &history,
+            target_areas: &target_areas,
             c: if explicit { 1.0 / h } else { a0 / h },
             explicit,
             contact: (self.scene.numerics.wall_contact_range > 0.0).then_some(crate::coupling::WallContact {

@@ -30,9 +30,10 @@ pub struct Capsule {
     centroid_velocity_m_per_s: [f64; 2],
     /// Points moved back from a wall so far (see [`confine`]).
     wall_contacts: u64,
-    /// Whether the area is restored after every step.
+    /// Whether the end-of-step area is held at the initial one ([`crate::coupling::area`]).
     conserve_area: bool,
-    /// Sum of `|area restored|` over the run (m^2): what the discrete velocity lost (or gained).
+    /// Sum over the steps of the area the exact constraint made up against the plain one (m^2): what the time
+    /// stepping would have lost (or gained).
     restored_area_m2: f64,
     /// When the capsule left through the outlet (s), if it has.
     left_at_s: Option<f64>,
@@ -57,8 +58,8 @@ pub struct CapsuleDiagnostics {
     pub pressure_outside_pa: f64,
     /// Points moved back from a wall so far.
     pub wall_contacts: u64,
-    /// Area restored by the area correction so far, summed in absolute value, in percent of the initial area:
-    /// the leak the correction hid (0 when it is off).
+    /// Area the exact end-of-step constraint made up so far against the plain one, summed in absolute value,
+    /// in percent of the initial area: the leak the plain constraint would have had (0 when it is off).
     pub restored_area_pct: f64,
 }
 
@@ -107,6 +108,12 @@ impl Capsule {
         self.wall_contacts
     }
 
+    /// The area the capsule must have at the end of every step (m^2): its initial area when the scene asks
+    /// for area conservation (`points.conserve_area`), otherwise `None` (the plain constraint, which drifts).
+    pub fn target_area(&self) -> Option<f64> {
+        self.conserve_area.then_some(self.initial_area_m2)
+    }
+
     /// True until the capsule has left through the outlet.
     pub fn in_channel(&self) -> bool {
         self.left_at_s.is_none()
@@ -144,12 +151,13 @@ impl Capsule {
         x.iter().zip(prev).map(|(x, p)| [-(a1 * x[0] + a2 * p[0]) / h, -(a1 * x[1] + a2 * p[1]) / h]).collect()
     }
 
-    /// Accepts the positions `new` (m) at `t_n + h`: `X_n` becomes the previous positions, points too close to
-    /// a wall are moved back (and counted), and the membrane is refined for the mesh.
+    /// Accepts the positions `new` (m) at `t_n + h`, for which the area constraint made up `made_up_m2`:
+    /// `X_n` becomes the previous positions, points too close to a wall are moved back (and counted), and the
+    /// membrane is refined for the mesh.
     ///
     /// # Errors
     /// [`Outside`] when a point has left through the inlet or the outlet; the capsule is then unchanged.
-    pub fn accept(&mut self, mesh: &Mesh, new: Vec<[f64; 2]>, h: f64) -> Result<(), Outside> {
+    pub fn accept(&mut self, mesh: &Mesh, new: Vec<[f64; 2]>, h: f64, made_up_m2: f64) -> Result<(), Outside> {
         let mut confined = Vec::with_capacity(new.len());
         let mut contacts = 0;
         for x in new {
@@ -163,44 +171,12 @@ impl Capsule {
         let after = self.membrane.diagnostics().centroid_m;
         self.centroid_velocity_m_per_s = [(after[0] - before[0]) / h, (after[1] - before[1]) / h];
         self.refine(mesh, Some(&mut previous));
-        if self.conserve_area {
-            self.restored_area_m2 += self.restore_area();
-            let pts: Vec<[f64; 2]> =
-                self.membrane.points().iter().map(|&x| confine(mesh, x).map_or(x, |c| c.0)).collect();
-            self.membrane.replace_points(pts);
-        }
+        self.restored_area_m2 += made_up_m2;
         self.previous = Some(previous);
         Ok(())
     }
 
-    /// Moves every point along its vertex normal by the same distance so that the enclosed area is the initial
-    /// one again (to 1e-12 relative); returns the area restored (m^2).
-    pub fn restore_area(&mut self) -> f64 {
-        let target = self.initial_area_m2;
-        let start = self.membrane.enclosed_area();
-        for _ in 0..4 {
-            let area = self.membrane.enclosed_area();
-            if (area - target).abs() <= 1e-12 * target.abs() {
-                break;
-            }
-            let delta = (target - area) / self.membrane.perimeter();
-            let p = self.membrane.points().to_vec();
-            let n = p.len();
-            let moved = (0..n)
-                .map(|k| {
-                    let (a, b) = (p[(k + n - 1) % n], p[(k + 1) % n]);
-                    let t = [b[0] - a[0], b[1] - a[1]];
-                    let l = (t[0] * t[0] + t[1] * t[1]).sqrt();
-                    // Outward normal of a counter-clockwise outline.
-                    [p[k][0] + delta * t[1] / l, p[k][1] - delta * t[0] / l]
-                })
-                .collect();
-            self.membrane.replace_points(moved);
-        }
-        (self.membrane.enclosed_area() - start).abs()
-    }
-
-    /// Sum of `|area restored|` over the run (m^2); zero when area conservation is off.
+    /// Sum of the area made up by the exact constraint over the run (m^2); zero when area conservation is off.
     pub fn restored_area_m2(&self) -> f64 {
         self.restored_area_m2
     }

@@ -30,6 +30,7 @@
 //! with the capsules' pressures last, so a change of pattern costs a symbolic factorisation but no new
 //! ordering.
 
+use super::area::area_multipliers;
 use super::implicit::{flux_weights, one_solve, MembraneStep};
 use crate::fem::element::Q2_NODES;
 use crate::fem::{SparsityPattern, SymmetricElimination};
@@ -147,7 +148,7 @@ impl CondensedCoupling {
             if step.explicit { step.membranes.iter().map(|m| forces_of(m, None)).collect() } else { Vec::new() };
         let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
         let one_solve = one_solve(settings, problem.params.inertia, linear_law, step.explicit);
-        let mut report = SolveReport::default();
+        let mut report = SolveReport { area_made_up_m2: vec![0.0; n_c], ..Default::default() };
         let mut values = upper.zeros();
         let mut f = vec![0.0; n];
         loop {
@@ -262,6 +263,55 @@ impl CondensedCoupling {
             self.ldlt.solve_in_place(&mut f, &mut problem.counters)?;
             if f.iter().any(|v| !v.is_finite()) {
                 return Err(SolveError::NotFinite);
+            }
+            // The end-of-step areas: one more solve per capsule with a target, and the multipliers that meet
+            // the targets (crate::coupling::area).
+            if step.target_areas.iter().any(Option::is_some) {
+                let positions = |x: &[f64], fx: Option<&Vec<Vec<[f64; 2]>>>| -> Vec<Vec<[f64; 2]>> {
+                    let mut out = Vec::with_capacity(step.membranes.len());
+                    for (mi, (membrane, stencils)) in step.membranes.iter().zip(step.stencils).enumerate() {
+                        let points = membrane.points();
+                        out.push(
+                            stencils
+                                .iter()
+                                .enumerate()
+                                .map(|(k, st)| {
+                                    let v = st.interpolate(&x[..n_f]);
+                                    match fx {
+                                        Some(fx) => [
+                                            points[k][0] + (v[0] - fx[mi][k][0]) / step.c,
+                                            points[k][1] + (v[1] - fx[mi][k][1]) / step.c,
+                                        ],
+                                        None => [v[0] / step.c, v[1] / step.c],
+                                    }
+                                })
+                                .collect(),
+                        );
+                    }
+                    out
+                };
+                let fx: Vec<Vec<[f64; 2]>> = membranes.iter().map(|(_, fx)| fx.clone()).collect();
+                let base = positions(&f, Some(&fx));
+                let mut directions = Vec::with_capacity(n_c);
+                let mut solutions = Vec::with_capacity(n_c);
+                for (ci, target) in step.target_areas.iter().enumerate() {
+                    let mut z = vec![0.0; n];
+                    if target.is_some() {
+                        z[n_f + ci] = 1.0;
+                        self.ldlt.solve_in_place(&mut z, &mut problem.counters)?;
+                    }
+                    directions.push(positions(&z, None));
+                    solutions.push(z);
+                }
+                let s = area_multipliers(step.target_areas, &base, &directions);
+                for (ci, (target, b)) in step.target_areas.iter().zip(&base).enumerate() {
+                    if let Some(t) = target {
+                        report.area_made_up_m2[ci] += (t - crate::membrane::curve::signed_area(b)).abs();
+                    }
+                }
+                for (sj, z) in s.iter().zip(&solutions) {
+                    f.iter_mut().zip(z).for_each(|(f, z)| *f += sj * z);
+                }
             }
             u.iter_mut().zip(&f[..n_f]).for_each(|(u, d)| *u += d);
             pc.iter_mut().zip(&f[n_f..]).for_each(|(p, d)| *p += d);

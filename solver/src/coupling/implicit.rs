@@ -46,6 +46,7 @@
 //! linear and one solve is exact; with the linearly implicit scheme, one solve of the system linearised about
 //! the extrapolated velocity and `X_n`; otherwise Newton iterates to the tolerance.
 
+use super::area::area_multipliers;
 use super::condensed::{fluid_part_is_symmetric, CondensedCoupling};
 use super::{Stencil, WallContact};
 use crate::fem::element::Q2_NODES;
@@ -71,6 +72,9 @@ pub struct MembraneStep<'a> {
     pub explicit: bool,
     /// The membrane-wall repulsion, if on.
     pub contact: Option<WallContact>,
+    /// Each capsule's area at the end of the step (m^2), or `None` for the plain constraint `G . u = 0`
+    /// (see [`crate::coupling::area`]).
+    pub target_areas: &'a [Option<f64>],
 }
 
 /// The solver of the bordered fluid-membrane system, with the LU and the pattern it was analysed for.
@@ -250,7 +254,7 @@ impl ImplicitCoupling {
         let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
         let one_solve = one_solve(settings, inertia, linear_law, step.explicit);
         let lin = fluid.problem.linear_operator(c);
-        let mut report = SolveReport::default();
+        let mut report = SolveReport { area_made_up_m2: vec![0.0; flux.len()], ..Default::default() };
         let n = pattern.dim();
         let mut values = pattern.zeros();
         let mut f = vec![0.0; n];
@@ -356,6 +360,50 @@ impl ImplicitCoupling {
             self.lu.solve_in_place(&mut f, &mut fluid.problem.counters)?;
             if f.iter().any(|v| !v.is_finite()) {
                 return Err(SolveError::NotFinite);
+            }
+            if step.target_areas.iter().any(Option::is_some) {
+                // The exact end-of-step areas, as in crate::coupling::condensed: here the positions are unknowns.
+                let positions = |x: &[f64], add: bool| -> Vec<Vec<[f64; 2]>> {
+                    let mut offset = 0;
+                    let mut out = Vec::new();
+                    for membrane in step.membranes.iter() {
+                        let p = membrane.points();
+                        out.push(
+                            (0..p.len())
+                                .map(|k| {
+                                    let d = [x[n_f + 2 * (offset + k)], x[n_f + 2 * (offset + k) + 1]];
+                                    if add {
+                                        [p[k][0] + d[0], p[k][1] + d[1]]
+                                    } else {
+                                        d
+                                    }
+                                })
+                                .collect(),
+                        );
+                        offset += p.len();
+                    }
+                    out
+                };
+                let base = positions(&f, true);
+                let (mut directions, mut solutions) = (Vec::new(), Vec::new());
+                for (ci, target) in step.target_areas.iter().enumerate() {
+                    let mut z = vec![0.0; n];
+                    if target.is_some() {
+                        z[n_f + n_m + ci] = 1.0;
+                        self.lu.solve_in_place(&mut z, &mut fluid.problem.counters)?;
+                    }
+                    directions.push(positions(&z, false));
+                    solutions.push(z);
+                }
+                let s = area_multipliers(step.target_areas, &base, &directions);
+                for (ci, (target, b)) in step.target_areas.iter().zip(&base).enumerate() {
+                    if let Some(t) = target {
+                        report.area_made_up_m2[ci] += (t - crate::membrane::curve::signed_area(b)).abs();
+                    }
+                }
+                for (sj, z) in s.iter().zip(&solutions) {
+                    f.iter_mut().zip(z).for_each(|(f, z)| *f += sj * z);
+                }
             }
             u.iter_mut().zip(&f[..n_f]).for_each(|(u, d)| *u += d);
             pc.iter_mut().zip(&f[n_f + n_m..]).for_each(|(p, d)| *p += d);

@@ -32,9 +32,11 @@
 //!   refinement, the per-step diagnostics.
 //! * [`contact`]: the membrane-wall repulsion that stands in for the unresolved lubrication film.
 //! * [`implicit`]: the coupled step (implicit in the membrane position, or the paper's explicit coupling).
+//! * [`area`]: each capsule's area at the end of the step, kept exactly by its pressure.
 //! * [`condensed`]: the same step with the membrane positions eliminated, a symmetric system, when the fluid's
 //!   part is symmetric (Stokes, or the semi-implicit scheme).
 
+pub mod area;
 pub mod capsule;
 pub mod condensed;
 pub mod contact;
