@@ -1276,9 +1276,10 @@ pub struct PointsSpec {
     pub max_segment_fraction: f64,
     /// A segment shorter than this fraction is merged with a neighbour (dimensionless), 0.025 by default.
     pub min_segment_fraction: f64,
-    /// Restore the enclosed area after every step by moving all points along their normals by the same
-    /// distance (true by default). The fluid inside an impermeable capsule is incompressible, so its area is
-    /// a constant of the motion; the discrete velocity only conserves it approximately (see the README).
+    /// Hold the enclosed area at its initial value at the end of every step (true by default): the capsule's
+    /// pressure imposes it exactly (`crate::coupling::area`). The fluid inside an impermeable capsule is
+    /// incompressible, so its area is a constant of the motion; with `false` the pressure only imposes
+    /// `dA/dt = 0` at the start of each step, and the positions drift (about 2% over C4's passage at 5 ms).
     pub conserve_area: bool,
 }
 

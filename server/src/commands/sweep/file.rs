@@ -74,8 +74,8 @@ pub enum Quantity {
     PressureDrop,
     /// The area change of capsule 1 (%).
     AreaChange,
-    /// The area the solver's area correction has put back into capsule 1 so far (%): the fluid the discrete
-    /// coupling let through the membrane, which the correction hides from the area change.
+    /// The area the exact end-of-step area constraint has made up for capsule 1 so far (%): the fluid the plain
+    /// constraint `dA/dt = 0` would have let through the membrane.
     RestoredArea,
 }
 

@@ -132,7 +132,7 @@ pub fn figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::R
     let y_desc = match spec.quantity {
         Quantity::PressureDrop => "pressure drop dp (Pa)",
         Quantity::AreaChange => "area change of capsule 1 (%)",
-        Quantity::RestoredArea => "area restored by the correction (%)",
+        Quantity::RestoredArea => "area made up by the exact constraint (%)",
     };
 
     // Room for the longest tick label (about 8 px a character at 15 px) and the axis title beside it.

@@ -27,8 +27,8 @@ pub struct CaseData {
     pub dp_pa: Vec<f64>,
     /// Log column `capsule1_area_change_pct` (%), when the run has a capsule.
     pub area_change_pct: Option<Vec<f64>>,
-    /// Log column `capsule1_restored_area_pct` at the last row (%): the area the solver's area correction put
-    /// back over the run, the leak it hid.
+    /// Log column `capsule1_restored_area_pct` at the last row (%): the area the exact end-of-step area
+    /// constraint made up over the run, the leak the plain constraint would have had.
     pub restored_area_pct: Option<f64>,
     /// The same column over time (%), when the run has a capsule.
     pub restored_area_series: Option<Vec<f64>>,
@@ -283,7 +283,7 @@ const COLUMNS: &[Column] = &[
         md: "max abs area change (%)",
         value: |r, d| num(r.max_abs_area_change_pct, d.map(|_| 3)),
     },
-    Column { csv: "restored_area_pct", md: "area restored (%)", value: |r, d| num(r.restored_area_pct, d.map(|_| 3)) },
+    Column { csv: "restored_area_pct", md: "area made up (%)", value: |r, d| num(r.restored_area_pct, d.map(|_| 3)) },
     Column {
         csv: "final_dp_vs_no_capsule_pct",
         md: "final dp vs no-capsule (%)",
@@ -291,7 +291,11 @@ const COLUMNS: &[Column] = &[
     },
     Column { csv: "steps", md: "steps", value: |r, _| count(r.steps) },
     Column { csv: "mean_step_wall_ms", md: "mean step (ms)", value: |r, d| num(r.mean_step_wall_ms, d.map(|_| 1)) },
-    Column { csv: "numeric_factorisations", md: "numeric LU", value: |r, _| count(r.numeric_factorisations) },
+    Column {
+        csv: "numeric_factorisations",
+        md: "numeric factorisations",
+        value: |r, _| count(r.numeric_factorisations),
+    },
     Column { csv: "wall_time_s", md: "wall (s)", value: |r, d| num(r.wall_time_s, d.map(|_| 1)) },
     Column { csv: "baseline", md: "no-capsule baseline", value: |r, _| r.baseline.clone().unwrap_or_default() },
 ];
@@ -367,11 +371,13 @@ pub fn markdown(sweep: &Sweep, rows: &[Row], timing: Option<&SweepTiming>, figur
          after the inflow ramp has ended, with dp_steady one steady no-capsule solve at full inflow (cases with a \
          capsule only){steady}.\n\
          - **area change**: log column `capsule1_area_change_pct`, the area of capsule 1 against t = 0; final is \
-         the last step's, max abs the largest |change| over the run. **area restored**: log column \
-         `capsule1_restored_area_pct` at the end, the area the solver's area correction (scene \
-         `capsules[].points.conserve_area`) put back over the run, summed in absolute value: the leak it hid.\n\
+         the last step's, max abs the largest |change| over the run. **area made up**: log column \
+         `capsule1_restored_area_pct` at the end: with `capsules[].points.conserve_area` the capsule's pressure \
+         holds its area exactly at the end of every step, and this is what that made up against the plain \
+         constraint dA/dt = 0, summed in absolute value over the steps: the leak the plain constraint would have \
+         had.\n\
          - **final dp vs no-capsule**: 100 (dp(t_end) / dp_0(t_end) - 1).\n\
-         - **mean step**: wall time / steps; **numeric LU**: numeric factorisations of the system matrix.\n"
+         - **mean step**: wall time / steps; **numeric factorisations**: of the step's matrix (`L D L^T` or LU).\n"
     );
     if !figures.is_empty() {
         let _ =
