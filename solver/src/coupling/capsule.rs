@@ -243,13 +243,22 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
             continue;
         }
         let size = problem.mesh.element_size(e);
+        // Whole elements first: every quadrature point lies within `reach` of the centre, so an element whose
+        // centre is far from the membrane is entirely on one side of it and farther than `size` (one distance
+        // and one containment test instead of nine), and one whose centre is near is entirely within `size`.
+        let reach = problem.mesh.element_nodes(e).iter().map(|n| dist(*n, centre)).fold(0.0, f64::max);
+        let from_centre = distance_to_polygon(pts, centre);
+        if from_centre + reach < size {
+            continue;
+        }
+        let whole = (from_centre - reach >= size).then(|| membrane.contains(centre));
         for q in qps {
             let y = q.x;
-            if distance_to_polygon(pts, y) < size {
+            if whole.is_none() && distance_to_polygon(pts, y) < size {
                 continue;
             }
             let p: f64 = (0..P1_MODES).map(|k| q.psi[k] * x[first_p + P1_MODES * e + k]).sum();
-            if membrane.contains(y) {
+            if whole.unwrap_or_else(|| membrane.contains(y)) {
                 pin += p * q.jxw;
                 ain += q.jxw;
             } else {
@@ -259,6 +268,10 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
         }
     }
     (if ain > 0.0 { pin / ain } else { f64::NAN }, if aout > 0.0 { pout / aout } else { f64::NAN })
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
 /// Distance (m) from `x` to the closed polygon `pts`.

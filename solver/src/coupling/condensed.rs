@@ -63,6 +63,8 @@ pub struct CondensedCoupling {
     upper: Option<SparsityPattern>,
     /// For each entry of the fluid's upper pattern, its position in `upper`.
     fluid_positions: Vec<usize>,
+    /// `c M + S` for the last `c`, over the fluid's pattern and over its eliminated upper pattern.
+    linear: Option<(f64, Vec<f64>, Vec<f64>)>,
     ldlt: SparseLdlt,
 }
 
@@ -131,10 +133,14 @@ impl CondensedCoupling {
                 u[i] = *bi;
             }
         }
-        let lin = problem.linear_operator(c);
+        if self.linear.as_ref().is_none_or(|l| l.0 != c) {
+            let lin = problem.linear_operator(c);
+            let upper = elimination.values(&lin);
+            self.linear = Some((c, lin, upper));
+        }
+        let (_, lin, fluid_upper) = self.linear.as_ref().expect("just set");
         let dirichlet: Vec<bool> = (0..n_f).map(|i| problem.is_dirichlet(i)).collect();
         let d = |i: usize| dirichlet[i];
-        let fluid_upper = elimination.values(&lin);
         let mut pc = vec![0.0; n_c];
         let contact = step.contact;
         let forces_of = |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| {
