@@ -392,3 +392,32 @@ fn eliminating_the_membrane_positions_solves_the_same_system() {
         assert!((pb - pc).abs() < 1e-8 * pb.abs(), "{model} {scheme} {law}: p_c {pb} vs {pc}");
     }
 }
+
+#[test]
+fn a_slack_membrane_that_crumples_says_so_and_bending_rigidity_holds_it() {
+    // The Hookean law has no prestress: where C2's capsule is squeezed into the throat its tension goes
+    // negative, and a membrane under compression without bending rigidity crumples at the point spacing. The run
+    // must fail with an error that says so and names the field that helps; with a small bending modulus (the
+    // circle as the stress-free shape) the same capsule passes the throat.
+    let mut v = scene_json("c2.json");
+    v["capsules"][0]["membrane"]["law"] = json!("hookean");
+    set(&mut v, "numerics.end_time_s", json!(0.4));
+    let mut sim = Simulation::new(scene(&v));
+    let error = loop {
+        match sim.step() {
+            Ok(_) if sim.is_finished() => panic!("the slack Hookean membrane ran through"),
+            Ok(_) => {}
+            Err(e) => break e.to_string(),
+        }
+    };
+    println!("Hookean C2: {error}");
+    assert!(error.contains("under compression") && error.contains("bending_modulus_n_m"), "{error}");
+    v["capsules"][0]["membrane"]["bending_modulus_n_m"] = json!(1e-11);
+    v["capsules"][0]["membrane"]["spontaneous_curvature_per_mm"] = json!(1.0 / 0.3);
+    set(&mut v, "numerics.end_time_s", json!(0.7));
+    let (_, records) = run(&v);
+    let last = records.last().unwrap();
+    let x = last.capsules[0].membrane.centroid_m[0];
+    println!("with bending 1e-11 N m: centroid at {:.3} mm at {} s, peak {:?}", x * 1e3, last.time_s, peak(&records));
+    assert!(x > 2.0e-3, "the capsule with bending rigidity did not pass the throat (centroid {x} m)");
+}

@@ -434,7 +434,8 @@ impl Simulation {
                     rejected += 1;
                     self.fluid.problem.counters.steps_rejected += 1;
                     let Some(ctrl) = self.controller else {
-                        return Err(RunError::FixedStepFailed { t_s: t, dt_s: h, cause: e.to_string() });
+                        let cause = format!("{e}{}", self.compression_hint());
+                        return Err(RunError::FixedStepFailed { t_s: t, dt_s: h, cause });
                     };
                     self.dt_s = 0.5 * h;
                     if self.dt_s < ctrl.min_step_s {
@@ -442,7 +443,7 @@ impl Simulation {
                             t_s: t,
                             dt_s: self.dt_s,
                             min_dt_s: ctrl.min_step_s,
-                            cause: e.to_string(),
+                            cause: format!("{e}{}", self.compression_hint()),
                         });
                     }
                     continue;
@@ -475,7 +476,8 @@ impl Simulation {
                 }
             }
             if scale > 1e6 * self.velocity_scale.max(1e-3) {
-                return Err(RunError::Diverged { t_s: t + h, cause: format!("largest speed {scale:.3e} m/s") });
+                let cause = format!("largest speed {scale:.3e} m/s{}", self.compression_hint());
+                return Err(RunError::Diverged { t_s: t + h, cause });
             }
             if positions.iter().flatten().any(|p: &[f64; 2]| !p.iter().all(|v| v.is_finite())) {
                 return Err(RunError::Diverged { t_s: t + h, cause: "a membrane position is not finite".into() });
@@ -629,6 +631,27 @@ impl Simulation {
             *slot = p;
         }
         Ok((u, report, membranes.into_iter().map(|m| m.points().to_vec()).collect()))
+    }
+
+    /// A note for a failed step when a membrane was under compression at the last accepted step: a law
+    /// without prestress (Hookean, neo-Hookean) goes slack where the capsule is squeezed, and a membrane with
+    /// negative tension and no bending rigidity crumples at the point spacing (measured: C2's capsule with
+    /// either law diverges at the throat at 5 ms steps; with a bending modulus of 1e-11 N m it passes).
+    fn compression_hint(&self) -> String {
+        let Some(d) = self.capsule_diagnostics.iter().find(|d| d.membrane.min_tension_n_per_m < 0.0) else {
+            return String::new();
+        };
+        let bending = self.capsules[d.capsule - 1].membrane.bending_modulus_n_m() > 0.0;
+        format!(
+            "; capsule {}'s membrane was under compression (smallest tension {:.3e} N/m){}",
+            d.capsule,
+            d.membrane.min_tension_n_per_m,
+            if bending {
+                ": a stiffer capsules[].membrane.bending_modulus_n_m, or a smaller step, may hold it"
+            } else {
+                ": without bending rigidity it crumples at the point spacing; give capsules[].membrane.bending_modulus_n_m (e.g. 1e-11 N m with spontaneous_curvature_per_mm = 1/R), or use the paper's prestressed law"
+            }
+        )
     }
 
     /// The outcome so far, with the given status and reason.
