@@ -159,7 +159,7 @@ impl CondensedCoupling {
         let mut f = vec![0.0; n];
         loop {
             // Residuals: momentum f_u (free rows), kinematics f_x (per point), constraints f_c.
-            problem.pattern.mul_vec(&lin, &u, &mut f[..n_f]);
+            problem.pattern.mul_vec(lin, &u, &mut f[..n_f]);
             problem.counters.vector_assemblies += 1;
             f[..n_f].iter_mut().zip(&b).for_each(|(f, b)| *f -= b);
             let mut membranes: Vec<(Vec<JacobianBlock>, Vec<[f64; 2]>)> = Vec::with_capacity(step.membranes.len());
