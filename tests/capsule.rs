@@ -421,3 +421,56 @@ fn a_slack_membrane_that_crumples_says_so_and_bending_rigidity_holds_it() {
     println!("with bending 1e-11 N m: centroid at {:.3} mm at {} s, peak {:?}", x * 1e3, last.time_s, peak(&records));
     assert!(x > 2.0e-3, "the capsule with bending rigidity did not pass the throat (centroid {x} m)");
 }
+
+#[test]
+fn several_capsules_share_the_code_path_and_one_leaves_through_the_outlet() {
+    // Two capsules in the straight channel (Stokes, 5 ms steps): A starts near the outlet and leaves through it,
+    // B starts upstream and stays. Everything goes through the code path of one capsule (one pressure and one
+    // exact area per capsule, one condensed system); the checks: each capsule keeps its own area, A leaves
+    // and drops out of the diagnostics while B goes on, and B then moves and loads the flow as it does alone:
+    // in a channel the Stokes disturbance of a body decays exponentially with distance (at least like
+    // exp(-pi x / H), and A was 2.5 mm = 2.5 H from B, surface to surface: below 4e-4), and once A has left
+    // nothing of it remains. Measured 2e-10 (B's travel) and 6e-12 (dp); asserted 1e-6.
+    let capsule = |x_mm: f64| {
+        json!({
+            "shape": { "kind": "circle", "diameter_mm": 0.3 },
+            "centre_mm": [x_mm, 0.0],
+            "membrane": { "law": "paper", "modulus_n_per_m": 0.01 }
+        })
+    };
+    let mut v = scene_json("straight.json");
+    set(&mut v, "numerics.time_step", json!({ "kind": "fixed", "dt_s": 0.005 }));
+    set(&mut v, "numerics.end_time_s", json!(0.4));
+    v["capsules"] = json!([capsule(3.8), capsule(1.0)]);
+    let (sim, records) = run(&v);
+    v["capsules"] = json!([capsule(1.0)]);
+    let (alone, alone_records) = run(&v);
+    let left = sim.capsules()[0].left_at_s().expect("capsule A left through the outlet");
+    assert!(sim.capsules()[1].in_channel() && alone.capsules()[0].in_channel());
+    for r in &records {
+        let numbers: Vec<usize> = r.capsules.iter().map(|d| d.capsule).collect();
+        assert_eq!(numbers, if r.time_s < left - 1e-9 { vec![1, 2] } else { vec![2] }, "at t = {}", r.time_s);
+        for d in &r.capsules {
+            assert!(
+                d.area_change_pct.abs() < 1e-3,
+                "capsule {} at t = {}: area {}%",
+                d.capsule,
+                r.time_s,
+                d.area_change_pct
+            );
+        }
+    }
+    let (last, last_alone) = (records.last().unwrap(), alone_records.last().unwrap());
+    let (xb, xa) = (last.capsules[0].membrane.centroid_m[0], last_alone.capsules[0].membrane.centroid_m[0]);
+    let (dp, dp_alone) = (last.pressure_drop_pa, last_alone.pressure_drop_pa);
+    println!(
+        "A left at {left:.3} s; at {:.2} s B at {:.6} mm (alone {:.6} mm, {:.1e} of its travel), dp {dp:.6} Pa (alone {dp_alone:.6} Pa, {:.1e})",
+        last.time_s,
+        xb * 1e3,
+        xa * 1e3,
+        (xb - xa).abs() / (xa - 1.0e-3),
+        (dp / dp_alone - 1.0).abs()
+    );
+    assert!((xb - xa).abs() < 1e-6 * (xa - 1.0e-3), "B moved {xb} m with A, {xa} m alone");
+    assert!((dp / dp_alone - 1.0).abs() < 1e-6, "dp {dp} Pa with A gone, {dp_alone} Pa for B alone");
+}
