@@ -188,3 +188,38 @@ fn a_bad_sweep_file_names_the_field() {
     assert!(!dir.join("out").exists(), "nothing is run or written for an invalid sweep");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_cost_figure_puts_each_run_at_its_wall_time_and_error() {
+    // Three runs of one scene at 10, 5 and 2.5 ms form one series whose reference is the last (finest): the
+    // figure names the reference with its peak, as results.csv has it, and marks the two coarser runs.
+    let dir = temp_dir("cost");
+    let scene = root().join("assets/scenes/straight.json");
+    let capsule = json!([{"shape": {"kind": "circle", "diameter_mm": 0.6}, "centre_mm": [1.0, 0.0],
+                          "membrane": {"modulus_n_per_m": 0.01}}]);
+    let case = |name: &str, dt: f64| {
+        json!({"name": name, "scene": scene, "overrides": {
+            "capsules": capsule, "numerics.time_step": {"kind": "fixed", "dt_s": dt}, "inflow.ramp.kind": "parabolic"}})
+    };
+    let sweep = json!({
+        "version": 1,
+        "cases": [case("dt10", 0.01), case("dt5", 0.005), case("dt2.5", 0.0025)],
+        "figures": [{"file": "cost.svg", "quantity": "peak-error-vs-wall-time", "cases": ["dt10", "dt5", "dt2.5"]}]
+    });
+    let p = dir.join("cost.json");
+    std::fs::write(&p, sweep.to_string()).unwrap();
+    let out = dir.join("out");
+    let o = capflow(&["sweep", p.to_str().unwrap(), "--out", out.to_str().unwrap(), "--end-time-s", "0.1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (header, rows) = read_csv(&out.join("results.csv"));
+    let peaks: Vec<f64> = rows.iter().map(|r| number(&header, r, "peak_dp_pa")).collect();
+    let svg = std::fs::read_to_string(out.join("cost.svg")).unwrap();
+    let lines: Vec<&str> = svg.lines().map(str::trim).collect();
+    assert!(lines.contains(&"against dt2.5"), "no reference in the legend");
+    assert!(lines.contains(&format!("its peak {:.4} Pa", peaks[2]).as_str()), "peak {} not in the legend", peaks[2]);
+    for name in ["dt10", "dt5"] {
+        assert!(lines.contains(&name), "{name} is not marked");
+    }
+    assert!(!lines.contains(&"dt2.5"), "the reference has no error to mark");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -77,6 +77,10 @@ pub enum Quantity {
     /// The area the exact end-of-step area constraint has made up for capsule 1 so far (%): the fluid the plain
     /// constraint `dA/dt = 0` would have let through the membrane.
     RestoredArea,
+    /// Not over time: what accuracy costs. The listed cases form series, each a run of consecutive cases of the
+    /// same scene file from the coarsest to the finest; each case is a point at its wall time (s) and the error
+    /// of its peak dp against its series' last (finest) case (%), on log-log axes.
+    PeakErrorVsWallTime,
 }
 
 /// One figure (SVG) written next to the results.

@@ -87,6 +87,7 @@ fn points(d: &CaseData, quantity: Quantity) -> Vec<(f64, f64)> {
         Quantity::PressureDrop => &d.dp_pa,
         Quantity::AreaChange => d.area_change_pct.as_deref().unwrap_or(&[]),
         Quantity::RestoredArea => d.restored_area_series.as_deref().unwrap_or(&[]),
+        Quantity::PeakErrorVsWallTime => &[],
     };
     d.time_s.iter().zip(values).map(|(&t, &v)| (t, v)).filter(|(t, v)| t.is_finite() && v.is_finite()).collect()
 }
@@ -96,6 +97,9 @@ fn points(d: &CaseData, quantity: Quantity) -> Vec<(f64, f64)> {
 /// # Errors
 /// A drawing error of plotters (in words).
 pub fn figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::Result<String> {
+    if spec.quantity == Quantity::PeakErrorVsWallTime {
+        return cost_figure(spec, cases, data);
+    }
     let (mut capsule_no, mut baseline_no) = (0, 0);
     let curves: Vec<Curve> = spec
         .cases
@@ -133,6 +137,7 @@ pub fn figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::R
         Quantity::PressureDrop => "pressure drop dp (Pa)",
         Quantity::AreaChange => "area change of capsule 1 (%)",
         Quantity::RestoredArea => "area made up by the exact constraint (%)",
+        Quantity::PeakErrorVsWallTime => unreachable!("drawn by cost_figure"),
     };
 
     // Room for the longest tick label (about 8 px a character at 15 px) and the axis title beside it.
@@ -193,6 +198,123 @@ pub fn figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::R
             for (line, text) in c.detail.iter().enumerate() {
                 legend_area.draw(&Text::new(text.clone(), (46, y + 17 + 14 * line as i32), detail_style.clone()))?;
             }
+        }
+        root.present()?;
+    }
+    Ok(svg)
+}
+
+/// A tick label of a log axis: as few digits as the value needs (`2`, `0.5`, `20`).
+fn log_tick(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() || s == "-" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}
+
+/// One series of the cost figure: the cases of one scene file, coarsest first, and its reference (the last).
+struct Series<'a> {
+    reference: &'a str,
+    reference_peak: f64,
+    /// (wall time s, error %, case name) of every case but the reference.
+    points: Vec<(f64, f64, &'a str)>,
+}
+
+/// The largest dp of a completed case (Pa) and its wall time (s).
+fn peak_and_wall(d: &CaseData) -> Option<(f64, f64)> {
+    if d.status != "completed" {
+        return None;
+    }
+    let peak = d.dp_pa.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    Some((peak, d.last_wall_time_s?)).filter(|(p, _)| p.is_finite())
+}
+
+/// The cost figure ([`Quantity::PeakErrorVsWallTime`]): each series' peak-dp error against its finest case
+/// over wall time, log-log, one line per series with its cases marked and named.
+fn cost_figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::Result<String> {
+    let listed: Vec<usize> = spec.cases.iter().filter_map(|name| cases.iter().position(|c| &c.name == name)).collect();
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for &i in &listed {
+        match groups.last_mut() {
+            Some(g) if cases[g[0]].scene_path == cases[i].scene_path => g.push(i),
+            _ => groups.push(vec![i]),
+        }
+    }
+    let series: Vec<Series> = groups
+        .iter()
+        .filter_map(|g| {
+            let &last = g.last()?;
+            let (reference_peak, _) = peak_and_wall(&data[last])?;
+            let points = g[..g.len() - 1]
+                .iter()
+                .filter_map(|&i| {
+                    let (peak, wall) = peak_and_wall(&data[i])?;
+                    let error = 100.0 * (peak / reference_peak - 1.0).abs();
+                    (error > 0.0 && wall > 0.0).then_some((wall, error, cases[i].name.as_str()))
+                })
+                .collect();
+            Some(Series { reference: &cases[last].name, reference_peak, points })
+        })
+        .collect();
+    let all = || series.iter().flat_map(|s| s.points.iter());
+    let (x_lo, x_hi) = all().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
+    let (y_lo, y_hi) = all().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+    let (x_lo, x_hi) = if x_hi > 0.0 { (x_lo / 1.5, x_hi * 1.5) } else { (0.1, 100.0) };
+    let (y_lo, y_hi) = if y_hi > 0.0 { (y_lo / 2.0, y_hi * 2.0) } else { (0.01, 100.0) };
+
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (chart_area, legend_area) = root.split_horizontally(SIZE.0 - LEGEND_PX);
+        let mut chart = ChartBuilder::on(&chart_area)
+            .caption(&spec.title, (FONT, 22))
+            .margin(14)
+            .x_label_area_size(52)
+            .y_label_area_size(80)
+            .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
+        chart
+            .configure_mesh()
+            .x_desc("wall time of the run (s, one core)")
+            .y_desc("error of the peak dp against the finest run (%)")
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .light_line_style(RGBColor(244, 244, 244))
+            .bold_line_style(RGBColor(210, 210, 210))
+            .x_label_formatter(&|v| log_tick(*v))
+            .y_label_formatter(&|v| log_tick(*v))
+            .x_labels(12)
+            .y_labels(12)
+            .draw()?;
+        let label_style = TextStyle::from((FONT, 13).into_font()).color(&RGBColor(60, 60, 60));
+        for (k, s) in series.iter().enumerate() {
+            let colour = COLOURS[k % COLOURS.len()];
+            chart.draw_series(LineSeries::new(s.points.iter().map(|p| (p.0, p.1)), colour.stroke_width(3)))?;
+            chart.draw_series(s.points.iter().map(|p| Circle::new((p.0, p.1), 5, colour.filled())))?;
+            for p in &s.points {
+                chart.draw_series(std::iter::once(Text::new(
+                    p.2.to_string(),
+                    (p.0 * 1.06, p.1 * 1.12),
+                    label_style.clone(),
+                )))?;
+            }
+        }
+        let name_style = TextStyle::from((FONT, 16).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+        let detail_style = TextStyle::from((FONT, 12).into_font())
+            .color(&RGBColor(90, 90, 90))
+            .pos(Pos::new(HPos::Left, VPos::Center));
+        for (k, s) in series.iter().enumerate() {
+            let y = 70 + 58 * k as i32;
+            legend_area.draw(&PathElement::new(vec![(8, y), (38, y)], COLOURS[k % COLOURS.len()].stroke_width(3)))?;
+            legend_area.draw(&Text::new(format!("against {}", s.reference), (46, y), name_style.clone()))?;
+            legend_area.draw(&Text::new(
+                format!("its peak {:.4} Pa", s.reference_peak),
+                (46, y + 17),
+                detail_style.clone(),
+            ))?;
         }
         root.present()?;
     }
