@@ -167,6 +167,7 @@ async fn the_mesh_once_then_frames_that_fit_it_and_advance_in_time() {
             (f.array("pressure_pa").unwrap(), f.array("velocity_mm_per_s").unwrap(), f.array("capsule1_mm").unwrap());
         assert_eq!((p.len(), u.len()), (n, 2 * n));
         let capsule = &f.header.capsules[0];
+        assert_eq!((f.header.capsules.len(), capsule.capsule), (1, 1), "the scene's one capsule, numbered 1");
         assert_eq!(c.len(), 2 * capsule.points);
         // The inlet carries the parabola of the mean inflow velocity V: u = 1.5 V (1 - (y/h)^2).
         let v = f.header.inflow_velocity_mm_per_s;

@@ -246,7 +246,9 @@ class App {
     c.frameTimes.push(now);
     while (c.frameTimes.length > 0 && now - c.frameTimes[0] > 1000) c.frameTimes.shift();
     if (c.status === "queued" && h.status) this.setCurrentStatus(h.status);
-    const capsule = h.capsules?.[0];
+    // The readouts and charts follow the scene's first capsule; once it has left through the outlet it is no
+    // longer in the frame.
+    const capsule = h.capsules?.find((k) => (k.capsule ?? 1) === 1);
     if (capsule?.centroid_mm) {
       c.centroid = [...capsule.centroid_mm];
       c.firstCentroid ??= [...capsule.centroid_mm];
@@ -721,7 +723,7 @@ class App {
     el.progress.max = end || 1;
     el.progress.value = Number.isFinite(time) ? Math.min(time, end || 1) : 0;
     el.dp.textContent = sig(h && h.step > 0 ? h.pressure_drop_pa : last(dpSeries), 4);
-    const cap = h?.capsules?.[0];
+    const cap = h?.capsules?.find((k) => (k.capsule ?? 1) === 1);
     el.area.textContent = fmt(cap ? cap.area_change_pct : last(areaSeries), 3);
     el.centroid.textContent = cap?.centroid_mm ? fmt(cap.centroid_mm[0], 3) : "—";
     const status = c?.status ?? "none";

@@ -78,6 +78,10 @@ impl MeshMessage {
 /// One capsule in a frame header. Fields the solver does not compute yet are `None` (JSON `null`).
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct CapsuleFrame {
+    /// The capsule's number in the scene, from 1 (a capsule that has left through the outlet is no longer sent,
+    /// so the list's order alone does not say which capsule an entry is).
+    #[serde(default)]
+    pub capsule: usize,
     /// Lagrangian points (the length of its array is twice this).
     pub points: usize,
     /// Enclosed area (mm²).
@@ -159,6 +163,7 @@ fn capsule_frames(sim: &Simulation) -> Vec<CapsuleFrame> {
         .map(|c| {
             let d = &c.membrane;
             CapsuleFrame {
+                capsule: c.capsule,
                 points: d.points,
                 area_mm2: d.area_m2 * MM_PER_M * MM_PER_M,
                 area_change_pct: Some(c.area_change_pct),
