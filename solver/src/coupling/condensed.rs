@@ -40,6 +40,15 @@ use crate::membrane::{JacobianBlock, Membrane};
 use crate::scene::NonlinearScheme;
 use std::collections::BTreeMap;
 
+/// For each capsule with a target area, how its unit pressure change moves every capsule's points (m), and the
+/// whole solution (the back-substitution with a unit right-hand side in its constraint row).
+type AreaDirections = (Vec<Vec<Vec<[f64; 2]>>>, Vec<Vec<f64>>);
+
+/// Most chord iterations of a linearised step with points in wall contact.
+pub(crate) const MAX_CHORD: u32 = 8;
+/// Their stopping test: the largest update, relative to the velocity scale.
+pub(crate) const CHORD_TOLERANCE: f64 = 1e-6;
+
 /// The nodes of the element holding a point: what a stencil's dofs depend on.
 type Element = [usize; Q2_NODES];
 
@@ -143,15 +152,21 @@ impl CondensedCoupling {
         let d = |i: usize| dirichlet[i];
         let mut pc = vec![0.0; n_c];
         let contact = step.contact;
+        // The forces and how many points feel the wall repulsion.
         let forces_of = |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| {
             let mut f = m.forces();
-            if let Some(w) = &contact {
-                w.add(m, &mut f, jacobian);
-            }
-            f
+            let active = contact.as_ref().map_or(0, |w| w.add(m, &mut f, jacobian));
+            (f, active)
         };
         let fixed_forces: Vec<Vec<[f64; 2]>> =
-            if step.explicit { step.membranes.iter().map(|m| forces_of(m, None)).collect() } else { Vec::new() };
+            if step.explicit { step.membranes.iter().map(|m| forces_of(m, None).0).collect() } else { Vec::new() };
+        // The chord iterations of a linearised step (see below): the Jacobian blocks of the first iterate, which
+        // the factorisation holds, and the last update.
+        let mut chord: Option<Vec<Vec<JacobianBlock>>> = None;
+        let mut previous_update = f64::INFINITY;
+        let mut in_contact = 0;
+        // The area-correction directions of the current factorisation (crate::coupling::area).
+        let mut area_directions: Option<AreaDirections> = None;
         let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
         let one_solve = one_solve(settings, problem.params.inertia, linear_law, step.explicit);
         let mut report = SolveReport { area_made_up_m2: vec![0.0; n_c], ..Default::default() };
@@ -169,9 +184,14 @@ impl CondensedCoupling {
                 let mut blocks = Vec::new();
                 let forces = if step.explicit {
                     fixed_forces[mi].clone()
+                } else if let Some(first) = &chord {
+                    blocks = first[mi].clone();
+                    forces_of(membrane, None).0
                 } else {
                     blocks = membrane.force_jacobian();
-                    forces_of(membrane, Some(&mut blocks))
+                    let (forces, active) = forces_of(membrane, Some(&mut blocks));
+                    in_contact += active;
+                    forces
                 };
                 for (s, force) in stencils.iter().zip(&forces) {
                     s.spread([-force[0], -force[1]], &mut f, d);
@@ -187,9 +207,12 @@ impl CondensedCoupling {
                     .collect();
                 membranes.push((blocks, fx));
             }
-            values.iter_mut().for_each(|v| *v = 0.0);
-            for (k, &p) in self.fluid_positions.iter().enumerate() {
-                values[p] = fluid_upper[k];
+            let assemble = chord.is_none();
+            if assemble {
+                values.iter_mut().for_each(|v| *v = 0.0);
+                for (k, &p) in self.fluid_positions.iter().enumerate() {
+                    values[p] = fluid_upper[k];
+                }
             }
             for (ci, g) in flux.iter().enumerate() {
                 let col = n_f + ci;
@@ -198,7 +221,9 @@ impl CondensedCoupling {
                     outflow += w * u[dof];
                     if !d(dof) {
                         f[dof] -= w * pc[ci];
-                        values[upper.position(dof, col)] -= w;
+                        if assemble {
+                            values[upper.position(dof, col)] -= w;
+                        }
                     }
                 }
                 f[col] = -outflow;
@@ -222,6 +247,9 @@ impl CondensedCoupling {
                 for &(i, j, kij) in blocks {
                     for r in 0..2 {
                         kf[i][r] += kij[r][0] * fx[j][0] + kij[r][1] * fx[j][1];
+                    }
+                    if !assemble {
+                        continue;
                     }
                     let (si, sj) = (&stencils[i], &stencils[j]);
                     let block = pairs.entry((si.nodes, sj.nodes)).or_insert_with(|| Box::new([[0.0; 18]; 18]));
@@ -258,13 +286,15 @@ impl CondensedCoupling {
                     }
                 }
             }
-            problem.counters.matrix_assemblies += 1;
-            if self.ldlt.needs_analysis() {
-                let mut full = order.clone();
-                full.extend(n_f..n);
-                self.ldlt.analyze(upper, &full, &mut problem.counters)?;
+            if assemble {
+                problem.counters.matrix_assemblies += 1;
+                if self.ldlt.needs_analysis() {
+                    let mut full = order.clone();
+                    full.extend(n_f..n);
+                    self.ldlt.analyze(upper, &full, &mut problem.counters)?;
+                }
+                self.ldlt.factorize(upper, &values, &mut problem.counters)?;
             }
-            self.ldlt.factorize(upper, &values, &mut problem.counters)?;
             f.iter_mut().enumerate().for_each(|(i, v)| *v = if i < n_f && d(i) { 0.0 } else { -*v });
             self.ldlt.solve_in_place(&mut f, &mut problem.counters)?;
             if f.iter().any(|v| !v.is_finite()) {
@@ -298,24 +328,33 @@ impl CondensedCoupling {
                 };
                 let fx: Vec<Vec<[f64; 2]>> = membranes.iter().map(|(_, fx)| fx.clone()).collect();
                 let base = positions(&f, Some(&fx));
-                let mut directions = Vec::with_capacity(n_c);
-                let mut solutions = Vec::with_capacity(n_c);
-                for (ci, target) in step.target_areas.iter().enumerate() {
-                    let mut z = vec![0.0; n];
-                    if target.is_some() {
-                        z[n_f + ci] = 1.0;
-                        self.ldlt.solve_in_place(&mut z, &mut problem.counters)?;
+                // The directions depend on the factorisation only: made once per factorisation.
+                if assemble || area_directions.is_none() {
+                    let mut directions = Vec::with_capacity(n_c);
+                    let mut solutions = Vec::with_capacity(n_c);
+                    for (ci, target) in step.target_areas.iter().enumerate() {
+                        let mut z = vec![0.0; n];
+                        if target.is_some() {
+                            z[n_f + ci] = 1.0;
+                            self.ldlt.solve_in_place(&mut z, &mut problem.counters)?;
+                        }
+                        directions.push(positions(&z, None));
+                        solutions.push(z);
                     }
-                    directions.push(positions(&z, None));
-                    solutions.push(z);
+                    area_directions = Some((directions, solutions));
                 }
-                let s = area_multipliers(step.target_areas, &base, &directions);
-                for (ci, (target, b)) in step.target_areas.iter().zip(&base).enumerate() {
-                    if let Some(t) = target {
-                        report.area_made_up_m2[ci] += (t - crate::membrane::curve::signed_area(b)).abs();
+                let (directions, solutions) = area_directions.as_ref().expect("just made");
+                let s = area_multipliers(step.target_areas, &base, directions);
+                // What the plain constraint would have lost over the step: the first solve's, from an iterate
+                // that has the target area (later iterations start from the exact area already).
+                if report.iterations == 0 {
+                    for (ci, (target, b)) in step.target_areas.iter().zip(&base).enumerate() {
+                        if let Some(t) = target {
+                            report.area_made_up_m2[ci] = (t - crate::membrane::curve::signed_area(b)).abs();
+                        }
                     }
                 }
-                for (sj, z) in s.iter().zip(&solutions) {
+                for (sj, z) in s.iter().zip(solutions) {
                     f.iter_mut().zip(z).for_each(|(f, z)| *f += sj * z);
                 }
             }
@@ -338,7 +377,26 @@ impl CondensedCoupling {
             report.iterations += 1;
             problem.counters.newton_iterations += 1;
             if one_solve {
-                return Ok((u, pc, report));
+                // A linearised step is exact for the paper's (linear) law, but not for the wall repulsion,
+                // whose force grows like 1/d: with points in contact the step is iterated with the same
+                // factorisation (chord iterations: one back-substitution each) until the update is 1e-6 of the
+                // velocity scale, for at most MAX_CHORD iterations, or until an update is no smaller than the
+                // one before. Linearised
+                // once, C4's peak at 5 ms was 23.33 Pa, iterated in full 21.75 Pa, against about 21.0 Pa at
+                // vanishing steps (docs/capsule.md).
+                let scale = velocity_scale.max(problem.max_speed(&u));
+                let more = !step.explicit
+                    && in_contact > 0
+                    && report.iterations <= MAX_CHORD
+                    && report.last_update > CHORD_TOLERANCE * scale
+                    && report.last_update < previous_update;
+                if !more {
+                    return Ok((u, pc, report));
+                }
+                previous_update = report.last_update;
+                if chord.is_none() {
+                    chord = Some(membranes.into_iter().map(|(blocks, _)| blocks).collect());
+                }
             }
         }
     }

@@ -35,8 +35,14 @@ pub struct WallContact {
 
 impl WallContact {
     /// Adds the repulsion on each point of `membrane` to `forces` (N/m) and, if given, its 2x2 Jacobian blocks
-    /// `dF_k / dX_k` (N/m^2) to `jacobian`.
-    pub fn add(&self, membrane: &Membrane, forces: &mut [[f64; 2]], mut jacobian: Option<&mut Vec<JacobianBlock>>) {
+    /// `dF_k / dX_k` (N/m^2) to `jacobian`; returns how many points are within range of a wall.
+    pub fn add(
+        &self,
+        membrane: &Membrane,
+        forces: &mut [[f64; 2]],
+        mut jacobian: Option<&mut Vec<JacobianBlock>>,
+    ) -> usize {
+        let mut active = 0;
         let modulus = membrane.modulus_n_per_m();
         let p = membrane.points();
         let n = p.len();
@@ -56,6 +62,7 @@ impl WallContact {
             if d >= delta {
                 continue;
             }
+            active += 1;
             let length = 0.5 * (dist(p[(k + n - 1) % n], x) + dist(x, p[(k + 1) % n]));
             let f = modulus / delta * (delta / d - 1.0) * length;
             forces[k][0] += f * normal[0];
@@ -69,6 +76,7 @@ impl WallContact {
                 j.push((k, k, block));
             }
         }
+        active
     }
 }
 

@@ -47,7 +47,7 @@
 //! the extrapolated velocity and `X_n`; otherwise Newton iterates to the tolerance.
 
 use super::area::area_multipliers;
-use super::condensed::{fluid_part_is_symmetric, CondensedCoupling};
+use super::condensed::{fluid_part_is_symmetric, CondensedCoupling, CHORD_TOLERANCE, MAX_CHORD};
 use super::{Stencil, WallContact};
 use crate::fem::element::Q2_NODES;
 use crate::fem::SparsityPattern;
@@ -244,13 +244,13 @@ impl ImplicitCoupling {
         let contact = step.contact;
         let forces_of = |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| {
             let mut f = m.forces();
-            if let Some(c) = &contact {
-                c.add(m, &mut f, jacobian);
-            }
-            f
+            let active = contact.as_ref().map_or(0, |c| c.add(m, &mut f, jacobian));
+            (f, active)
         };
         let fixed_forces: Vec<Vec<[f64; 2]>> =
-            if step.explicit { step.membranes.iter().map(|m| forces_of(m, None)).collect() } else { Vec::new() };
+            if step.explicit { step.membranes.iter().map(|m| forces_of(m, None).0).collect() } else { Vec::new() };
+        // Chord iterations of a linearised step with points in wall contact, as in crate::coupling::condensed.
+        let (mut chord, mut previous_update, mut in_contact) = (false, f64::INFINITY, 0);
         let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
         let one_solve = one_solve(settings, inertia, linear_law, step.explicit);
         let lin = fluid.problem.linear_operator(c);
@@ -277,8 +277,11 @@ impl ImplicitCoupling {
             }
             fluid.problem.counters.vector_assemblies += 1;
             f[..n_f].iter_mut().zip(&fluid_part).zip(&b).for_each(|((f, a), b)| *f = a - b);
-            values.iter_mut().for_each(|v| *v = 0.0);
-            fluid.problem.pattern.copy_into_bordered(&jac, pattern, &mut values);
+            let assemble = !chord;
+            if assemble {
+                values.iter_mut().for_each(|v| *v = 0.0);
+                fluid.problem.pattern.copy_into_bordered(&jac, pattern, &mut values);
+            }
             let d = |i: usize| fluid.problem.is_dirichlet(i);
 
             // The membrane blocks: -B F(X) and -B K into the momentum rows; the kinematic rows.
@@ -289,9 +292,13 @@ impl ImplicitCoupling {
                 let mut blocks = Vec::new();
                 let forces = if step.explicit {
                     fixed_forces[mi].clone()
+                } else if chord {
+                    forces_of(membrane, None).0
                 } else {
                     blocks = membrane.force_jacobian();
-                    forces_of(membrane, Some(&mut blocks))
+                    let (forces, active) = forces_of(membrane, Some(&mut blocks));
+                    in_contact += active;
+                    forces
                 };
                 for (k, s) in stencils.iter().enumerate() {
                     s.spread([-forces[k][0], -forces[k][1]], &mut f, d);
@@ -300,9 +307,11 @@ impl ImplicitCoupling {
                     for cc in 0..2 {
                         let r = n_f + 2 * (offset + k) + cc;
                         f[r] = step.c * x[cc] - v[cc] - history[k][cc];
-                        values[pattern.position(r, r)] = step.c;
-                        for a in 0..Q2_NODES {
-                            values[pattern.position(r, s.dof(a, cc))] -= s.phi[a];
+                        if assemble {
+                            values[pattern.position(r, r)] = step.c;
+                            for a in 0..Q2_NODES {
+                                values[pattern.position(r, s.dof(a, cc))] -= s.phi[a];
+                            }
                         }
                     }
                 }
@@ -334,8 +343,10 @@ impl ImplicitCoupling {
                     if !d(dof) {
                         // Momentum row `dof`, column `p_c`; constraint row `p_c`, column `dof`.
                         f[dof] -= w * pc[ci];
-                        values[pattern.position(dof, r)] -= w;
-                        values[pattern.position(r, dof)] -= w;
+                        if assemble {
+                            values[pattern.position(dof, r)] -= w;
+                            values[pattern.position(r, dof)] -= w;
+                        }
                     }
                 }
                 // The residual counts the flux of every dof, the prescribed ones included (they are part of
@@ -355,7 +366,9 @@ impl ImplicitCoupling {
             if report.iterations >= settings.max_iterations {
                 return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
             }
-            self.lu.factorize(pattern, &values, &mut fluid.problem.counters)?;
+            if assemble {
+                self.lu.factorize(pattern, &values, &mut fluid.problem.counters)?;
+            }
             f.iter_mut().for_each(|v| *v = -*v);
             self.lu.solve_in_place(&mut f, &mut fluid.problem.counters)?;
             if f.iter().any(|v| !v.is_finite()) {
@@ -396,9 +409,13 @@ impl ImplicitCoupling {
                     solutions.push(z);
                 }
                 let s = area_multipliers(step.target_areas, &base, &directions);
-                for (ci, (target, b)) in step.target_areas.iter().zip(&base).enumerate() {
-                    if let Some(t) = target {
-                        report.area_made_up_m2[ci] += (t - crate::membrane::curve::signed_area(b)).abs();
+                // What the plain constraint would have lost over the step: the first solve's, from an iterate
+                // that has the target area (later iterations start from the exact area already).
+                if report.iterations == 0 {
+                    for (ci, (target, b)) in step.target_areas.iter().zip(&base).enumerate() {
+                        if let Some(t) = target {
+                            report.area_made_up_m2[ci] = (t - crate::membrane::curve::signed_area(b)).abs();
+                        }
                     }
                 }
                 for (sj, z) in s.iter().zip(&solutions) {
@@ -422,7 +439,17 @@ impl ImplicitCoupling {
             report.iterations += 1;
             fluid.problem.counters.newton_iterations += 1;
             if one_solve {
-                return Ok((u, pc, report));
+                let scale = velocity_scale.max(fluid.problem.max_speed(&u));
+                let more = !step.explicit
+                    && in_contact > 0
+                    && report.iterations <= MAX_CHORD
+                    && report.last_update > CHORD_TOLERANCE * scale
+                    && report.last_update < previous_update;
+                if !more {
+                    return Ok((u, pc, report));
+                }
+                previous_update = report.last_update;
+                chord = true;
             }
         }
     }

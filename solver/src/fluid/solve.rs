@@ -41,7 +41,7 @@ pub struct SolveReport {
     /// Largest velocity update of the last Newton iteration (m/s).
     pub last_update: f64,
     /// For each capsule with a target area, the area (m^2) its exact end-of-step constraint made up against
-    /// the plain one, summed over the iterations: what the time stepping would otherwise have lost
+    /// the plain one in the step's first solve: what the time stepping would otherwise have lost
     /// (`crate::coupling::area`). Empty without capsules.
     pub area_made_up_m2: Vec<f64>,
 }
