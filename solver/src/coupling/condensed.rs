@@ -30,8 +30,9 @@
 //! with the capsules' pressures last, so a change of pattern costs a symbolic factorisation but no new
 //! ordering.
 
-use super::area::area_multipliers;
-use super::implicit::{flux_weights, one_solve, MembraneStep};
+use super::implicit::{
+    another_chord_iteration, flux_weights, meet_target_areas, membrane_forces, one_solve, MembraneStep,
+};
 use crate::fem::element::Q2_NODES;
 use crate::fem::{SparsityPattern, SymmetricElimination};
 use crate::fluid::{FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
@@ -152,12 +153,8 @@ impl CondensedCoupling {
         let d = |i: usize| dirichlet[i];
         let mut pc = vec![0.0; n_c];
         let contact = step.contact;
-        // The forces and how many points feel the wall repulsion.
-        let forces_of = |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| {
-            let mut f = m.forces();
-            let active = contact.as_ref().map_or(0, |w| w.add(m, &mut f, jacobian));
-            (f, active)
-        };
+        let forces_of =
+            |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| membrane_forces(m, contact.as_ref(), jacobian);
         let fixed_forces: Vec<Vec<[f64; 2]>> =
             if step.explicit { step.membranes.iter().map(|m| forces_of(m, None).0).collect() } else { Vec::new() };
         // The chord iterations of a linearised step (see below): the Jacobian blocks of the first iterate, which
@@ -344,19 +341,7 @@ impl CondensedCoupling {
                     area_directions = Some((directions, solutions));
                 }
                 let (directions, solutions) = area_directions.as_ref().expect("just made");
-                let s = area_multipliers(step.target_areas, &base, directions);
-                // What the plain constraint would have lost over the step: the first solve's, from an iterate
-                // that has the target area (later iterations start from the exact area already).
-                if report.iterations == 0 {
-                    for (ci, (target, b)) in step.target_areas.iter().zip(&base).enumerate() {
-                        if let Some(t) = target {
-                            report.area_made_up_m2[ci] = (t - crate::membrane::curve::signed_area(b)).abs();
-                        }
-                    }
-                }
-                for (sj, z) in s.iter().zip(solutions) {
-                    f.iter_mut().zip(z).for_each(|(f, z)| *f += sj * z);
-                }
+                meet_target_areas(step.target_areas, &base, directions, solutions, &mut f, &mut report);
             }
             u.iter_mut().zip(&f[..n_f]).for_each(|(u, d)| *u += d);
             pc.iter_mut().zip(&f[n_f..]).for_each(|(p, d)| *p += d);
@@ -385,12 +370,7 @@ impl CondensedCoupling {
                 // once, C4's peak at 5 ms was 23.33 Pa, iterated in full 21.75 Pa, against about 21.0 Pa at
                 // vanishing steps (docs/capsule.md).
                 let scale = velocity_scale.max(problem.max_speed(&u));
-                let more = !step.explicit
-                    && in_contact > 0
-                    && report.iterations <= MAX_CHORD
-                    && report.last_update > CHORD_TOLERANCE * scale
-                    && report.last_update < previous_update;
-                if !more {
+                if !another_chord_iteration(&step, in_contact, &report, previous_update, scale) {
                     return Ok((u, pc, report));
                 }
                 previous_update = report.last_update;

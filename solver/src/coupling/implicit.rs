@@ -122,6 +122,63 @@ pub(crate) fn one_solve(settings: &NonlinearSettings, inertia: bool, linear_law:
     settings.scheme != NonlinearScheme::Newton || (!inertia && (linear_law || explicit))
 }
 
+/// The membrane's forces (N/m), with the wall repulsion if on (its Jacobian blocks added to `jacobian` if
+/// given), and how many points feel the wall.
+pub(crate) fn membrane_forces(
+    membrane: &Membrane,
+    contact: Option<&WallContact>,
+    jacobian: Option<&mut Vec<JacobianBlock>>,
+) -> (Vec<[f64; 2]>, usize) {
+    let mut f = membrane.forces();
+    let active = contact.map_or(0, |c| c.add(membrane, &mut f, jacobian));
+    (f, active)
+}
+
+/// Whether a linearised step goes on with another chord iteration: points feel the wall repulsion (whose force
+/// the step linearised), the last update is still above `CHORD_TOLERANCE` of the velocity `scale` and smaller
+/// than the one before, and fewer than `MAX_CHORD` have been made (see crate::coupling::condensed).
+pub(crate) fn another_chord_iteration(
+    step: &MembraneStep,
+    in_contact: usize,
+    report: &SolveReport,
+    previous_update: f64,
+    scale: f64,
+) -> bool {
+    !step.explicit
+        && in_contact > 0
+        && report.iterations <= MAX_CHORD
+        && report.last_update > CHORD_TOLERANCE * scale
+        && report.last_update < previous_update
+}
+
+/// Meets the capsules' target areas ([`crate::coupling::area`]): given the update `x` of the step's unknowns,
+/// the end-of-step points it gives (`base`), and for each capsule the solution `solutions[j]` of the step's
+/// system for a unit right-hand side in its constraint row with the displacements `directions[j]` it gives,
+/// adds the multiples of `solutions` that make the areas exact, and records in `report` what the first solve
+/// of the step made up.
+pub(crate) fn meet_target_areas(
+    targets: &[Option<f64>],
+    base: &[Vec<[f64; 2]>],
+    directions: &[Vec<Vec<[f64; 2]>>],
+    solutions: &[Vec<f64>],
+    x: &mut [f64],
+    report: &mut SolveReport,
+) {
+    let s = area_multipliers(targets, base, directions);
+    // What the plain constraint would have lost over the step: the first solve's, from an iterate that has the
+    // target area (later iterations start from the exact area already).
+    if report.iterations == 0 {
+        for (ci, (target, b)) in targets.iter().zip(base).enumerate() {
+            if let Some(t) = target {
+                report.area_made_up_m2[ci] = (t - crate::membrane::curve::signed_area(b)).abs();
+            }
+        }
+    }
+    for (sj, z) in s.iter().zip(solutions) {
+        x.iter_mut().zip(z).for_each(|(x, z)| *x += sj * z);
+    }
+}
+
 impl ImplicitCoupling {
     /// A solver with nothing analysed yet.
     pub fn new() -> Self {
@@ -242,11 +299,8 @@ impl ImplicitCoupling {
         let mut pc = vec![0.0; flux.len()];
         // Forces of the explicit coupling: at the given positions, once.
         let contact = step.contact;
-        let forces_of = |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| {
-            let mut f = m.forces();
-            let active = contact.as_ref().map_or(0, |c| c.add(m, &mut f, jacobian));
-            (f, active)
-        };
+        let forces_of =
+            |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| membrane_forces(m, contact.as_ref(), jacobian);
         let fixed_forces: Vec<Vec<[f64; 2]>> =
             if step.explicit { step.membranes.iter().map(|m| forces_of(m, None).0).collect() } else { Vec::new() };
         // Chord iterations of a linearised step with points in wall contact, as in crate::coupling::condensed.
@@ -408,19 +462,7 @@ impl ImplicitCoupling {
                     directions.push(positions(&z, false));
                     solutions.push(z);
                 }
-                let s = area_multipliers(step.target_areas, &base, &directions);
-                // What the plain constraint would have lost over the step: the first solve's, from an iterate
-                // that has the target area (later iterations start from the exact area already).
-                if report.iterations == 0 {
-                    for (ci, (target, b)) in step.target_areas.iter().zip(&base).enumerate() {
-                        if let Some(t) = target {
-                            report.area_made_up_m2[ci] = (t - crate::membrane::curve::signed_area(b)).abs();
-                        }
-                    }
-                }
-                for (sj, z) in s.iter().zip(&solutions) {
-                    f.iter_mut().zip(z).for_each(|(f, z)| *f += sj * z);
-                }
+                meet_target_areas(step.target_areas, &base, &directions, &solutions, &mut f, &mut report);
             }
             u.iter_mut().zip(&f[..n_f]).for_each(|(u, d)| *u += d);
             pc.iter_mut().zip(&f[n_f + n_m..]).for_each(|(p, d)| *p += d);
@@ -440,12 +482,7 @@ impl ImplicitCoupling {
             fluid.problem.counters.newton_iterations += 1;
             if one_solve {
                 let scale = velocity_scale.max(fluid.problem.max_speed(&u));
-                let more = !step.explicit
-                    && in_contact > 0
-                    && report.iterations <= MAX_CHORD
-                    && report.last_update > CHORD_TOLERANCE * scale
-                    && report.last_update < previous_update;
-                if !more {
+                if !another_chord_iteration(&step, in_contact, &report, previous_update, scale) {
                     return Ok((u, pc, report));
                 }
                 previous_update = report.last_update;

@@ -92,6 +92,14 @@ fn points(d: &CaseData, quantity: Quantity) -> Vec<(f64, f64)> {
     d.time_s.iter().zip(values).map(|(&t, &v)| (t, v)).filter(|(t, v)| t.is_finite() && v.is_finite()).collect()
 }
 
+/// The legend's text styles: an entry's name, and the smaller grey lines beneath it.
+fn legend_styles() -> (TextStyle<'static>, TextStyle<'static>) {
+    let left = Pos::new(HPos::Left, VPos::Center);
+    let name = TextStyle::from((FONT, 16).into_font()).pos(left);
+    let detail = TextStyle::from((FONT, 12).into_font()).color(&RGBColor(90, 90, 90)).pos(left);
+    (name, detail)
+}
+
 /// Draws one figure as an SVG document.
 ///
 /// # Errors
@@ -181,10 +189,7 @@ pub fn figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::R
         }
 
         // The legend: a line sample, the case's name, and beneath it what the case is.
-        let name_style = TextStyle::from((FONT, 16).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
-        let detail_style = TextStyle::from((FONT, 12).into_font())
-            .color(&RGBColor(90, 90, 90))
-            .pos(Pos::new(HPos::Left, VPos::Center));
+        let (name_style, detail_style) = legend_styles();
         for (k, c) in curves.iter().enumerate() {
             let y = 70 + 58 * k as i32;
             let style = c.colour.stroke_width(3);
@@ -302,10 +307,7 @@ fn cost_figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::
                 )))?;
             }
         }
-        let name_style = TextStyle::from((FONT, 16).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
-        let detail_style = TextStyle::from((FONT, 12).into_font())
-            .color(&RGBColor(90, 90, 90))
-            .pos(Pos::new(HPos::Left, VPos::Center));
+        let (name_style, detail_style) = legend_styles();
         for (k, s) in series.iter().enumerate() {
             let y = 70 + 58 * k as i32;
             legend_area.draw(&PathElement::new(vec![(8, y), (38, y)], COLOURS[k % COLOURS.len()].stroke_width(3)))?;
