@@ -596,6 +596,7 @@ impl Simulation {
         let mut membranes = Vec::with_capacity(self.capsules.len());
         let mut stencils = Vec::with_capacity(self.capsules.len());
         let mut history = Vec::with_capacity(self.capsules.len());
+        let mut target_areas = Vec::with_capacity(self.capsules.len());
         for c in self.capsules.iter().filter(|c| c.in_channel()) {
             // B and B^T are evaluated at X_n (always in the mesh: accepted positions are confined). Evaluating
             // them at the extrapolated X* would make the coupling second order, but it is unstable for steps
@@ -604,14 +605,13 @@ impl Simulation {
             let s: Vec<Stencil> = c.stencils(mesh).map_err(|_| crate::fluid::SolveError::NotFinite)?;
             membranes.push(c.membrane.clone());
             stencils.push(s);
+            target_areas.push(c.target_area());
             history.push(if explicit {
                 c.membrane.points().iter().map(|x| [x[0] / h, x[1] / h]).collect()
             } else {
                 c.history_term(a1, a2, h)
             });
         }
-        let target_areas: Vec<Option<f64>> =
-            self.capsules.iter().filter(|c| c.in_channel()).map(Capsule::target_area).collect();
         let step = MembraneStep {
             membranes: &mut membranes,
             stencils: &stencils,
