@@ -361,6 +361,12 @@ impl Simulation {
         pressure
     }
 
+    /// The largest pressure drop of the accepted steps so far (Pa) and its time (s); `None` before the first
+    /// step. The one record of the peak: the log, the summary, the server's run list and the frames read it here.
+    pub fn peak_pressure_drop(&self) -> Option<(f64, f64)> {
+        (self.step > 0).then_some(self.peak)
+    }
+
     /// The end time (s).
     pub fn end_time(&self) -> f64 {
         self.scene.numerics.end_time_s
