@@ -303,10 +303,9 @@ fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
 /// membrane positions eliminated). Returns the largest velocity difference relative to the largest speed, the
 /// largest position difference relative to the step's largest displacement, and the capsule pressures.
 fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
-    use capflow_solver::coupling::condensed::CondensedCoupling;
-    use capflow_solver::coupling::implicit::MembraneStep;
-    use capflow_solver::coupling::{ImplicitCoupling, WallContact};
+    use capflow_solver::coupling::{CoupledStep, LinearSystem, MembraneStep, WallContact};
     use capflow_solver::fluid::{FluidSolver, NonlinearSettings, StepSystem};
+    use capflow_solver::scene::CouplingKind;
     let scene = &sim.scene;
     let nl = &scene.numerics.nonlinear;
     let settings = NonlinearSettings { scheme: nl.scheme, tolerance: nl.tolerance, max_iterations: nl.max_iterations };
@@ -343,16 +342,12 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
             stencils: &stencils,
             history: &history,
             c: a0 / h,
-            explicit: false,
+            coupling: CouplingKind::Implicit,
             contact,
             target_areas: &[capsule.target_area()],
         };
-        let (u, pc, _) = if condensed {
-            CondensedCoupling::new().solve(&mut fluid, system, &settings, step)
-        } else {
-            ImplicitCoupling::new().solve_bordered(&mut fluid, system, &settings, step)
-        }
-        .expect("coupled step");
+        let kind = if condensed { LinearSystem::Condensed } else { LinearSystem::Bordered };
+        let (u, pc, _) = CoupledStep::new().solve_by(kind, &mut fluid, system, &settings, step).expect("coupled step");
         (u, pc[0], membranes[0].points().to_vec())
     };
     let (ub, pb, xb) = solve(false);

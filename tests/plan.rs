@@ -100,3 +100,28 @@ fn the_semi_implicit_scheme_at_a_fixed_step_factorises_once_per_step_size() {
     assert_eq!((c.symbolic_factorisations, c.numeric_factorisations, c.newton_iterations), (1, 2, 0), "{c:?}");
     assert_eq!(c.solves, c.steps_accepted);
 }
+
+#[test]
+fn the_plan_names_the_coupling_its_linear_system_and_what_is_written() {
+    use capflow_solver::coupling::LinearSystem;
+    use capflow_solver::plan::Plan;
+    use capflow_solver::scene::CouplingKind;
+    // C4 (semi-implicit Navier-Stokes): the fluid's part is symmetric, so the condensed system.
+    let mut c4 = common::scene_json("c4.json");
+    let plan = Plan::from_scene(&common::scene(&c4));
+    assert_eq!(plan.linear_system, Some(LinearSystem::Condensed));
+    assert_eq!((plan.capsules, plan.coupling, plan.reference_solve), (1, CouplingKind::Implicit, true));
+    assert_eq!(plan.wall_contact_range_elements, Some(0.5));
+    assert_eq!(plan.end_time_s, c4["numerics"]["end_time_s"].as_f64().unwrap());
+    // Newton on Navier-Stokes: an unsymmetric Jacobian, so the bordered LU.
+    common::set(&mut c4, "numerics.nonlinear.scheme", json!("newton"));
+    common::set(&mut c4, "numerics.wall_contact_range", json!(0.0));
+    common::set(&mut c4, "output.vtk", json!(true));
+    let plan = Plan::from_scene(&common::scene(&c4));
+    assert_eq!(plan.linear_system, Some(LinearSystem::Bordered));
+    assert_eq!(plan.wall_contact_range_elements, None);
+    assert!(plan.vtk);
+    // Without a capsule: no coupled system, no reference solve.
+    let plan = Plan::from_scene(&common::scene(&common::scene_json("no-capsule.json")));
+    assert_eq!((plan.linear_system, plan.reference_solve, plan.capsules), (None, false, 0));
+}

@@ -2,10 +2,14 @@
 //!
 //! capflow simulates only what a scene needs. A channel with no capsule and no time-dependent boundary data is
 //! one steady solve, not a time loop; a Stokes scene never assembles a convective term; a scene without
-//! capsules never builds immersed-boundary data. The [`Plan`] names these choices and the solver consults it
-//! rather than the scene, so a test can check both the choice and, through [`WorkCounters`], its cost.
+//! capsules never builds immersed-boundary data. The [`Plan`] names these choices (the physics, the scheme, the
+//! step, the coupling and its linear system, the reference solve, what is written) and the solver consults it
+//! rather than the scene, so a test can check both the choice and, through [`WorkCounters`], its cost. The plan
+//! is written into every run's `summary.json`.
 
-use crate::scene::{FlowModel, NonlinearScheme, Scene, TimeStepSpec};
+use crate::coupling::LinearSystem;
+use crate::fluid::NonlinearSettings;
+use crate::scene::{CouplingKind, FlowModel, Scene, TimeStepSpec};
 use serde::{Deserialize, Serialize};
 
 /// How the time axis is treated.
@@ -27,10 +31,29 @@ pub struct Plan {
     pub inertia: bool,
     /// Steady solve or time loop.
     pub time: TimeTreatment,
-    /// How the convective term is treated in time: Newton's method or one linearly implicit (Oseen) solve.
-    pub nonlinear_scheme: NonlinearScheme,
+    /// The time step of a time loop: fixed, or adaptive with its controller's tolerance and bounds.
+    pub time_step: TimeStepSpec,
+    /// Simulated time the run ends at (s).
+    pub end_time_s: f64,
+    /// How the convective term is treated in time: Newton's method, one linearly implicit (Oseen) solve, or
+    /// explicit (semi-implicit); with Newton's stopping tolerance (relative to the velocity scale) and
+    /// iteration limit.
+    pub nonlinear: NonlinearSettings,
     /// Number of immersed capsules; zero means no immersed-boundary work at all.
     pub capsules: usize,
+    /// Where the membrane force of a step is taken (with capsules): implicit, or the paper's explicit coupling.
+    pub coupling: CouplingKind,
+    /// The linear system a coupled step is solved by: condensed (symmetric) when the fluid's part is
+    /// symmetric, bordered otherwise; `None` without capsules.
+    pub linear_system: Option<LinearSystem>,
+    /// The reach of the membrane-wall repulsion in element heights; `None` when off or without capsules.
+    pub wall_contact_range_elements: Option<f64>,
+    /// One steady no-capsule solve of the same channel, for the extra pressure the capsules cost.
+    pub reference_solve: bool,
+    /// Simulated time between saved frames (s) and whether VTK files are written.
+    pub frame_interval_s: f64,
+    /// VTK files for ParaView are written every frame.
+    pub vtk: bool,
     /// Some wall moves tangentially (a shear-flow scene).
     pub moving_walls: bool,
     /// Some membrane has bending rigidity.
@@ -52,11 +75,27 @@ impl Plan {
                 TimeStepSpec::Adaptive { .. } => TimeTreatment::AdaptiveStep,
             }
         };
+        let inertia = scene.fluid.model == FlowModel::NavierStokes;
+        let nl = &scene.numerics.nonlinear;
+        let with_capsules = capsules > 0;
         Plan {
-            inertia: scene.fluid.model == FlowModel::NavierStokes,
+            inertia,
             time,
-            nonlinear_scheme: scene.numerics.nonlinear.scheme,
+            time_step: scene.numerics.time_step.clone(),
+            end_time_s: scene.numerics.end_time_s,
+            nonlinear: NonlinearSettings {
+                scheme: nl.scheme,
+                tolerance: nl.tolerance,
+                max_iterations: nl.max_iterations,
+            },
             capsules,
+            coupling: scene.numerics.coupling,
+            linear_system: with_capsules.then(|| LinearSystem::for_fluid(inertia, nl.scheme)),
+            wall_contact_range_elements: (with_capsules && scene.numerics.wall_contact_range > 0.0)
+                .then_some(scene.numerics.wall_contact_range),
+            reference_solve: with_capsules,
+            frame_interval_s: scene.output.frame_interval_s,
+            vtk: scene.output.vtk,
             moving_walls: scene.walls.is_moving(),
             bending: scene.capsules.iter().any(|c| c.membrane.bending_modulus_n_m > 0.0),
             ramped_inflow,

@@ -176,11 +176,6 @@ impl Capsule {
         Ok(())
     }
 
-    /// Sum of the area made up by the exact constraint over the run (m^2); zero when area conservation is off.
-    pub fn restored_area_m2(&self) -> f64 {
-        self.restored_area_m2
-    }
-
     /// Splits and merges segments for the local element size, carrying `previous` along.
     pub fn refine(&mut self, mesh: &Mesh, previous: Option<&mut Vec<[f64; 2]>>) -> (usize, usize) {
         let size = |x: [f64; 2]| mesh.element_size(super::location::element_of(mesh, x));
@@ -192,7 +187,7 @@ impl Capsule {
     }
 
     /// The diagnostics now, with the pressures of the fluid solution `x` of `problem` and the capsule's own
-    /// pressure `p_c` (Pa, the constant added inside the membrane, see [`crate::coupling::implicit`]).
+    /// pressure `p_c` (Pa, the constant added inside the membrane, see [`crate::coupling::step`]).
     /// `number` is the capsule's number in the scene, from 1.
     pub fn diagnostics(&self, number: usize, problem: &FluidProblem, x: &[f64], p_c: f64) -> CapsuleDiagnostics {
         let membrane = self.membrane.diagnostics();

@@ -1,7 +1,7 @@
-//! The implicit coupling with the membrane positions eliminated: one symmetric system per step.
+//! The coupled step's linear system with the membrane positions eliminated: one symmetric system per step.
 //!
 //! When the fluid's part of the step matrix is symmetric (Stokes, or Navier-Stokes with the convection
-//! explicit, [`NonlinearScheme::SemiImplicit`]), the bordered system of [`crate::coupling::implicit`] need not
+//! explicit, [`crate::scene::NonlinearScheme::SemiImplicit`]), the bordered system of [`crate::coupling::bordered`] need not
 //! be factorised as it stands. Its kinematic rows give the new positions in terms of the velocity,
 //!
 //! ```text
@@ -30,25 +30,12 @@
 //! with the capsules' pressures last, so a change of pattern costs a symbolic factorisation but no new
 //! ordering.
 
-use super::implicit::{
-    another_chord_iteration, flux_weights, meet_target_areas, membrane_forces, one_solve, MembraneStep,
-};
+use super::step::{band, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep};
 use crate::fem::element::Q2_NODES;
 use crate::fem::{SparsityPattern, SymmetricElimination};
-use crate::fluid::{FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
+use crate::fluid::{FluidSolver, SolveError};
 use crate::linalg::{saddle_point_order, SparseLdlt};
-use crate::membrane::{JacobianBlock, Membrane};
-use crate::scene::NonlinearScheme;
 use std::collections::BTreeMap;
-
-/// For each capsule with a target area, how its unit pressure change moves every capsule's points (m), and the
-/// whole solution (the back-substitution with a unit right-hand side in its constraint row).
-type AreaDirections = (Vec<Vec<Vec<[f64; 2]>>>, Vec<Vec<f64>>);
-
-/// Most chord iterations of a linearised step with points in wall contact.
-pub(crate) const MAX_CHORD: u32 = 8;
-/// Their stopping test: the largest update, relative to the velocity scale.
-pub(crate) const CHORD_TOLERANCE: f64 = 1e-6;
 
 /// The nodes of the element holding a point: what a stencil's dofs depend on.
 type Element = [usize; Q2_NODES];
@@ -64,10 +51,10 @@ struct Signature {
     capsules: Vec<Vec<Element>>,
 }
 
-/// The solver of the condensed system, with the fluid's elimination and order (made once) and the pattern
-/// and factorisation of the last step.
+/// The condensed system, with the fluid's elimination and order (made once) and the pattern and factorisation
+/// of the last step.
 #[derive(Default)]
-pub struct CondensedCoupling {
+pub struct CondensedSystem {
     fluid: Option<(SymmetricElimination, Vec<usize>)>,
     signature: Option<Signature>,
     upper: Option<SparsityPattern>,
@@ -75,38 +62,27 @@ pub struct CondensedCoupling {
     fluid_positions: Vec<usize>,
     /// `c M + S` for the last `c`, over the fluid's pattern and over its eliminated upper pattern.
     linear: Option<(f64, Vec<f64>, Vec<f64>)>,
+    /// Which fluid rows are Dirichlet rows.
+    dirichlet: Vec<bool>,
+    /// The matrix the last residual assembled, over `upper`.
+    values: Vec<f64>,
+    /// The sizes: fluid dofs, capsules.
+    sizes: (usize, usize),
     ldlt: SparseLdlt,
 }
 
-/// True when the fluid's part of the step matrix is symmetric, so [`CondensedCoupling`] applies.
-pub fn fluid_part_is_symmetric(fluid: &FluidSolver, settings: &NonlinearSettings) -> bool {
-    !fluid.problem.params.inertia || settings.scheme == NonlinearScheme::SemiImplicit
-}
-
-impl CondensedCoupling {
-    /// A solver with nothing analysed yet.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Solves one step, as [`crate::coupling::ImplicitCoupling::solve`] (same arguments, same results), for a
-    /// fluid whose part is symmetric ([`fluid_part_is_symmetric`]).
-    ///
-    /// # Errors
-    /// [`SolveError`] when the factorisation fails, Newton does not converge, or the result is not finite; the
-    /// membranes are then left at some iterate and must be reset by the caller.
-    pub fn solve(
+impl CoupledSystem for CondensedSystem {
+    fn prepare(
         &mut self,
         fluid: &mut FluidSolver,
-        system: StepSystem,
-        settings: &NonlinearSettings,
-        step: MembraneStep,
-    ) -> Result<(Vec<f64>, Vec<f64>, SolveReport), SolveError> {
-        let StepSystem { c, rhs, t_s, guess, extrapolated, velocity_scale } = system;
-        let n_f = fluid.problem.n_dofs();
-        let n_vel = fluid.problem.n_velocity_dofs();
+        c: f64,
+        step: &MembraneStep,
+        flux: &[Flux],
+    ) -> Result<usize, SolveError> {
         let problem = &mut fluid.problem;
-        let (elimination, order) = match &mut self.fluid {
+        let n_f = problem.n_dofs();
+        let n_vel = problem.n_velocity_dofs();
+        let (elimination, _) = match &mut self.fluid {
             Some(f) => f,
             none => {
                 let elimination = SymmetricElimination::new(&problem.pattern, |i| problem.is_dirichlet(i));
@@ -115,12 +91,7 @@ impl CondensedCoupling {
                 none.insert((elimination, order))
             }
         };
-
-        let flux: Vec<Vec<(usize, f64)>> =
-            step.membranes.iter().zip(step.stencils).map(|(m, s)| flux_weights(s, m.points())).collect();
-        let n_c = flux.len();
-        let n = n_f + n_c;
-        let signature = signature(&step);
+        let signature = signature(step);
         if self.signature.as_ref() != Some(&signature) {
             let (upper, positions) =
                 condensed_pattern(&elimination.upper, &signature, n_f, |i| problem.is_dirichlet(i));
@@ -129,256 +100,159 @@ impl CondensedCoupling {
             self.signature = Some(signature);
             self.ldlt.forget_analysis();
         }
-        let upper = self.upper.as_ref().expect("just built");
-
-        let mut b = rhs.to_vec();
-        problem.set_dirichlet_values(t_s, &mut b);
-        if problem.params.inertia {
-            problem.subtract_convection(extrapolated, &mut b);
-        }
-        problem.counters.vector_assemblies += 1;
-        let mut u = guess.to_vec();
-        for (i, bi) in b.iter().enumerate() {
-            if problem.is_dirichlet(i) {
-                u[i] = *bi;
-            }
-        }
         if self.linear.as_ref().is_none_or(|l| l.0 != c) {
             let lin = problem.linear_operator(c);
             let upper = elimination.values(&lin);
             self.linear = Some((c, lin, upper));
         }
-        let (_, lin, fluid_upper) = self.linear.as_ref().expect("just set");
-        let dirichlet: Vec<bool> = (0..n_f).map(|i| problem.is_dirichlet(i)).collect();
+        self.dirichlet = (0..n_f).map(|i| problem.is_dirichlet(i)).collect();
+        self.values = self.upper.as_ref().expect("just built").zeros();
+        self.sizes = (n_f, flux.len());
+        Ok(n_f + flux.len())
+    }
+
+    fn residual(&mut self, fluid: &mut FluidSolver, it: &Iterate, f: &mut [f64]) -> f64 {
+        let upper = self.upper.as_ref().expect("prepared");
+        let (_, lin, fluid_upper) = self.linear.as_ref().expect("prepared");
+        let n_f = self.sizes.0;
+        let problem = &fluid.problem;
+        let step = it.step;
+        let dirichlet = &self.dirichlet;
         let d = |i: usize| dirichlet[i];
-        let mut pc = vec![0.0; n_c];
-        let contact = step.contact;
-        let forces_of =
-            |m: &Membrane, jacobian: Option<&mut Vec<JacobianBlock>>| membrane_forces(m, contact.as_ref(), jacobian);
-        let fixed_forces: Vec<Vec<[f64; 2]>> =
-            if step.explicit { step.membranes.iter().map(|m| forces_of(m, None).0).collect() } else { Vec::new() };
-        // The chord iterations of a linearised step (see below): the Jacobian blocks of the first iterate, which
-        // the factorisation holds, and the last update.
-        let mut chord: Option<Vec<Vec<JacobianBlock>>> = None;
-        let mut previous_update = f64::INFINITY;
-        let mut in_contact = 0;
-        // The area-correction directions of the current factorisation (crate::coupling::area).
-        let mut area_directions: Option<AreaDirections> = None;
-        let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
-        let one_solve = one_solve(settings, problem.params.inertia, linear_law, step.explicit);
-        let mut report = SolveReport { area_made_up_m2: vec![0.0; n_c], ..Default::default() };
-        let mut values = upper.zeros();
-        let mut f = vec![0.0; n];
-        loop {
-            // Residuals: momentum f_u (free rows), kinematics f_x (per point), constraints f_c.
-            problem.pattern.mul_vec(lin, &u, &mut f[..n_f]);
-            problem.counters.vector_assemblies += 1;
-            f[..n_f].iter_mut().zip(&b).for_each(|(f, b)| *f -= b);
-            let mut membranes: Vec<(Vec<JacobianBlock>, Vec<[f64; 2]>)> = Vec::with_capacity(step.membranes.len());
-            for (mi, ((membrane, stencils), history)) in
-                step.membranes.iter().zip(step.stencils).zip(step.history).enumerate()
-            {
-                let mut blocks = Vec::new();
-                let forces = if step.explicit {
-                    fixed_forces[mi].clone()
-                } else if let Some(first) = &chord {
-                    blocks = first[mi].clone();
-                    forces_of(membrane, None).0
-                } else {
-                    blocks = membrane.force_jacobian();
-                    let (forces, active) = forces_of(membrane, Some(&mut blocks));
-                    in_contact += active;
-                    forces
-                };
-                for (s, force) in stencils.iter().zip(&forces) {
-                    s.spread([-force[0], -force[1]], &mut f, d);
-                }
-                let fx: Vec<[f64; 2]> = stencils
-                    .iter()
-                    .zip(membrane.points())
-                    .zip(history)
-                    .map(|((s, x), h)| {
-                        let v = s.interpolate(&u);
-                        [step.c * x[0] - v[0] - h[0], step.c * x[1] - v[1] - h[1]]
-                    })
-                    .collect();
-                membranes.push((blocks, fx));
+        let values = &mut self.values;
+        // Residuals: momentum f_u (free rows) and constraints f_c; the kinematic ones f_x are eliminated.
+        problem.pattern.mul_vec(lin, it.u, &mut f[..n_f]);
+        f[..n_f].iter_mut().zip(it.b).for_each(|(f, b)| *f -= b);
+        spread_forces(it, f, d);
+        if it.assemble {
+            values.iter_mut().for_each(|v| *v = 0.0);
+            for (k, &p) in self.fluid_positions.iter().enumerate() {
+                values[p] = fluid_upper[k];
             }
-            let assemble = chord.is_none();
-            if assemble {
-                values.iter_mut().for_each(|v| *v = 0.0);
-                for (k, &p) in self.fluid_positions.iter().enumerate() {
-                    values[p] = fluid_upper[k];
+        }
+        for (ci, g) in it.flux.iter().enumerate() {
+            let col = n_f + ci;
+            let mut outflow = 0.0;
+            for &(dof, w) in g {
+                outflow += w * it.u[dof];
+                if !d(dof) {
+                    f[dof] -= w * it.pc[ci];
+                    if it.assemble {
+                        values[upper.position(dof, col)] -= w;
+                    }
                 }
             }
-            for (ci, g) in flux.iter().enumerate() {
-                let col = n_f + ci;
-                let mut outflow = 0.0;
-                for &(dof, w) in g {
-                    outflow += w * u[dof];
-                    if !d(dof) {
-                        f[dof] -= w * pc[ci];
-                        if assemble {
-                            values[upper.position(dof, col)] -= w;
+            f[col] = -outflow;
+        }
+        let norm = problem.free_residual_norm(f);
+        // The eliminated positions: f_u += B K f_x / c (f is negated before the solve), matrix -B K B^T / c.
+        let mut pairs: BTreeMap<(Element, Element), Box<PairBlock>> = BTreeMap::new();
+        for ((stencils, blocks), fx) in step.stencils.iter().zip(it.blocks).zip(it.kinematic) {
+            let mut kf = vec![[0.0; 2]; stencils.len()];
+            for &(i, j, kij) in blocks {
+                for r in 0..2 {
+                    kf[i][r] += kij[r][0] * fx[j][0] + kij[r][1] * fx[j][1];
+                }
+                if !it.assemble {
+                    continue;
+                }
+                let (si, sj) = (&stencils[i], &stencils[j]);
+                let block = pairs.entry((si.nodes, sj.nodes)).or_insert_with(|| Box::new([[0.0; 18]; 18]));
+                for a in 0..Q2_NODES {
+                    for bb in 0..Q2_NODES {
+                        let w = si.phi[a] * sj.phi[bb];
+                        for r in 0..2 {
+                            for cc in 0..2 {
+                                block[2 * a + r][2 * bb + cc] += w * kij[r][cc];
+                            }
                         }
                     }
                 }
-                f[col] = -outflow;
             }
-            let norm = problem.free_residual_norm(&f);
-            report.residuals.push(norm);
-            if !norm.is_finite() {
-                return Err(SolveError::NotFinite);
+            for (s, kfi) in stencils.iter().zip(&kf) {
+                s.spread([kfi[0] / step.c, kfi[1] / step.c], f, d);
             }
-            let scale = velocity_scale.max(problem.max_speed(&u));
-            if report.iterations > 0 && report.last_update <= settings.tolerance * scale {
-                return Ok((u, pc, report));
-            }
-            if report.iterations >= settings.max_iterations {
-                return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
-            }
-            // The eliminated positions: f_u += B K f_x / c (f is negated below), matrix -B K B^T / c.
-            let mut pairs: BTreeMap<(Element, Element), Box<PairBlock>> = BTreeMap::new();
-            for (stencils, (blocks, fx)) in step.stencils.iter().zip(&membranes) {
-                let mut kf = vec![[0.0; 2]; stencils.len()];
-                for &(i, j, kij) in blocks {
-                    for r in 0..2 {
-                        kf[i][r] += kij[r][0] * fx[j][0] + kij[r][1] * fx[j][1];
-                    }
-                    if !assemble {
+        }
+        for ((ei, ej), block) in &pairs {
+            for a in 0..Q2_NODES {
+                for r in 0..2 {
+                    let row = 2 * ei[a] + r;
+                    if d(row) {
                         continue;
                     }
-                    let (si, sj) = (&stencils[i], &stencils[j]);
-                    let block = pairs.entry((si.nodes, sj.nodes)).or_insert_with(|| Box::new([[0.0; 18]; 18]));
-                    for a in 0..Q2_NODES {
-                        for bb in 0..Q2_NODES {
-                            let w = si.phi[a] * sj.phi[bb];
-                            for r in 0..2 {
-                                for cc in 0..2 {
-                                    block[2 * a + r][2 * bb + cc] += w * kij[r][cc];
-                                }
+                    for bb in 0..Q2_NODES {
+                        for cc in 0..2 {
+                            let col = 2 * ej[bb] + cc;
+                            if row <= col && !d(col) {
+                                values[upper.position(row, col)] -= block[2 * a + r][2 * bb + cc] / step.c;
                             }
                         }
                     }
-                }
-                for (s, kfi) in stencils.iter().zip(&kf) {
-                    s.spread([kfi[0] / step.c, kfi[1] / step.c], &mut f, d);
-                }
-            }
-            for ((ei, ej), block) in &pairs {
-                for a in 0..Q2_NODES {
-                    for r in 0..2 {
-                        let row = 2 * ei[a] + r;
-                        if d(row) {
-                            continue;
-                        }
-                        for bb in 0..Q2_NODES {
-                            for cc in 0..2 {
-                                let col = 2 * ej[bb] + cc;
-                                if row <= col && !d(col) {
-                                    values[upper.position(row, col)] -= block[2 * a + r][2 * bb + cc] / step.c;
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            if assemble {
-                problem.counters.matrix_assemblies += 1;
-                if self.ldlt.needs_analysis() {
-                    let mut full = order.clone();
-                    full.extend(n_f..n);
-                    self.ldlt.analyze(upper, &full, &mut problem.counters)?;
-                }
-                self.ldlt.factorize(upper, &values, &mut problem.counters)?;
-            }
-            f.iter_mut().enumerate().for_each(|(i, v)| *v = if i < n_f && d(i) { 0.0 } else { -*v });
-            self.ldlt.solve_in_place(&mut f, &mut problem.counters)?;
-            if f.iter().any(|v| !v.is_finite()) {
-                return Err(SolveError::NotFinite);
-            }
-            // The end-of-step areas: one more solve per capsule with a target, and the multipliers that meet
-            // the targets (crate::coupling::area).
-            if step.target_areas.iter().any(Option::is_some) {
-                let positions = |x: &[f64], fx: Option<&Vec<Vec<[f64; 2]>>>| -> Vec<Vec<[f64; 2]>> {
-                    let mut out = Vec::with_capacity(step.membranes.len());
-                    for (mi, (membrane, stencils)) in step.membranes.iter().zip(step.stencils).enumerate() {
-                        let points = membrane.points();
-                        out.push(
-                            stencils
-                                .iter()
-                                .enumerate()
-                                .map(|(k, st)| {
-                                    let v = st.interpolate(&x[..n_f]);
-                                    match fx {
-                                        Some(fx) => [
-                                            points[k][0] + (v[0] - fx[mi][k][0]) / step.c,
-                                            points[k][1] + (v[1] - fx[mi][k][1]) / step.c,
-                                        ],
-                                        None => [v[0] / step.c, v[1] / step.c],
-                                    }
-                                })
-                                .collect(),
-                        );
-                    }
-                    out
-                };
-                let fx: Vec<Vec<[f64; 2]>> = membranes.iter().map(|(_, fx)| fx.clone()).collect();
-                let base = positions(&f, Some(&fx));
-                // The directions depend on the factorisation only: made once per factorisation.
-                if assemble || area_directions.is_none() {
-                    let mut directions = Vec::with_capacity(n_c);
-                    let mut solutions = Vec::with_capacity(n_c);
-                    for (ci, target) in step.target_areas.iter().enumerate() {
-                        let mut z = vec![0.0; n];
-                        if target.is_some() {
-                            z[n_f + ci] = 1.0;
-                            self.ldlt.solve_in_place(&mut z, &mut problem.counters)?;
-                        }
-                        directions.push(positions(&z, None));
-                        solutions.push(z);
-                    }
-                    area_directions = Some((directions, solutions));
-                }
-                let (directions, solutions) = area_directions.as_ref().expect("just made");
-                meet_target_areas(step.target_areas, &base, directions, solutions, &mut f, &mut report);
-            }
-            u.iter_mut().zip(&f[..n_f]).for_each(|(u, d)| *u += d);
-            pc.iter_mut().zip(&f[n_f..]).for_each(|(p, d)| *p += d);
-            let du = f[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let mut dx = 0.0f64;
-            for ((membrane, stencils), (_, fx)) in step.membranes.iter_mut().zip(step.stencils).zip(&membranes) {
-                for ((p, s), fxk) in membrane.points_mut().iter_mut().zip(stencils).zip(fx) {
-                    let v = s.interpolate(&f[..n_f]);
-                    for r in 0..2 {
-                        let delta = (v[r] - fxk[r]) / step.c;
-                        p[r] += delta;
-                        dx = dx.max(delta.abs());
-                    }
-                }
-            }
-            // A position update counts as the velocity update it implies, a0/dt dX.
-            report.last_update = du.max(dx * step.c);
-            report.iterations += 1;
-            problem.counters.newton_iterations += 1;
-            if one_solve {
-                // A linearised step is exact for the paper's (linear) law, but not for the wall repulsion,
-                // whose force grows like 1/d: with points in contact the step is iterated with the same
-                // factorisation (chord iterations: one back-substitution each) until the update is 1e-6 of the
-                // velocity scale, for at most MAX_CHORD iterations, or until an update is no smaller than the
-                // one before. Linearised
-                // once, C4's peak at 5 ms was 23.33 Pa, iterated in full 21.75 Pa, against about 21.0 Pa at
-                // vanishing steps (docs/capsule.md).
-                let scale = velocity_scale.max(problem.max_speed(&u));
-                if !another_chord_iteration(&step, in_contact, &report, previous_update, scale) {
-                    return Ok((u, pc, report));
-                }
-                previous_update = report.last_update;
-                if chord.is_none() {
-                    chord = Some(membranes.into_iter().map(|(blocks, _)| blocks).collect());
                 }
             }
         }
+        norm
+    }
+
+    fn factorize(&mut self, fluid: &mut FluidSolver) -> Result<(), SolveError> {
+        let upper = self.upper.as_ref().expect("prepared");
+        let counters = &mut fluid.problem.counters;
+        if self.ldlt.needs_analysis() {
+            let (n_f, n_c) = self.sizes;
+            let mut full = self.fluid.as_ref().expect("prepared").1.clone();
+            full.extend(n_f..n_f + n_c);
+            self.ldlt.analyze(upper, &full, counters)?;
+        }
+        self.ldlt.factorize(upper, &self.values, counters)?;
+        Ok(())
+    }
+
+    fn solve_update(&mut self, fluid: &mut FluidSolver, f: &mut [f64]) -> Result<(), SolveError> {
+        let n_f = self.sizes.0;
+        let dirichlet = &self.dirichlet;
+        f.iter_mut().enumerate().for_each(|(i, v)| *v = if i < n_f && dirichlet[i] { 0.0 } else { -*v });
+        self.ldlt.solve_in_place(f, &mut fluid.problem.counters)?;
+        Ok(())
+    }
+
+    fn solve_unit_constraint(&mut self, fluid: &mut FluidSolver, ci: usize) -> Result<Vec<f64>, SolveError> {
+        let (n_f, n_c) = self.sizes;
+        let mut z = vec![0.0; n_f + n_c];
+        z[n_f + ci] = 1.0;
+        self.ldlt.solve_in_place(&mut z, &mut fluid.problem.counters)?;
+        Ok(z)
+    }
+
+    fn displacements(
+        &self,
+        _fluid: &FluidSolver,
+        step: &MembraneStep,
+        x: &[f64],
+        kinematic: Option<&[Vec<[f64; 2]>]>,
+    ) -> Vec<Vec<[f64; 2]>> {
+        // The eliminated kinematic rows: dX = (B^T du - f_x) / c, or B^T z / c for a direction.
+        let n_f = self.sizes.0;
+        step.stencils
+            .iter()
+            .enumerate()
+            .map(|(mi, stencils)| {
+                stencils
+                    .iter()
+                    .enumerate()
+                    .map(|(k, s)| {
+                        let v = s.interpolate(&x[..n_f]);
+                        match kinematic {
+                            Some(fx) => [(v[0] - fx[mi][k][0]) / step.c, (v[1] - fx[mi][k][1]) / step.c],
+                            None => [v[0] / step.c, v[1] / step.c],
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn pressure_offset(&self) -> usize {
+        self.sizes.0
     }
 }
 
@@ -388,8 +262,8 @@ fn signature(step: &MembraneStep) -> Signature {
     let mut capsules = Vec::new();
     for (membrane, stencils) in step.membranes.iter().zip(step.stencils) {
         let m = stencils.len();
-        if !step.explicit {
-            let w = if membrane.bending_modulus_n_m() > 0.0 { 2 } else { 1 }.min(m / 2);
+        if !step.is_explicit() {
+            let w = band(membrane).min(m / 2);
             for i in 0..m {
                 for k in 0..=2 * w {
                     let j = (i + m + k - w) % m;

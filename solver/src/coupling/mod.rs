@@ -31,22 +31,27 @@
 //! * [`capsule`]: one capsule in time: its membrane, the previous positions the time scheme needs,
 //!   refinement, the per-step diagnostics.
 //! * [`contact`]: the membrane-wall repulsion that stands in for the unresolved lubrication film.
-//! * [`implicit`]: the coupled step (implicit in the membrane position, or the paper's explicit coupling).
+//! * [`step`]: the coupled step, the fluid and the membranes solved together ([`CoupledStep`]): the equations,
+//!   where the membrane force is taken (implicit, or the paper's explicit coupling), the capsules' pressures,
+//!   and the one Newton / chord driver of both linear systems:
+//!   * [`bordered`]: the fluid system bordered by the membrane positions and the capsule pressures (LU, any
+//!     fluid);
+//!   * [`condensed`]: the positions eliminated, a symmetric system the size of the fluid's, when the fluid's
+//!     part is symmetric (Stokes, or the semi-implicit scheme).
 //! * [`area`]: each capsule's area at the end of the step, kept exactly by its pressure.
-//! * [`condensed`]: the same step with the membrane positions eliminated, a symmetric system, when the fluid's
-//!   part is symmetric (Stokes, or the semi-implicit scheme).
 
 pub mod area;
+pub mod bordered;
 pub mod capsule;
 pub mod condensed;
 pub mod contact;
-pub mod implicit;
 pub mod location;
+pub mod step;
 
 pub use capsule::{Capsule, CapsuleDiagnostics};
 pub use contact::WallContact;
-pub use implicit::ImplicitCoupling;
 pub use location::{confine, locate, Location, Outside};
+pub use step::{CoupledStep, LinearSystem, MembraneStep};
 
 use crate::fem::element::{q2_shape, Q2_NODES};
 use crate::mesh::Mesh;

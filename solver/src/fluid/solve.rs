@@ -20,7 +20,7 @@ use crate::linalg::{saddle_point_order, LinalgError, SparseLdlt, SparseLu};
 use crate::scene::NonlinearScheme;
 
 /// Settings of the nonlinear solve.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct NonlinearSettings {
     /// Newton or one linearly implicit solve.
     pub scheme: NonlinearScheme,

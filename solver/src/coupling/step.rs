@@ -1,0 +1,511 @@
+//! The coupled step: the fluid, the membrane points and the capsules' pressures solved together, by one
+//! driver for both of its linear systems.
+//!
+//! Both equations of the step hold at `t_{n+1}`:
+//!
+//! ```text
+//! momentum:    L u + N(u) - B F(X) - G p_c                    = b      (rows of the fluid dofs)
+//! kinematics:  (a0 X + a1 X_n + a2 X_{n-1}) / dt - B^T u      = 0      (two rows per membrane point)
+//! constraint:  -G . u                                         = 0      (one row per capsule: dA/dt = 0)
+//! ```
+//!
+//! the kinematics being the same BDF formula as the fluid's. `B` (spreading) and `B^T` (interpolation) are
+//! evaluated at `X_n`, which keeps the system's sparsity fixed during the step and is stable at any step; it
+//! makes the position of the coupling first order in `dt` (at the extrapolated `X*` it would be second order,
+//! but that was unstable above 2 ms steps, see `crate::run`).
+//!
+//! *Where the membrane force is taken* ([`CouplingKind`]). With the implicit coupling `F = F(X_{n+1})`, the
+//! positions at the end of the step are unknowns beside the fluid's, and Newton's method on the whole system
+//! has the Jacobian
+//!
+//! ```text
+//! [ J_f      -B K(X)   -G ]      J_f = c M + S + N'(u)   (the fluid's, as in crate::fluid::solve)
+//! [ -B^T     a0/dt I    0 ]      K   = dF/dX             (Membrane::force_jacobian, symmetric, negative semi-definite)
+//! [ -G^T      0         0 ]
+//! ```
+//!
+//! stable at any step. With the paper's explicit coupling `F = F(X_n)` is fixed over the step (`K = 0`, and the
+//! kinematics are forward Euler, `X_{n+1} = X_n + dt U(X_n)`); a stiff membrane then overshoots unless `dt` is
+//! below a stability limit of order `mu h / E` (`h` the element size), far below what accuracy needs for
+//! `E = 0.1 N/m`. It is kept for comparison with the paper.
+//!
+//! *The capsule's pressure.* Each capsule adds one more unknown, `p_c`, a pressure that is constant inside the
+//! membrane and zero outside, with its equation: the membrane points, moving with the interpolated velocity,
+//! do not change the enclosed area. `G_(a,c) = sum_k phi_a(X_k) dA/dX_k,c` ([`flux_weights`]) pairs it with the
+//! velocity as the element pressures are paired by `-(p, div v)`, for the pressure `p_c chi` (chi the indicator
+//! of the inside), `(chi, div v)` being the flux of `v` out of the membrane, here the discrete one. Without it
+//! the discontinuous element pressure cannot represent the Laplace jump `E / R` across a membrane that cuts the
+//! elements; the unbalanced part of the membrane force drives spurious currents of about 1% of `E / mu` (100
+//! mm/s for `E = 0.01 N/m` on the paper mesh, thirty times the flow) and the divergence of those currents
+//! inside the cut elements drains the capsule (measured: 9% of its area in the first millisecond). With `p_c`
+//! the jump is carried exactly and the flux through the membrane vanishes; see `docs/capsule.md` for the
+//! numbers. With a target area the constraint is met exactly at the end of the step instead
+//! ([`crate::coupling::area`]).
+//!
+//! *The iterations* ([`CoupledStep::solve`]). With Stokes flow and a membrane whose force is linear in `X`
+//! (the paper's law without bending), or forces fixed by the explicit coupling, or a linearised scheme, one
+//! solve finishes the step; otherwise Newton iterates to the tolerance. A linearised step is exact for the
+//! paper's (linear) law but not for the wall repulsion, whose force grows like `1/d`: with points in contact
+//! the step is iterated with the same factorisation (chord iterations: one back-substitution each) until the
+//! update is [`CHORD_TOLERANCE`] of the velocity scale, for at most [`MAX_CHORD`] iterations, or until an
+//! update is no smaller than the one before. Linearised once, C4's peak at 5 ms was 23.33 Pa, iterated in full
+//! 21.75 Pa, against about 21.0 Pa at vanishing steps (`docs/capsule.md`).
+//!
+//! *The linear systems.* Each iteration's system is one of two leaves, which depend on this module only:
+//! [`crate::coupling::bordered`], the fluid system bordered by the positions and the capsule pressures (an LU,
+//! for any fluid part), and [`crate::coupling::condensed`], the positions eliminated exactly (a symmetric
+//! `L D L^T`, when the fluid's part is symmetric). [`CoupledStep`] picks the condensed one whenever it applies.
+
+use super::area::area_multipliers;
+use super::bordered::BorderedSystem;
+use super::condensed::CondensedSystem;
+use super::{Stencil, WallContact};
+use crate::fem::element::Q2_NODES;
+use crate::fluid::{FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
+use crate::membrane::{JacobianBlock, Membrane};
+use crate::scene::{CouplingKind, NonlinearScheme};
+use std::collections::BTreeMap;
+
+/// Most chord iterations of a linearised step with points in wall contact.
+pub const MAX_CHORD: u32 = 8;
+/// The chord iterations' stopping test: the largest update, relative to the velocity scale.
+pub const CHORD_TOLERANCE: f64 = 1e-6;
+
+/// The membrane side of one step.
+pub struct MembraneStep<'a> {
+    /// Each capsule's membrane at `X_n` (m), where `B` is evaluated; on return they hold `X_{n+1}`.
+    pub membranes: &'a mut [Membrane],
+    /// Each point's stencil at those positions.
+    pub stencils: &'a [Vec<Stencil>],
+    /// Each point's history term (m/s): `-(a1 X_n + a2 X_{n-1}) / dt`, or `X_n / dt` for the explicit coupling.
+    pub history: &'a [Vec<[f64; 2]>],
+    /// `a0 / dt` (1/s), or `1 / dt` for the explicit coupling.
+    pub c: f64,
+    /// Where the membrane force is taken: at the unknown end-of-step positions (implicit), or at the given
+    /// ones and kept over the step (the paper's explicit coupling).
+    pub coupling: CouplingKind,
+    /// The membrane-wall repulsion, if on.
+    pub contact: Option<WallContact>,
+    /// Each capsule's area at the end of the step (m^2), or `None` for the plain constraint `G . u = 0`
+    /// (see [`crate::coupling::area`]).
+    pub target_areas: &'a [Option<f64>],
+}
+
+impl MembraneStep<'_> {
+    /// True for the paper's explicit coupling: forces at `X_n`, no membrane stiffness in the system.
+    pub fn is_explicit(&self) -> bool {
+        self.coupling == CouplingKind::Explicit
+    }
+}
+
+/// The two linear systems a coupled step can be solved by; they give the same step to round-off.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinearSystem {
+    /// The fluid system bordered by the positions and the capsule pressures, factorised by LU.
+    Bordered,
+    /// The positions eliminated: a symmetric system the size of the fluid's, `L D L^T`.
+    Condensed,
+}
+
+impl LinearSystem {
+    /// The condensed system when the fluid's part of the step matrix is symmetric (Stokes, or Navier-Stokes
+    /// with the convection explicit), the bordered one otherwise.
+    pub fn for_fluid(inertia: bool, scheme: NonlinearScheme) -> Self {
+        if !inertia || scheme == NonlinearScheme::SemiImplicit {
+            LinearSystem::Condensed
+        } else {
+            LinearSystem::Bordered
+        }
+    }
+}
+
+/// The solver of coupled steps: both linear systems, each keeping its analysis and factorisation between steps.
+#[derive(Default)]
+pub struct CoupledStep {
+    bordered: BorderedSystem,
+    condensed: CondensedSystem,
+}
+
+/// A capsule's flux weights `G` (m) by velocity dof, sorted by dof.
+pub(crate) type Flux = Vec<(usize, f64)>;
+
+/// One iterate of the step and what both systems need to form its residual and matrix.
+pub(crate) struct Iterate<'a> {
+    /// Nonlinear settings of the step.
+    pub settings: &'a NonlinearSettings,
+    /// The fluid dofs (velocity then pressure, SI).
+    pub u: &'a [f64],
+    /// The capsules' pressures (Pa).
+    pub pc: &'a [f64],
+    /// The right-hand side with the Dirichlet values of the step's time.
+    pub b: &'a [f64],
+    /// The convecting velocity of the linearly implicit scheme.
+    pub extrapolated: &'a [f64],
+    /// The membrane side of the step, at the iterate's positions.
+    pub step: &'a MembraneStep<'a>,
+    /// Each point's force `F(X)` (N/m), wall repulsion included.
+    pub forces: &'a [Vec<[f64; 2]>],
+    /// The blocks of `K = dF/dX` of the linearisation the factorisation holds (none for the explicit coupling).
+    pub blocks: &'a [Vec<JacobianBlock>],
+    /// Each point's kinematic residual `c X - B^T u - history` (m/s).
+    pub kinematic: &'a [Vec<[f64; 2]>],
+    /// Each capsule's flux weights.
+    pub flux: &'a [Flux],
+    /// Whether the matrix is assembled too (not in chord iterations, which reuse the factorisation).
+    pub assemble: bool,
+}
+
+/// One of the linear systems of the coupled step, as the driver ([`CoupledStep::solve`]) uses it.
+pub(crate) trait CoupledSystem {
+    /// Readies the system for the step's stencils and `c` (its analysis forgotten when the pattern changes);
+    /// returns the number of unknowns.
+    fn prepare(
+        &mut self,
+        fluid: &mut FluidSolver,
+        c: f64,
+        step: &MembraneStep,
+        flux: &[Flux],
+    ) -> Result<usize, SolveError>;
+    /// Writes the residual of the iterate into `f` (and, with `it.assemble`, the matrix of its linearisation)
+    /// and returns the residual's norm over the free rows (N/m per unit width).
+    fn residual(&mut self, fluid: &mut FluidSolver, it: &Iterate, f: &mut [f64]) -> f64;
+    /// Factorises the matrix the last `residual` assembled.
+    fn factorize(&mut self, fluid: &mut FluidSolver) -> Result<(), SolveError>;
+    /// Replaces the residual `f` by the update `-J^-1 f`.
+    fn solve_update(&mut self, fluid: &mut FluidSolver, f: &mut [f64]) -> Result<(), SolveError>;
+    /// The solution for a unit right-hand side in capsule `ci`'s constraint row.
+    fn solve_unit_constraint(&mut self, fluid: &mut FluidSolver, ci: usize) -> Result<Vec<f64>, SolveError>;
+    /// Each point's displacement (m) given by the solution `x`: an update (`kinematic` given, the iterate's
+    /// kinematic residual) or a direction of the area correction (`None`).
+    fn displacements(
+        &self,
+        fluid: &FluidSolver,
+        step: &MembraneStep,
+        x: &[f64],
+        kinematic: Option<&[Vec<[f64; 2]>]>,
+    ) -> Vec<Vec<[f64; 2]>>;
+    /// Where the capsules' pressures are among the unknowns (after `prepare`).
+    fn pressure_offset(&self) -> usize;
+}
+
+/// For each capsule with a target area, how its unit pressure change moves every capsule's points (m), and the
+/// whole solution (the back-substitution with a unit right-hand side in its constraint row).
+type AreaDirections = (Vec<Vec<Vec<[f64; 2]>>>, Vec<Vec<f64>>);
+
+impl CoupledStep {
+    /// A solver with nothing analysed yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Solves one step: the fluid system of `system` (as [`FluidSolver::solve`]) together with the membrane
+    /// positions at its end and the capsules' pressures, by the linear system that suits the fluid
+    /// ([`LinearSystem::for_fluid`]). Returns the fluid solution, each capsule's pressure `p_c` (Pa), and the
+    /// report; the membranes of `step` hold the new positions.
+    ///
+    /// # Errors
+    /// [`SolveError`] when a factorisation fails, Newton does not converge, or the result is not finite; the
+    /// membranes are then left at some iterate and must be reset by the caller.
+    pub fn solve(
+        &mut self,
+        fluid: &mut FluidSolver,
+        system: StepSystem,
+        settings: &NonlinearSettings,
+        step: MembraneStep,
+    ) -> Result<(Vec<f64>, Vec<f64>, SolveReport), SolveError> {
+        let kind = LinearSystem::for_fluid(fluid.problem.params.inertia, settings.scheme);
+        self.solve_by(kind, fluid, system, settings, step)
+    }
+
+    /// [`CoupledStep::solve`] by the given linear system (the bordered one works for any fluid; the condensed
+    /// one needs a symmetric fluid part). Public so the two can be compared.
+    ///
+    /// # Errors
+    /// As [`CoupledStep::solve`].
+    pub fn solve_by(
+        &mut self,
+        kind: LinearSystem,
+        fluid: &mut FluidSolver,
+        system: StepSystem,
+        settings: &NonlinearSettings,
+        step: MembraneStep,
+    ) -> Result<(Vec<f64>, Vec<f64>, SolveReport), SolveError> {
+        match kind {
+            LinearSystem::Bordered => drive(&mut self.bordered, fluid, system, settings, step),
+            LinearSystem::Condensed => drive(&mut self.condensed, fluid, system, settings, step),
+        }
+    }
+}
+
+/// The Newton / chord iterations of one coupled step, on either linear system.
+fn drive<S: CoupledSystem>(
+    sys: &mut S,
+    fluid: &mut FluidSolver,
+    system: StepSystem,
+    settings: &NonlinearSettings,
+    step: MembraneStep,
+) -> Result<(Vec<f64>, Vec<f64>, SolveReport), SolveError> {
+    let StepSystem { c, rhs, t_s, guess, extrapolated, velocity_scale } = system;
+    let inertia = fluid.problem.params.inertia;
+    let n_f = fluid.problem.n_dofs();
+    let n_vel = fluid.problem.n_velocity_dofs();
+    let flux: Vec<Flux> = step.membranes.iter().zip(step.stencils).map(|(m, s)| flux_weights(s, m.points())).collect();
+    let n_c = flux.len();
+    let n = sys.prepare(fluid, c, &step, &flux)?;
+    let p_offset = sys.pressure_offset();
+
+    let mut b = rhs.to_vec();
+    fluid.problem.set_dirichlet_values(t_s, &mut b);
+    if inertia && settings.scheme == NonlinearScheme::SemiImplicit {
+        fluid.problem.subtract_convection(extrapolated, &mut b);
+    }
+    fluid.problem.counters.vector_assemblies += 1;
+    let mut u = guess.to_vec();
+    for (i, bi) in b.iter().enumerate() {
+        if fluid.problem.is_dirichlet(i) {
+            u[i] = *bi;
+        }
+    }
+    let mut pc = vec![0.0; n_c];
+
+    let contact = step.contact;
+    let explicit = step.is_explicit();
+    // The explicit coupling's forces: at the given positions, once.
+    let fixed: Option<Vec<Vec<[f64; 2]>>> =
+        explicit.then(|| step.membranes.iter().map(|m| membrane_forces(m, contact.as_ref(), None).0).collect());
+    let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
+    let one_solve = one_solve(settings, inertia, linear_law, explicit);
+    // The blocks of K of the linearisation the factorisation holds: the chord iterations keep the first's.
+    let mut blocks: Vec<Vec<JacobianBlock>> = vec![Vec::new(); step.membranes.len()];
+    let (mut chord, mut previous_update, mut in_contact) = (false, f64::INFINITY, 0);
+    // The area-correction directions of the current factorisation (crate::coupling::area).
+    let mut area_directions: Option<AreaDirections> = None;
+    let mut report = SolveReport { area_made_up_m2: vec![0.0; n_c], ..Default::default() };
+    let mut f = vec![0.0; n];
+    loop {
+        let assemble = !chord;
+        let mut forces = Vec::with_capacity(step.membranes.len());
+        for (mi, membrane) in step.membranes.iter().enumerate() {
+            forces.push(match &fixed {
+                Some(fixed) => fixed[mi].clone(),
+                None if chord => membrane_forces(membrane, contact.as_ref(), None).0,
+                None => {
+                    let mut jacobian = membrane.force_jacobian();
+                    let (forces, active) = membrane_forces(membrane, contact.as_ref(), Some(&mut jacobian));
+                    in_contact += active;
+                    blocks[mi] = jacobian;
+                    forces
+                }
+            });
+        }
+        let kinematic = kinematic_residuals(&step, &u);
+        let it = Iterate {
+            settings,
+            u: &u,
+            pc: &pc,
+            b: &b,
+            extrapolated,
+            step: &step,
+            forces: &forces,
+            blocks: &blocks,
+            kinematic: &kinematic,
+            flux: &flux,
+            assemble,
+        };
+        let norm = sys.residual(fluid, &it, &mut f);
+        fluid.problem.counters.vector_assemblies += 1;
+        report.residuals.push(norm);
+        if !norm.is_finite() {
+            return Err(SolveError::NotFinite);
+        }
+        let scale = velocity_scale.max(fluid.problem.max_speed(&u));
+        if report.iterations > 0 && report.last_update <= settings.tolerance * scale {
+            return Ok((u, pc, report));
+        }
+        if report.iterations >= settings.max_iterations {
+            return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
+        }
+        if assemble {
+            fluid.problem.counters.matrix_assemblies += 1;
+            sys.factorize(fluid)?;
+            area_directions = None;
+        }
+        sys.solve_update(fluid, &mut f)?;
+        if f.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::NotFinite);
+        }
+        if step.target_areas.iter().any(Option::is_some) {
+            // The exact end-of-step areas: one more solve per capsule with a target (once per factorisation),
+            // and the multipliers that meet the targets.
+            let base: Vec<Vec<[f64; 2]>> = sys
+                .displacements(fluid, &step, &f, Some(&kinematic))
+                .into_iter()
+                .zip(step.membranes.iter())
+                .map(|(d, m)| m.points().iter().zip(d).map(|(p, d)| [p[0] + d[0], p[1] + d[1]]).collect())
+                .collect();
+            if area_directions.is_none() {
+                let (mut directions, mut solutions) = (Vec::with_capacity(n_c), Vec::with_capacity(n_c));
+                for (ci, target) in step.target_areas.iter().enumerate() {
+                    let z = match target {
+                        Some(_) => sys.solve_unit_constraint(fluid, ci)?,
+                        None => vec![0.0; n],
+                    };
+                    directions.push(sys.displacements(fluid, &step, &z, None));
+                    solutions.push(z);
+                }
+                area_directions = Some((directions, solutions));
+            }
+            let (directions, solutions) = area_directions.as_ref().expect("just made");
+            meet_target_areas(step.target_areas, &base, directions, solutions, &mut f, &mut report);
+        }
+        u.iter_mut().zip(&f[..n_f]).for_each(|(u, d)| *u += d);
+        pc.iter_mut().zip(&f[p_offset..p_offset + n_c]).for_each(|(p, d)| *p += d);
+        let du = f[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut dx = 0.0f64;
+        let displacements = sys.displacements(fluid, &step, &f, Some(&kinematic));
+        for (membrane, d) in step.membranes.iter_mut().zip(displacements) {
+            for (p, d) in membrane.points_mut().iter_mut().zip(d) {
+                for r in 0..2 {
+                    p[r] += d[r];
+                    dx = dx.max(d[r].abs());
+                }
+            }
+        }
+        // A position update counts as the velocity update it implies, a0/dt dX.
+        report.last_update = du.max(dx * step.c);
+        report.iterations += 1;
+        fluid.problem.counters.newton_iterations += 1;
+        if one_solve {
+            let scale = velocity_scale.max(fluid.problem.max_speed(&u));
+            if !another_chord_iteration(&step, in_contact, &report, previous_update, scale) {
+                return Ok((u, pc, report));
+            }
+            previous_update = report.last_update;
+            chord = true;
+        }
+    }
+}
+
+/// The band half-width of a membrane's force Jacobian: neighbours for stretching, next neighbours for bending.
+pub(crate) fn band(m: &Membrane) -> usize {
+    if m.bending_modulus_n_m() > 0.0 {
+        2
+    } else {
+        1
+    }
+}
+
+/// `G_(a,c) = sum_k phi_a(X_k) dA/dX_k,c` (m), by velocity dof: `G . u` is the rate of change of the polygon's
+/// area `A` when each point moves with the interpolated velocity `U(X_k)`. Constraining it to zero keeps the
+/// discrete area, the very quantity the diagnostics measure, and `p_c G` is the pressure `p_c` acting on the
+/// polygon through the same points as the membrane force: for a regular polygon under uniform tension the two
+/// balance point by point (`dP/dX_k` is parallel to `dA/dX_k`), so the Laplace state has no spurious flow.
+/// (Integrating `phi n` along the segments instead, the continuous flux, leaves the trapezoidal difference
+/// between the two: measured 0.1% of the area per millisecond for a relaxing ellipse.)
+pub fn flux_weights(stencils: &[Stencil], points: &[[f64; 2]]) -> Vec<(usize, f64)> {
+    let mut g: BTreeMap<usize, f64> = BTreeMap::new();
+    let n = points.len();
+    for (k, s) in stencils.iter().enumerate() {
+        let (prev, next) = (points[(k + n - 1) % n], points[(k + 1) % n]);
+        let grad = [0.5 * (next[1] - prev[1]), 0.5 * (prev[0] - next[0])];
+        for q in 0..Q2_NODES {
+            for c in 0..2 {
+                *g.entry(s.dof(q, c)).or_insert(0.0) += s.phi[q] * grad[c];
+            }
+        }
+    }
+    g.into_iter().collect()
+}
+
+/// Each point's kinematic residual `c X - B^T u - history` (m/s) at the velocity `u`.
+fn kinematic_residuals(step: &MembraneStep, u: &[f64]) -> Vec<Vec<[f64; 2]>> {
+    step.membranes
+        .iter()
+        .zip(step.stencils)
+        .zip(step.history)
+        .map(|((membrane, stencils), history)| {
+            stencils
+                .iter()
+                .zip(membrane.points())
+                .zip(history)
+                .map(|((s, x), h)| {
+                    let v = s.interpolate(u);
+                    [step.c * x[0] - v[0] - h[0], step.c * x[1] - v[1] - h[1]]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Adds `-B F` to the momentum rows of `f` (not the Dirichlet rows `d` names).
+pub(crate) fn spread_forces(it: &Iterate, f: &mut [f64], d: impl Fn(usize) -> bool) {
+    for (stencils, forces) in it.step.stencils.iter().zip(it.forces) {
+        for (s, force) in stencils.iter().zip(forces) {
+            s.spread([-force[0], -force[1]], f, &d);
+        }
+    }
+}
+
+/// True when one linear solve finishes the step: a linearised scheme, or a linear problem (Stokes flow and a
+/// linear membrane law, or forces fixed by the explicit coupling); otherwise Newton iterates.
+fn one_solve(settings: &NonlinearSettings, inertia: bool, linear_law: bool, explicit: bool) -> bool {
+    settings.scheme != NonlinearScheme::Newton || (!inertia && (linear_law || explicit))
+}
+
+/// The membrane's forces (N/m), with the wall repulsion if on (its Jacobian blocks added to `jacobian` if
+/// given), and how many points feel the wall.
+fn membrane_forces(
+    membrane: &Membrane,
+    contact: Option<&WallContact>,
+    jacobian: Option<&mut Vec<JacobianBlock>>,
+) -> (Vec<[f64; 2]>, usize) {
+    let mut f = membrane.forces();
+    let active = contact.map_or(0, |c| c.add(membrane, &mut f, jacobian));
+    (f, active)
+}
+
+/// Whether a linearised step goes on with another chord iteration: points feel the wall repulsion (whose force
+/// the step linearised), the last update is still above [`CHORD_TOLERANCE`] of the velocity `scale` and smaller
+/// than the one before, and fewer than [`MAX_CHORD`] have been made.
+fn another_chord_iteration(
+    step: &MembraneStep,
+    in_contact: usize,
+    report: &SolveReport,
+    previous_update: f64,
+    scale: f64,
+) -> bool {
+    !step.is_explicit()
+        && in_contact > 0
+        && report.iterations <= MAX_CHORD
+        && report.last_update > CHORD_TOLERANCE * scale
+        && report.last_update < previous_update
+}
+
+/// Meets the capsules' target areas ([`crate::coupling::area`]): given the update `x` of the step's unknowns,
+/// the end-of-step points it gives (`base`), and for each capsule the solution `solutions[j]` of the step's
+/// system for a unit right-hand side in its constraint row with the displacements `directions[j]` it gives,
+/// adds the multiples of `solutions` that make the areas exact, and records in `report` what the first solve
+/// of the step made up.
+fn meet_target_areas(
+    targets: &[Option<f64>],
+    base: &[Vec<[f64; 2]>],
+    directions: &[Vec<Vec<[f64; 2]>>],
+    solutions: &[Vec<f64>],
+    x: &mut [f64],
+    report: &mut SolveReport,
+) {
+    let s = area_multipliers(targets, base, directions);
+    // What the plain constraint would have lost over the step: the first solve's, from an iterate that has the
+    // target area (later iterations start from the exact area already).
+    if report.iterations == 0 {
+        for (ci, (target, b)) in targets.iter().zip(base).enumerate() {
+            if let Some(t) = target {
+                report.area_made_up_m2[ci] = (t - crate::membrane::curve::signed_area(b)).abs();
+            }
+        }
+    }
+    for (sj, z) in s.iter().zip(solutions) {
+        x.iter_mut().zip(z).for_each(|(x, z)| *x += sj * z);
+    }
+}

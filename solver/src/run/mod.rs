@@ -1,0 +1,329 @@
+//! The simulation: a scene turned into a problem, advanced step by step, watched by observers.
+//!
+//! [`Simulation::new`] reads the [`Plan`] and builds only what it names: the mesh and the fluid problem, the
+//! capsules and their coupled step when there are any, the steady no-capsule reference they are measured
+//! against. [`Simulation::step`] is the algorithm of one time step ([`step`]); a steady plan runs one solve
+//! instead. [`Simulation::run`] loops to the end time, hands every step to the [`Observer`]s, and ends with a
+//! [`RunOutcome`] that says why it stopped, whatever happened.
+//!
+//! * [`step`]: the stages of one step: its size, its system, the solve, the error estimate and the verdict,
+//!   the capsules moved, the step recorded.
+//! * [`outcome`]: what a run reports: the step records, the outcome, the errors, the observers.
+//! * [`statistics`]: the running figures (steps, peak, extra pressure, the capsules' extremes).
+
+mod outcome;
+mod statistics;
+pub mod step;
+
+pub use outcome::{CapsuleSummary, Observer, RunError, RunOutcome, RunStatus, StepRecord};
+pub use statistics::RunStatistics;
+
+use crate::coupling::{Capsule, CapsuleDiagnostics, CoupledStep};
+use crate::fluid::time::{History, StepController};
+use crate::fluid::{
+    BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, StepSystem,
+};
+use crate::membrane::Membrane;
+use crate::mesh::Mesh;
+use crate::plan::{Plan, TimeTreatment, WorkCounters};
+use crate::scene::{NonlinearScheme, Scene, TimeStepSpec};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// A running simulation of one scene.
+pub struct Simulation {
+    /// The scene, as given (written into the run folder; the solver reads the plan).
+    pub scene: Scene,
+    /// What the scene calls for.
+    pub plan: Plan,
+    /// The flow solver (problem, operators, factorisations).
+    pub fluid: FluidSolver,
+    /// The solution history (velocity and pressure dofs).
+    pub history: History,
+    /// The step-size controller of an adaptive plan.
+    controller: Option<StepController>,
+    /// The step size the next step tries (s).
+    dt_s: f64,
+    /// The velocity scale of the stopping tests (m/s): the largest inflow or wall speed.
+    velocity_scale: f64,
+    /// The scene's capsules, those that have left through the outlet included.
+    capsules: Vec<Capsule>,
+    /// The solver of the coupled fluid-membrane step, its factorisations kept between steps.
+    coupled: CoupledStep,
+    /// Each capsule's own pressure `p_c` at the last accepted step (Pa).
+    capsule_pressures: Vec<f64>,
+    /// The capsules' diagnostics at the last accepted step, computed once there (the pressure means loop over
+    /// the mesh) for the log, the frames and the summary alike.
+    capsule_diagnostics: Vec<CapsuleDiagnostics>,
+    /// The steady no-capsule pressure drop of the same channel (Pa), when the plan asks for it.
+    reference_dp: Option<f64>,
+    /// Steps, peak, extra pressure, the capsules' extremes.
+    stats: RunStatistics,
+}
+
+impl Simulation {
+    /// Builds the problem of a validated scene.
+    pub fn new(scene: Scene) -> Self {
+        let plan = Plan::from_scene(&scene);
+        let geometry = scene.channel.geometry();
+        let (nx, ny) = scene.numerics.mesh.elements();
+        let mesh = Mesh::channel(&geometry, nx, ny);
+        let params = FluidParameters {
+            density: scene.fluid.density_kg_per_m3,
+            viscosity: scene.fluid.viscosity_pa_s,
+            inertia: plan.inertia,
+        };
+        let flow = ChannelFlow {
+            mean_velocity_m_per_s: scene.inflow.mean_velocity_m_per_s(geometry.height_m),
+            ramp: scene.inflow.ramp.clone(),
+            top_wall_m_per_s: scene.walls.top_velocity_m_per_s(),
+            bottom_wall_m_per_s: scene.walls.bottom_velocity_m_per_s(),
+        };
+        let velocity_scale = (1.5 * flow.mean_velocity_m_per_s.abs())
+            .max(flow.top_wall_m_per_s.abs())
+            .max(flow.bottom_wall_m_per_s.abs())
+            .max(1e-12);
+        let problem = FluidProblem::new(mesh.clone(), params, BoundaryData::Channel(flow.clone()));
+        let n = problem.n_dofs();
+        let capsules: Vec<Capsule> = scene.capsules.iter().map(|c| Capsule::from_spec(c, &mesh)).collect();
+        let (controller, dt_s) = match plan.time_step {
+            TimeStepSpec::Fixed { dt_s } => (None, dt_s),
+            TimeStepSpec::Adaptive { tolerance, initial_dt_s, min_dt_s, max_dt_s } => {
+                (Some(StepController { tolerance, min_step_s: min_dt_s, max_step_s: max_dt_s }), initial_dt_s)
+            }
+        };
+        let reference_dp = plan
+            .reference_solve
+            .then(|| {
+                let reference = FluidProblem::new(mesh, params, BoundaryData::Channel(flow));
+                // Newton whatever the scene's scheme: a linearly implicit steady solve from rest would be Stokes.
+                let newton = NonlinearSettings { scheme: NonlinearScheme::Newton, ..plan.nonlinear };
+                Self::reference_pressure_drop(reference, &newton, velocity_scale)
+            })
+            .flatten();
+        let capsule_diagnostics =
+            capsules.iter().enumerate().map(|(i, c)| c.diagnostics(i + 1, &problem, &vec![0.0; n], 0.0)).collect();
+        Simulation {
+            fluid: FluidSolver::new(problem),
+            history: History::new(0.0, vec![0.0; n]),
+            controller,
+            dt_s,
+            velocity_scale,
+            coupled: CoupledStep::new(),
+            capsule_pressures: vec![0.0; capsules.len()],
+            stats: RunStatistics::new(capsules.len()),
+            capsules,
+            capsule_diagnostics,
+            reference_dp,
+            plan,
+            scene,
+        }
+    }
+
+    /// The steady pressure drop of the flow at full inflow without capsules (Pa): one steady solve on a
+    /// separate copy of the problem, so the run's own counters and factorisations are not touched.
+    fn reference_pressure_drop(problem: FluidProblem, nonlinear: &NonlinearSettings, scale: f64) -> Option<f64> {
+        let mut solver = FluidSolver::new(problem);
+        // Long after any ramp: the boundary data are at their full value.
+        let t = 1e6;
+        let mut rhs = vec![0.0; solver.problem.n_dofs()];
+        solver.problem.add_external_loads(t, &mut rhs);
+        let guess = vec![0.0; rhs.len()];
+        let system =
+            StepSystem { c: 0.0, rhs: &rhs, t_s: t, guess: &guess, extrapolated: &guess, velocity_scale: scale };
+        let (u, _) = solver.solve(system, nonlinear).ok()?;
+        Some(solver.problem.pressure_drop(&u))
+    }
+
+    /// The discrete problem.
+    pub fn problem(&self) -> &FluidProblem {
+        &self.fluid.problem
+    }
+
+    /// Current time (s).
+    pub fn time(&self) -> f64 {
+        self.history.time()
+    }
+
+    /// Current solution: velocity dofs then pressure dofs (SI).
+    pub fn solution(&self) -> &[f64] {
+        self.history.current()
+    }
+
+    /// The membranes of the capsules in the channel, in the scene's order (positions in m); the same capsules,
+    /// in the same order, as [`Simulation::capsule_diagnostics`].
+    pub fn membranes(&self) -> Vec<&Membrane> {
+        self.capsules.iter().filter(|c| c.in_channel()).map(|c| &c.membrane).collect()
+    }
+
+    /// All the scene's capsules, in its order, those that have left through the outlet included.
+    pub fn capsules(&self) -> &[Capsule] {
+        &self.capsules
+    }
+
+    /// The diagnostics of each capsule in the channel at the last accepted step, or at the start (SI units);
+    /// each names its capsule's number in the scene.
+    pub fn capsule_diagnostics(&self) -> &[CapsuleDiagnostics] {
+        &self.capsule_diagnostics
+    }
+
+    /// Each capsule's own pressure `p_c` (Pa): the constant the pressure jumps by across its membrane on top
+    /// of the element pressures (see [`crate::coupling::step`]).
+    pub fn capsule_pressures(&self) -> &[f64] {
+        &self.capsule_pressures
+    }
+
+    /// The pressure (Pa) at each mesh node: the mean of the discontinuous element pressures around the node,
+    /// plus the pressure `p_c` of a capsule that contains it.
+    pub fn nodal_pressure(&self) -> Vec<f64> {
+        let p = &self.fluid.problem;
+        let x = self.history.current();
+        let n = p.mesh.nodes.len();
+        let mut pressure = vec![0.0; n];
+        let mut count = vec![0.0; n];
+        for (e, nodes) in p.mesh.elements.iter().enumerate() {
+            for &node in nodes {
+                pressure[node] += p.pressure_at(x, e, p.mesh.nodes[node]);
+                count[node] += 1.0;
+            }
+        }
+        for (i, v) in pressure.iter_mut().enumerate() {
+            *v /= count[i];
+            for (c, pc) in self.capsules.iter().zip(&self.capsule_pressures) {
+                if c.in_channel() && c.membrane.contains(p.mesh.nodes[i]) {
+                    *v += pc;
+                }
+            }
+        }
+        pressure
+    }
+
+    /// The largest pressure drop of the accepted steps so far (Pa) and its time (s); `None` before the first
+    /// step. The one record of the peak: the log, the summary, the server's run list and the frames read it here.
+    pub fn peak_pressure_drop(&self) -> Option<(f64, f64)> {
+        self.stats.peak
+    }
+
+    /// What the run has done so far: steps, peak, extra pressure, the capsules' extremes.
+    pub fn statistics(&self) -> &RunStatistics {
+        &self.stats
+    }
+
+    /// The end time (s).
+    pub fn end_time(&self) -> f64 {
+        self.plan.end_time_s
+    }
+
+    /// The work counters so far.
+    pub fn counters(&self) -> WorkCounters {
+        self.fluid.problem.counters
+    }
+
+    /// True when there is nothing left to compute.
+    pub fn is_finished(&self) -> bool {
+        if self.plan.is_steady() {
+            self.stats.steps > 0
+        } else {
+            self.end_time() - self.time() <= 1e-6 * self.dt_s
+        }
+    }
+
+    /// The mean inflow velocity at `t_s` (m/s).
+    pub fn inflow_velocity(&self, t_s: f64) -> f64 {
+        match &self.fluid.problem.boundary {
+            BoundaryData::Channel(flow) => flow.mean_velocity_at(t_s),
+            BoundaryData::Exact(_) => f64::NAN,
+        }
+    }
+
+    /// The outcome so far, with the given status and reason.
+    pub fn outcome(&self, status: RunStatus, reason: impl Into<String>) -> RunOutcome {
+        RunOutcome {
+            status,
+            reason: reason.into(),
+            time_s: self.time(),
+            steps: self.stats.steps,
+            peak_pressure_drop_pa: self.stats.peak.map_or(0.0, |p| p.0),
+            peak_time_s: self.stats.peak.map_or(0.0, |p| p.1),
+            final_pressure_drop_pa: self.stats.last_pressure_drop_pa,
+            wall_time_s: self.stats.wall_time_s(),
+            counters: self.counters(),
+            reference_pressure_drop_pa: self.reference_dp,
+            extra_pressure_pa: self.stats.extra.map(|e| e.0),
+            extra_pressure_time_s: self.stats.extra.map(|e| e.1),
+            capsules: self
+                .capsules
+                .iter()
+                .zip(&self.stats.capsule_extremes)
+                .map(|(c, ext)| {
+                    let d = c.membrane.diagnostics();
+                    CapsuleSummary {
+                        final_area_change_pct: 100.0 * (d.area_m2 / c.initial_area_m2() - 1.0),
+                        max_abs_area_change_pct: ext.0,
+                        final_points: d.points,
+                        wall_contacts: c.wall_contacts(),
+                        max_taylor_deformation: ext.1,
+                        left_through_outlet_s: c.left_at_s(),
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    /// Runs to the end, reporting every step to `observers`; `stop` (when set by another thread) ends the run
+    /// after the current step. Observer errors (a full disk) end the run too, with the reason.
+    pub fn run(&mut self, observers: &mut [&mut dyn Observer], stop: Option<&AtomicBool>) -> RunOutcome {
+        self.stats.started = Instant::now();
+        for o in observers.iter_mut() {
+            if let Err(e) = o.started(self) {
+                return self.finish(observers, RunStatus::Failed, format!("could not start the output: {e}"));
+            }
+        }
+        while !self.is_finished() {
+            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                let reason = format!("stopped on request at t = {:.6} s", self.time());
+                return self.finish(observers, RunStatus::Stopped, reason);
+            }
+            match self.step() {
+                Ok(record) => {
+                    for o in observers.iter_mut() {
+                        if let Err(e) = o.step(self, &record) {
+                            return self.finish(
+                                observers,
+                                RunStatus::Failed,
+                                format!("could not write the output: {e}"),
+                            );
+                        }
+                    }
+                }
+                Err(e) => return self.finish(observers, RunStatus::Failed, e.to_string()),
+            }
+        }
+        let reason = if self.plan.is_steady() {
+            "steady solution computed".to_string()
+        } else {
+            format!("reached the end time {} s", self.end_time())
+        };
+        self.finish(observers, RunStatus::Completed, reason)
+    }
+
+    fn finish(&mut self, observers: &mut [&mut dyn Observer], status: RunStatus, reason: String) -> RunOutcome {
+        let outcome = self.outcome(status, reason);
+        for o in observers.iter_mut() {
+            // The run is over either way; a failure to write the summary is reported by the observer itself.
+            let _ = o.finished(self, &outcome);
+        }
+        outcome
+    }
+}
+
+impl TimeTreatment {
+    /// A short name for logs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            TimeTreatment::Steady => "steady",
+            TimeTreatment::FixedStep => "fixed-step",
+            TimeTreatment::AdaptiveStep => "adaptive-step",
+        }
+    }
+}

@@ -1,0 +1,69 @@
+//! The running figures of a run, updated once per accepted step: how many steps, the peak pressure drop, the
+//! extra pressure over the no-capsule reference, each capsule's extremes. The run's outcome, the log and the
+//! server read them here; nobody tracks them again.
+
+use crate::coupling::CapsuleDiagnostics;
+use std::time::Instant;
+
+/// What a run has done so far.
+#[derive(Clone, Debug)]
+pub struct RunStatistics {
+    /// Accepted steps (the steady solve counts as one).
+    pub steps: u64,
+    /// When the run started (wall clock).
+    pub started: Instant,
+    /// The largest pressure drop of the accepted steps (Pa) and its time (s).
+    pub peak: Option<(f64, f64)>,
+    /// The pressure drop of the last accepted step (Pa).
+    pub last_pressure_drop_pa: f64,
+    /// The largest `dp - reference` after the inflow ramp (Pa) and its time (s).
+    pub extra: Option<(f64, f64)>,
+    /// For each of the scene's capsules: its largest `|area change|` (percent) and Taylor deformation.
+    pub capsule_extremes: Vec<(f64, f64)>,
+}
+
+impl RunStatistics {
+    /// Nothing done yet, for a scene with `capsules` capsules.
+    pub fn new(capsules: usize) -> Self {
+        RunStatistics {
+            steps: 0,
+            started: Instant::now(),
+            peak: None,
+            last_pressure_drop_pa: 0.0,
+            extra: None,
+            capsule_extremes: vec![(0.0, 0.0); capsules],
+        }
+    }
+
+    /// Counts an accepted step ending at `t_s` with pressure drop `dp_pa`: the peak; the extra pressure over
+    /// `reference_pa` once `t_s` is past `ramp_end_s`; the capsules' extremes from their diagnostics.
+    pub fn record(
+        &mut self,
+        t_s: f64,
+        dp_pa: f64,
+        reference_pa: Option<f64>,
+        ramp_end_s: f64,
+        capsules: &[CapsuleDiagnostics],
+    ) {
+        self.steps += 1;
+        if self.peak.is_none_or(|(peak, _)| dp_pa > peak) {
+            self.peak = Some((dp_pa, t_s));
+        }
+        self.last_pressure_drop_pa = dp_pa;
+        if let Some(reference) = reference_pa {
+            if t_s >= ramp_end_s && self.extra.is_none_or(|(e, _)| dp_pa - reference > e) {
+                self.extra = Some((dp_pa - reference, t_s));
+            }
+        }
+        for d in capsules {
+            let ext = &mut self.capsule_extremes[d.capsule - 1];
+            ext.0 = ext.0.max(d.area_change_pct.abs());
+            ext.1 = ext.1.max(d.membrane.taylor_deformation);
+        }
+    }
+
+    /// Wall-clock time since the run started (s).
+    pub fn wall_time_s(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+}

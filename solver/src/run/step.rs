@@ -1,0 +1,355 @@
+//! One time step, stage by stage. [`Simulation::step`] reads as the algorithm:
+//!
+//! 1. **size**: the step `h`, fixed or from the controller, stretched so no sliver is left before the end;
+//! 2. **system**: the BDF coefficients, the right-hand side `-(1/h) M (a1 u_n + a2 u_{n-1})` plus the loads,
+//!    the predictor and the extrapolated velocity;
+//! 3. **solve**: the flow at `t + h` (Stokes, Oseen, semi-implicit or Newton, [`crate::fluid::solve`]), with
+//!    the capsules' membranes and pressures when there are any ([`crate::coupling::step`]);
+//! 4. **verdict**: a failed solve shortens an adaptive step (a fixed step fails the run); the local error from
+//!    the predictor (Milne's device) is judged by the controller; a solution that blew up ends the run;
+//! 5. **capsules**: each capsule takes its new positions, or leaves through the outlet;
+//! 6. **record**: the state goes into the history, the statistics and the capsules' diagnostics are updated,
+//!    and the step's record is returned for the observers.
+
+use super::{RunError, Simulation, StepRecord};
+use crate::coupling::{Capsule, MembraneStep, Stencil, WallContact};
+use crate::fluid::time::History;
+use crate::fluid::{BoundaryData, SolveError, SolveReport, StepSystem};
+use crate::scene::CouplingKind;
+
+/// A step being tried: its size, BDF coefficients and system data.
+struct Trial {
+    /// Time at the start (s).
+    t: f64,
+    /// Step size (s).
+    h: f64,
+    /// BDF coefficients `[a0, a1, a2]` of this step size and the history's.
+    coefficients: [f64; 3],
+    /// The right-hand side: BDF history and loads at `t + h`.
+    rhs: Vec<f64>,
+    /// The predictor (Newton's starting iterate and the error estimate's reference).
+    predicted: Vec<f64>,
+    /// The linearly extrapolated velocity (the convecting field of the linearised schemes).
+    extrapolated: Vec<f64>,
+}
+
+impl Trial {
+    /// The step's system for the fluid solvers.
+    fn system(&self, velocity_scale: f64) -> StepSystem<'_> {
+        StepSystem {
+            c: self.coefficients[0] / self.h,
+            rhs: &self.rhs,
+            t_s: self.t + self.h,
+            guess: &self.predicted,
+            extrapolated: &self.extrapolated,
+            velocity_scale,
+        }
+    }
+}
+
+/// What a solve of the trial gave.
+struct Solution {
+    /// The fluid dofs at `t + h`.
+    u: Vec<f64>,
+    /// What the nonlinear solve did.
+    report: SolveReport,
+    /// Each capsule in the channel's new positions (m), not yet accepted.
+    positions: Vec<Vec<[f64; 2]>>,
+}
+
+impl Simulation {
+    /// Advances by one accepted step (or does the steady solve).
+    ///
+    /// # Errors
+    /// [`RunError`] when no acceptable step can be found or the solution diverges; the state is then the last
+    /// accepted one.
+    pub fn step(&mut self) -> Result<StepRecord, RunError> {
+        if self.plan.is_steady() {
+            return self.steady_solve();
+        }
+        let mut rejected = 0u32;
+        loop {
+            let trial = self.trial(self.step_size());
+            let solution = match self.solve(&trial) {
+                Ok(solution) => solution,
+                Err(e) => {
+                    rejected += 1;
+                    self.shorten_after_failure(&trial, e)?;
+                    continue;
+                }
+            };
+            let error = self.error_estimate(&trial, &solution.u);
+            if !self.controller_accepts(&trial, error)? {
+                rejected += 1;
+                continue;
+            }
+            self.check_blow_up(&trial, &solution)?;
+            self.move_capsules(&trial, &solution)?;
+            let dp = self.fluid.problem.pressure_drop(&solution.u);
+            self.history.push(trial.h, solution.u);
+            return Ok(self.record(trial.h, dp, &solution.report, error, rejected));
+        }
+    }
+
+    /// Stage 1: the size of the next step (s). Stretched slightly rather than leave a sliver before the end
+    /// time; a remainder equal to the step up to round-off keeps the step, so a fixed-step run never
+    /// refactorises for its last step.
+    fn step_size(&self) -> f64 {
+        let remaining = self.end_time() - self.time();
+        let keep = remaining > 1.05 * self.dt_s || (remaining - self.dt_s).abs() <= 1e-6 * self.dt_s;
+        if keep {
+            self.dt_s
+        } else {
+            remaining
+        }
+    }
+
+    /// Stage 2: the BDF system of a step of size `h` from the current state.
+    fn trial(&self, h: f64) -> Trial {
+        let t = self.time();
+        let [a0, a1, a2] = self.history.coefficients(h);
+        let problem = &self.fluid.problem;
+        let mut rhs = vec![0.0; problem.n_dofs()];
+        problem.add_mass_times(self.history.current(), -a1 / h, &mut rhs);
+        if let Some(prev) = self.history.previous() {
+            problem.add_mass_times(prev, -a2 / h, &mut rhs);
+        }
+        problem.add_external_loads(t + h, &mut rhs);
+        Trial {
+            t,
+            h,
+            coefficients: [a0, a1, a2],
+            rhs,
+            predicted: self.history.predict(h),
+            extrapolated: self.history.extrapolate_linear(h),
+        }
+    }
+
+    /// Stage 3: the flow alone, or coupled with the capsules in the channel.
+    fn solve(&mut self, trial: &Trial) -> Result<Solution, SolveError> {
+        let system = trial.system(self.velocity_scale);
+        if !self.capsules.iter().any(Capsule::in_channel) {
+            let (u, report) = self.fluid.solve(system, &self.plan.nonlinear)?;
+            return Ok(Solution { u, report, positions: Vec::new() });
+        }
+        self.coupled_solve(trial)
+    }
+
+    /// Solves one step with the capsules, the membrane force taken as the plan says (implicit, or the paper's
+    /// explicit: forces at `X_n`, then `X_{n+1} = X_n + dt U(X_n)`), both with the capsules' pressures (see
+    /// [`crate::coupling::step`]). The capsules keep their positions; the new ones are returned.
+    fn coupled_solve(&mut self, trial: &Trial) -> Result<Solution, SolveError> {
+        let Trial { h, coefficients: [a0, a1, a2], .. } = *trial;
+        let mesh = &self.fluid.problem.mesh;
+        let explicit = self.plan.coupling == CouplingKind::Explicit;
+        let in_channel: Vec<&Capsule> = self.capsules.iter().filter(|c| c.in_channel()).collect();
+        let mut membranes = Vec::with_capacity(in_channel.len());
+        let mut stencils = Vec::with_capacity(in_channel.len());
+        let mut history = Vec::with_capacity(in_channel.len());
+        let mut target_areas = Vec::with_capacity(in_channel.len());
+        for c in in_channel {
+            // B and B^T are evaluated at X_n (always in the mesh: accepted positions are confined). Evaluating
+            // them at the extrapolated X* would make the coupling second order, but it is unstable for steps
+            // above about 2 ms: measured on a circle in Stokes flow with dt = 10 ms, the Taylor deformation
+            // doubled every step from 1e-5 to 0.2; at X_n it stays at 1e-5.
+            let s: Vec<Stencil> = c.stencils(mesh).map_err(|_| SolveError::NotFinite)?;
+            membranes.push(c.membrane.clone());
+            stencils.push(s);
+            target_areas.push(c.target_area());
+            history.push(if explicit {
+                c.membrane.points().iter().map(|x| [x[0] / h, x[1] / h]).collect()
+            } else {
+                c.history_term(a1, a2, h)
+            });
+        }
+        let step = MembraneStep {
+            membranes: &mut membranes,
+            stencils: &stencils,
+            history: &history,
+            target_areas: &target_areas,
+            c: if explicit { 1.0 / h } else { a0 / h },
+            coupling: self.plan.coupling,
+            contact: self.plan.wall_contact_range_elements.map(|range_elements| WallContact {
+                geometry: mesh.geometry,
+                range_elements,
+                ny: mesh.ny,
+            }),
+        };
+        let kind = self.plan.linear_system.expect("a plan with capsules names its linear system");
+        let system = trial.system(self.velocity_scale);
+        let (u, pc, report) = self.coupled.solve_by(kind, &mut self.fluid, system, &self.plan.nonlinear, step)?;
+        let slots = self.capsule_pressures.iter_mut().zip(&self.capsules).filter(|(_, c)| c.in_channel());
+        for ((slot, _), p) in slots.zip(pc) {
+            *slot = p;
+        }
+        Ok(Solution { u, report, positions: membranes.into_iter().map(|m| m.points().to_vec()).collect() })
+    }
+
+    /// Stage 4a: a failed solve. An adaptive step is halved and tried again, down to the controller's
+    /// smallest step; a fixed step is never shortened, so the run fails.
+    fn shorten_after_failure(&mut self, trial: &Trial, e: SolveError) -> Result<(), RunError> {
+        self.fluid.problem.counters.steps_rejected += 1;
+        let Some(ctrl) = self.controller else {
+            let cause = format!("{e}{}", self.compression_hint());
+            return Err(RunError::FixedStepFailed { t_s: trial.t, dt_s: trial.h, cause });
+        };
+        self.dt_s = 0.5 * trial.h;
+        if self.dt_s < ctrl.min_step_s {
+            return Err(RunError::StepTooSmall {
+                t_s: trial.t,
+                dt_s: self.dt_s,
+                min_dt_s: ctrl.min_step_s,
+                cause: format!("{e}{}", self.compression_hint()),
+            });
+        }
+        Ok(())
+    }
+
+    /// Stage 4b: the estimated relative local error of the velocity (Milne's device: the difference between
+    /// the solution and the predictor, scaled by the history's error factor), when the history allows one.
+    fn error_estimate(&self, trial: &Trial, u: &[f64]) -> Option<f64> {
+        let n_vel = self.fluid.problem.n_velocity_dofs();
+        let scale = self.velocity_scale.max(self.fluid.problem.max_speed(u));
+        self.history.error_factor(trial.h).map(|f| {
+            let diff = u[..n_vel].iter().zip(&trial.predicted[..n_vel]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            (f * diff).abs() / scale
+        })
+    }
+
+    /// Stage 4c: the controller's verdict on the error (always yes for a fixed step, or without an estimate).
+    /// A rejected step sets the size of the next try; an accepted one the size of the next step.
+    fn controller_accepts(&mut self, trial: &Trial, error: Option<f64>) -> Result<bool, RunError> {
+        let (Some(ctrl), Some(err)) = (self.controller, error) else {
+            return Ok(true);
+        };
+        let next = ctrl.next_step(trial.h, err);
+        if !ctrl.accepts(err) {
+            self.fluid.problem.counters.steps_rejected += 1;
+            if trial.h <= ctrl.min_step_s * (1.0 + 1e-9) {
+                return Err(RunError::StepTooSmall {
+                    t_s: trial.t,
+                    dt_s: next,
+                    min_dt_s: ctrl.min_step_s,
+                    cause: format!("local error {err:.3e} above tolerance {:.3e}", ctrl.tolerance),
+                });
+            }
+            self.dt_s = next;
+            return Ok(false);
+        }
+        // A step cut short by the end time does not set the next size.
+        if trial.h == self.dt_s || trial.h >= self.end_time() - trial.t {
+            self.dt_s = next;
+        }
+        Ok(true)
+    }
+
+    /// Stage 4d: a solution that blew up ends the run.
+    fn check_blow_up(&self, trial: &Trial, solution: &Solution) -> Result<(), RunError> {
+        let t = trial.t + trial.h;
+        let scale = self.velocity_scale.max(self.fluid.problem.max_speed(&solution.u));
+        if scale > 1e6 * self.velocity_scale.max(1e-3) {
+            let cause = format!("largest speed {scale:.3e} m/s{}", self.compression_hint());
+            return Err(RunError::Diverged { t_s: t, cause });
+        }
+        if solution.positions.iter().flatten().any(|p: &[f64; 2]| !p.iter().all(|v| v.is_finite())) {
+            return Err(RunError::Diverged { t_s: t, cause: "a membrane position is not finite".into() });
+        }
+        Ok(())
+    }
+
+    /// Stage 5: each capsule in the channel takes its new positions, or leaves the flow when it has reached
+    /// the outlet.
+    fn move_capsules(&mut self, trial: &Trial, solution: &Solution) -> Result<(), RunError> {
+        let t = trial.t + trial.h;
+        let mesh = &self.fluid.problem.mesh;
+        let made_up = solution.report.area_made_up_m2.iter().copied().chain(std::iter::repeat(0.0));
+        let in_channel = self.capsules.iter_mut().enumerate().filter(|(_, c)| c.in_channel());
+        for (((i, capsule), new), made_up) in in_channel.zip(&solution.positions).zip(made_up) {
+            if Capsule::reaches_outlet(mesh, new) {
+                capsule.leave(t);
+                self.capsule_pressures[i] = 0.0;
+                continue;
+            }
+            capsule.accept(mesh, new.clone(), trial.h, made_up).map_err(|cause| RunError::CapsuleLeft {
+                t_s: t,
+                capsule: i + 1,
+                cause,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// The one solve of a steady plan.
+    fn steady_solve(&mut self) -> Result<StepRecord, RunError> {
+        let problem = &self.fluid.problem;
+        let mut rhs = vec![0.0; problem.n_dofs()];
+        problem.add_external_loads(0.0, &mut rhs);
+        let guess = self.history.current().to_vec();
+        let system = StepSystem {
+            c: 0.0,
+            rhs: &rhs,
+            t_s: 0.0,
+            guess: &guess,
+            extrapolated: &guess,
+            velocity_scale: self.velocity_scale,
+        };
+        let (u, report) = self.fluid.solve(system, &self.plan.nonlinear)?;
+        let dp = self.fluid.problem.pressure_drop(&u);
+        self.history = History::new(0.0, u);
+        Ok(self.record(0.0, dp, &report, None, 0))
+    }
+
+    /// Stage 6: counts the accepted step (already in the history), updates the statistics and the capsules'
+    /// diagnostics, and returns the step's record.
+    fn record(&mut self, h: f64, dp: f64, report: &SolveReport, error: Option<f64>, rejected: u32) -> StepRecord {
+        self.fluid.problem.counters.steps_accepted += 1;
+        let t = self.time();
+        self.capsule_diagnostics = self
+            .capsules
+            .iter()
+            .zip(&self.capsule_pressures)
+            .enumerate()
+            .filter(|(_, (c, _))| c.in_channel())
+            .map(|(i, (c, &pc))| c.diagnostics(i + 1, &self.fluid.problem, self.history.current(), pc))
+            .collect();
+        let ramp_end_s = match &self.fluid.problem.boundary {
+            BoundaryData::Channel(flow) => flow.ramp.end_time_s(),
+            BoundaryData::Exact(_) => 0.0,
+        };
+        self.stats.record(t, dp, self.reference_dp, ramp_end_s, &self.capsule_diagnostics);
+        StepRecord {
+            step: self.stats.steps,
+            time_s: t,
+            dt_s: h,
+            inflow_velocity_m_per_s: self.inflow_velocity(t),
+            pressure_drop_pa: dp,
+            newton_iterations: report.iterations,
+            residual: report.residuals.last().copied().unwrap_or(0.0),
+            error_estimate: error,
+            rejected,
+            wall_time_s: self.stats.wall_time_s(),
+            capsules: self.capsule_diagnostics.clone(),
+        }
+    }
+
+    /// A note for a failed step when a membrane was under compression at the last accepted step: a law
+    /// without prestress (Hookean, neo-Hookean) goes slack where the capsule is squeezed, and a membrane with
+    /// negative tension and no bending rigidity crumples at the point spacing (measured: C2's capsule with
+    /// either law diverges at the throat at 5 ms steps; with a bending modulus of 1e-11 N m it passes).
+    fn compression_hint(&self) -> String {
+        let Some(d) = self.capsule_diagnostics.iter().find(|d| d.membrane.min_tension_n_per_m < 0.0) else {
+            return String::new();
+        };
+        let bending = self.capsules[d.capsule - 1].membrane.bending_modulus_n_m() > 0.0;
+        format!(
+            "; capsule {}'s membrane was under compression (smallest tension {:.3e} N/m){}",
+            d.capsule,
+            d.membrane.min_tension_n_per_m,
+            if bending {
+                ": a stiffer capsules[].membrane.bending_modulus_n_m, or a smaller step, may hold it"
+            } else {
+                ": without bending rigidity it crumples at the point spacing; give capsules[].membrane.bending_modulus_n_m (e.g. 1e-11 N m with spontaneous_curvature_per_mm = 1/R), or use the paper's prestressed law"
+            }
+        )
+    }
+}
