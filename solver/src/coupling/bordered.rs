@@ -208,17 +208,13 @@ impl CoupledSystem for BorderedSystem {
         Ok(())
     }
 
-    fn solve_unit_constraint(&mut self, fluid: &mut FluidSolver, ci: usize) -> Result<Vec<f64>, SolveError> {
-        let (n_f, n_m, n_c) = self.sizes;
-        let mut z = vec![0.0; n_f + n_m + n_c];
-        z[n_f + n_m + ci] = 1.0;
-        self.lu.solve_in_place(&mut z, &mut fluid.problem.counters)?;
-        Ok(z)
+    fn solve_in_place(&mut self, fluid: &mut FluidSolver, x: &mut [f64]) -> Result<(), SolveError> {
+        self.lu.solve_in_place(x, &mut fluid.problem.counters)?;
+        Ok(())
     }
 
     fn displacements(
         &self,
-        _fluid: &FluidSolver,
         step: &MembraneStep,
         x: &[f64],
         _kinematic: Option<&[Vec<[f64; 2]>]>,

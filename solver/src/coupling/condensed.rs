@@ -215,21 +215,12 @@ impl CoupledSystem for CondensedSystem {
         Ok(())
     }
 
-    fn solve_unit_constraint(&mut self, fluid: &mut FluidSolver, ci: usize) -> Result<Vec<f64>, SolveError> {
-        let (n_f, n_c) = self.sizes;
-        let mut z = vec![0.0; n_f + n_c];
-        z[n_f + ci] = 1.0;
-        self.ldlt.solve_in_place(&mut z, &mut fluid.problem.counters)?;
-        Ok(z)
+    fn solve_in_place(&mut self, fluid: &mut FluidSolver, x: &mut [f64]) -> Result<(), SolveError> {
+        self.ldlt.solve_in_place(x, &mut fluid.problem.counters)?;
+        Ok(())
     }
 
-    fn displacements(
-        &self,
-        _fluid: &FluidSolver,
-        step: &MembraneStep,
-        x: &[f64],
-        kinematic: Option<&[Vec<[f64; 2]>]>,
-    ) -> Vec<Vec<[f64; 2]>> {
+    fn displacements(&self, step: &MembraneStep, x: &[f64], kinematic: Option<&[Vec<[f64; 2]>]>) -> Vec<Vec<[f64; 2]>> {
         // The eliminated kinematic rows: dX = (B^T du - f_x) / c, or B^T z / c for a direction.
         let n_f = self.sizes.0;
         step.stencils

@@ -174,17 +174,11 @@ pub(crate) trait CoupledSystem {
     fn factorize(&mut self, fluid: &mut FluidSolver) -> Result<(), SolveError>;
     /// Replaces the residual `f` by the update `-J^-1 f`.
     fn solve_update(&mut self, fluid: &mut FluidSolver, f: &mut [f64]) -> Result<(), SolveError>;
-    /// The solution for a unit right-hand side in capsule `ci`'s constraint row.
-    fn solve_unit_constraint(&mut self, fluid: &mut FluidSolver, ci: usize) -> Result<Vec<f64>, SolveError>;
+    /// Replaces `x` by `J^-1 x` with the current factorisation.
+    fn solve_in_place(&mut self, fluid: &mut FluidSolver, x: &mut [f64]) -> Result<(), SolveError>;
     /// Each point's displacement (m) given by the solution `x`: an update (`kinematic` given, the iterate's
     /// kinematic residual) or a direction of the area correction (`None`).
-    fn displacements(
-        &self,
-        fluid: &FluidSolver,
-        step: &MembraneStep,
-        x: &[f64],
-        kinematic: Option<&[Vec<[f64; 2]>]>,
-    ) -> Vec<Vec<[f64; 2]>>;
+    fn displacements(&self, step: &MembraneStep, x: &[f64], kinematic: Option<&[Vec<[f64; 2]>]>) -> Vec<Vec<[f64; 2]>>;
     /// Where the capsules' pressures are among the unknowns (after `prepare`).
     fn pressure_offset(&self) -> usize;
 }
@@ -339,7 +333,7 @@ fn drive<S: CoupledSystem>(
             // The exact end-of-step areas: one more solve per capsule with a target (once per factorisation),
             // and the multipliers that meet the targets.
             let base: Vec<Vec<[f64; 2]>> = sys
-                .displacements(fluid, &step, &f, Some(&kinematic))
+                .displacements(&step, &f, Some(&kinematic))
                 .into_iter()
                 .zip(step.membranes.iter())
                 .map(|(d, m)| m.points().iter().zip(d).map(|(p, d)| [p[0] + d[0], p[1] + d[1]]).collect())
@@ -347,11 +341,12 @@ fn drive<S: CoupledSystem>(
             if area_directions.is_none() {
                 let (mut directions, mut solutions) = (Vec::with_capacity(n_c), Vec::with_capacity(n_c));
                 for (ci, target) in step.target_areas.iter().enumerate() {
-                    let z = match target {
-                        Some(_) => sys.solve_unit_constraint(fluid, ci)?,
-                        None => vec![0.0; n],
-                    };
-                    directions.push(sys.displacements(fluid, &step, &z, None));
+                    let mut z = vec![0.0; n];
+                    if target.is_some() {
+                        z[p_offset + ci] = 1.0;
+                        sys.solve_in_place(fluid, &mut z)?;
+                    }
+                    directions.push(sys.displacements(&step, &z, None));
                     solutions.push(z);
                 }
                 area_directions = Some((directions, solutions));
@@ -363,7 +358,7 @@ fn drive<S: CoupledSystem>(
         pc.iter_mut().zip(&f[p_offset..p_offset + n_c]).for_each(|(p, d)| *p += d);
         let du = f[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let mut dx = 0.0f64;
-        let displacements = sys.displacements(fluid, &step, &f, Some(&kinematic));
+        let displacements = sys.displacements(&step, &f, Some(&kinematic));
         for (membrane, d) in step.membranes.iter_mut().zip(displacements) {
             for (p, d) in membrane.points_mut().iter_mut().zip(d) {
                 for r in 0..2 {
