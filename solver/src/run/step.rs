@@ -15,7 +15,16 @@ use super::{RunError, Simulation, StepRecord};
 use crate::coupling::{Capsule, MembraneStep, Stencil, WallContact};
 use crate::fluid::time::History;
 use crate::fluid::{BoundaryData, SolveError, SolveReport, StepSystem};
-use crate::scene::CouplingKind;
+use crate::scene::{CouplingKind, TimeStepSpec};
+
+/// How many times a fixed step may be halved to get past a step that failed, before the run fails: a 5 ms step
+/// down to 78 us.
+pub const FIXED_STEP_HALVINGS: u32 = 6;
+
+/// The factor by which the largest speed may grow in one step. A flow driven by the inflow ramp, the walls or
+/// a membrane changes its largest speed by a few percent per step; an unstable step multiplies it (measured:
+/// by about 1000 per step when the explicit convection of C4 at ten times its flow rate blows up at 5 ms).
+pub const SPEED_GROWTH_LIMIT: f64 = 100.0;
 
 /// A step being tried: its size, BDF coefficients and system data.
 struct Trial {
@@ -74,7 +83,7 @@ impl Simulation {
                 Ok(solution) => solution,
                 Err(e) => {
                     rejected += 1;
-                    self.shorten_after_failure(&trial, e)?;
+                    self.retry_smaller(&trial, e.to_string())?;
                     continue;
                 }
             };
@@ -83,10 +92,15 @@ impl Simulation {
                 rejected += 1;
                 continue;
             }
-            self.check_blow_up(&trial, &solution)?;
+            if let Err(cause) = self.check_physical(&trial, &solution) {
+                rejected += 1;
+                self.retry_smaller(&trial, cause)?;
+                continue;
+            }
             self.move_capsules(&trial, &solution)?;
             let dp = self.fluid.problem.pressure_drop(&solution.u);
             self.history.push(trial.h, solution.u);
+            self.restore_fixed_step(trial.h);
             return Ok(self.record(trial.h, dp, &solution.report, error, rejected));
         }
     }
@@ -185,24 +199,35 @@ impl Simulation {
         Ok(Solution { u, report, positions: membranes.into_iter().map(|m| m.points().to_vec()).collect() })
     }
 
-    /// Stage 4a: a failed solve. An adaptive step is halved and tried again, down to the controller's
-    /// smallest step; a fixed step is never shortened, so the run fails.
-    fn shorten_after_failure(&mut self, trial: &Trial, e: SolveError) -> Result<(), RunError> {
+    /// Stage 4a: a step that failed (its solve, or its physical checks) is tried again at half the size, down
+    /// to the controller's smallest step (adaptive) or [`FIXED_STEP_HALVINGS`] halvings of the fixed step;
+    /// below that the run fails, naming the cause and what to change.
+    fn retry_smaller(&mut self, trial: &Trial, cause: String) -> Result<(), RunError> {
         self.fluid.problem.counters.steps_rejected += 1;
-        let Some(ctrl) = self.controller else {
-            let cause = format!("{e}{}", self.compression_hint());
-            return Err(RunError::FixedStepFailed { t_s: trial.t, dt_s: trial.h, cause });
-        };
-        self.dt_s = 0.5 * trial.h;
-        if self.dt_s < ctrl.min_step_s {
-            return Err(RunError::StepTooSmall {
-                t_s: trial.t,
-                dt_s: self.dt_s,
-                min_dt_s: ctrl.min_step_s,
-                cause: format!("{e}{}", self.compression_hint()),
-            });
+        let cause = format!("{cause}{}{}", self.compression_hint(), self.explicit_limit_hint());
+        let next = 0.5 * trial.h;
+        match (self.controller, self.plan.time_step.clone()) {
+            (Some(ctrl), _) if next < ctrl.min_step_s => {
+                Err(RunError::StepTooSmall { t_s: trial.t, dt_s: next, min_dt_s: ctrl.min_step_s, cause })
+            }
+            (None, TimeStepSpec::Fixed { dt_s }) if next < dt_s / f64::from(1u32 << FIXED_STEP_HALVINGS) => {
+                Err(RunError::FixedStepFailed { t_s: trial.t, dt_s, cause })
+            }
+            _ => {
+                self.dt_s = next;
+                Ok(())
+            }
         }
-        Ok(())
+    }
+
+    /// After an accepted step of a fixed-step plan that had to be shortened, the next step doubles back
+    /// towards the fixed size.
+    fn restore_fixed_step(&mut self, h: f64) {
+        if let (None, TimeStepSpec::Fixed { dt_s }) = (self.controller, &self.plan.time_step) {
+            if self.dt_s < *dt_s {
+                self.dt_s = (2.0 * h).min(*dt_s);
+            }
+        }
     }
 
     /// Stage 4b: the estimated relative local error of the velocity (Milne's device: the difference between
@@ -243,16 +268,49 @@ impl Simulation {
         Ok(true)
     }
 
-    /// Stage 4d: a solution that blew up ends the run.
-    fn check_blow_up(&self, trial: &Trial, solution: &Solution) -> Result<(), RunError> {
-        let t = trial.t + trial.h;
-        let scale = self.velocity_scale.max(self.fluid.problem.max_speed(&solution.u));
-        if scale > 1e6 * self.velocity_scale.max(1e-3) {
-            let cause = format!("largest speed {scale:.3e} m/s{}", self.compression_hint());
-            return Err(RunError::Diverged { t_s: t, cause });
+    /// Stage 4d: the physical checks of a solution, beyond its solve's convergence: every value finite; the
+    /// largest speed at most [`SPEED_GROWTH_LIMIT`] times the larger of the scene's velocity scale and the
+    /// last accepted step's largest speed (or, with capsules, the speed that crosses one element per step: a
+    /// membrane relaxing in still fluid starts from rest); no membrane point moved by more than one element
+    /// length along the channel. Returns why the solution is refused.
+    fn check_physical(&self, trial: &Trial, solution: &Solution) -> Result<(), String> {
+        let problem = &self.fluid.problem;
+        if solution.u.iter().any(|v| !v.is_finite()) {
+            return Err("the solution is not finite".into());
         }
         if solution.positions.iter().flatten().any(|p: &[f64; 2]| !p.iter().all(|v| v.is_finite())) {
-            return Err(RunError::Diverged { t_s: t, cause: "a membrane position is not finite".into() });
+            return Err("a membrane position is not finite".into());
+        }
+        let element_m = problem.mesh.geometry.length_m / problem.mesh.nx as f64;
+        let speed = problem.max_speed(&solution.u);
+        let mut allowed = SPEED_GROWTH_LIMIT * self.velocity_scale.max(problem.max_speed(self.history.current()));
+        if !solution.positions.is_empty() {
+            allowed = allowed.max(element_m / trial.h);
+        }
+        if speed > allowed {
+            return Err(format!(
+                "the largest speed {speed:.3e} m/s grew past {allowed:.3e} m/s in one step of {:.3e} s",
+                trial.h
+            ));
+        }
+        let in_channel = self.capsules.iter().enumerate().filter(|(_, c)| c.in_channel());
+        for ((i, capsule), new) in in_channel.zip(&solution.positions) {
+            let moved = capsule
+                .membrane
+                .points()
+                .iter()
+                .zip(new)
+                .fold(0.0f64, |m, (a, b)| m.max((b[0] - a[0]).hypot(b[1] - a[1])));
+            if moved > element_m {
+                return Err(format!(
+                    "a point of capsule {} moved {:.3e} mm in one step of {:.3e} s, more than one element ({:.3e} \
+                     mm): the coupling is evaluated where the step starts",
+                    i + 1,
+                    moved * 1e3,
+                    trial.h,
+                    element_m * 1e3
+                ));
+            }
         }
         Ok(())
     }
@@ -350,6 +408,24 @@ impl Simulation {
             } else {
                 ": without bending rigidity it crumples at the point spacing; give capsules[].membrane.bending_modulus_n_m (e.g. 1e-11 N m with spontaneous_curvature_per_mm = 1/R), or use the paper's prestressed law"
             }
+        )
+    }
+
+    /// A note for a failed step of the paper's explicit coupling: its stability limit, about `mu h / E` with
+    /// `h` the smallest element height and `E` the stiffest membrane's modulus.
+    fn explicit_limit_hint(&self) -> String {
+        if self.plan.coupling != CouplingKind::Explicit || self.capsules.is_empty() {
+            return String::new();
+        }
+        let problem = &self.fluid.problem;
+        let geometry = &problem.mesh.geometry;
+        let h = 2.0 * geometry.half_height_m(geometry.throat_centre_m) / problem.mesh.ny as f64;
+        let modulus = self.capsules.iter().map(|c| c.membrane.modulus_n_per_m()).fold(0.0, f64::max);
+        let limit = problem.params.viscosity * h / modulus;
+        format!(
+            "; the explicit coupling's step limit is of order mu h / E = {limit:.1e} s here (h the throat's element \
+             height, E the stiffest modulus); use numerics.coupling = \"implicit\", or a numerics.time_step.dt_s \
+             of that order"
         )
     }
 }

@@ -1,0 +1,88 @@
+//! Hard cases: a run either holds, with every accepted step converged and physical, or stops and says why.
+//!
+//! A step whose solution fails the physical checks of `Simulation::step` (a speed that grows a hundredfold in
+//! one step, a membrane point that crosses more than an element) is refused and tried again at half the size;
+//! a capsule leaves through the outlet only from an accepted step, so a blow-up can never pass for an exit.
+
+mod common;
+
+use capflow_solver::run::{RunStatus, Simulation, StepRecord};
+use common::{scene, scene_json, set};
+use serde_json::json;
+
+/// Runs the scene to its end, collecting the accepted steps, and returns the outcome with them.
+fn run(v: &serde_json::Value) -> (capflow_solver::run::RunOutcome, Vec<StepRecord>) {
+    struct Collect(Vec<StepRecord>);
+    impl capflow_solver::run::Observer for Collect {
+        fn step(&mut self, _: &Simulation, r: &StepRecord) -> std::io::Result<()> {
+            self.0.push(r.clone());
+            Ok(())
+        }
+    }
+    let mut sim = Simulation::new(scene(v));
+    let mut collect = Collect(Vec::new());
+    let outcome = sim.run(&mut [&mut collect], None);
+    (outcome, collect.0)
+}
+
+/// True when every number of every logged step is finite.
+fn all_finite(records: &[StepRecord]) -> bool {
+    records.iter().all(|r| {
+        r.pressure_drop_pa.is_finite()
+            && r.capsules.iter().all(|c| c.area_change_pct.is_finite() && c.membrane.centroid_m[0].is_finite())
+    })
+}
+
+#[test]
+fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
+    // At ten times C4's flow rate (Re about 20) the linearised step at 5 ms once went unstable and the run
+    // still ended `completed`, its peak 906 Pa from a blow-up and its capsule "through the outlet" at 0.085 s
+    // from x = 0.45 mm. Now the unstable steps are refused and taken in halves.
+    let mut v = scene_json("c4.json");
+    set(&mut v, "inflow.flow_rate_mm2_per_s", json!(20.845));
+    set(&mut v, "numerics.nonlinear.scheme", json!("linearly-implicit"));
+    set(&mut v, "numerics.end_time_s", json!(0.25));
+    let (outcome, records) = run(&v);
+    println!(
+        "{:?}: {}; peak {} Pa at {} s",
+        outcome.status, outcome.reason, outcome.peak_pressure_drop_pa, outcome.peak_time_s
+    );
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    assert!(all_finite(&records));
+    assert!(outcome.counters.steps_rejected > 0, "the 5 ms step was expected to need halving here");
+    // The capsule's extra pressure grows at most in proportion to the flow rate (the viscous stresses that
+    // squeeze it do; a capsule that deforms more relative to its stiffness costs less), so the peak is below
+    // ten times C4's (21.9 Pa at its flow rate, docs/capsule.md) and above the no-capsule drop.
+    let peak = outcome.peak_pressure_drop_pa;
+    assert!(peak > outcome.reference_pressure_drop_pa.unwrap() && peak < 10.0 * 21.95, "peak {peak} Pa");
+    // It leaves through the outlet when it can have got there: 3.7 mm from its front to the outlet's column
+    // at most twice the mean speed (21 mm/s at full flow) takes at least 0.09 s.
+    let left = outcome.capsules[0].left_through_outlet_s.expect("the capsule leaves through the outlet");
+    assert!(left > 0.09 && left < 0.25, "left at {left} s");
+    // Every accepted step moved each membrane point by less than an element (0.0865 mm on the paper mesh).
+    let mut x = records[0].capsules[0].membrane.centroid_m[0];
+    for r in records.iter().filter(|r| !r.capsules.is_empty()) {
+        let moved = r.capsules[0].membrane.centroid_m[0] - x;
+        assert!(moved.abs() < 0.0865e-3, "the centroid moved {moved} m at t = {} s", r.time_s);
+        x = r.capsules[0].membrane.centroid_m[0];
+    }
+}
+
+#[test]
+fn the_explicit_coupling_at_a_large_step_fails_and_names_its_step_limit() {
+    // The paper's explicit coupling is stable below a step of order mu h / E (3.3e-6 s for C4 on the paper
+    // mesh); at 5 ms, even halved six times, it is not. The run must fail, name the limit and the setting,
+    // log no non-finite value, and not take the capsule out through the outlet.
+    let mut v = scene_json("c4.json");
+    set(&mut v, "numerics.coupling", json!("explicit"));
+    set(&mut v, "numerics.end_time_s", json!(0.3));
+    let (outcome, records) = run(&v);
+    println!("{:?}: {}", outcome.status, outcome.reason);
+    assert_eq!(outcome.status, RunStatus::Failed);
+    assert!(outcome.reason.contains("mu h / E") && outcome.reason.contains("3.3e-6 s"), "{}", outcome.reason);
+    assert!(outcome.reason.contains("numerics.coupling"), "{}", outcome.reason);
+    assert!(outcome.capsules[0].left_through_outlet_s.is_none());
+    assert!(all_finite(&records));
+    // Only accepted steps are logged: each is a 5 ms step or one of its halves, none past the failure.
+    assert!(records.iter().all(|r| r.time_s <= outcome.time_s + 1e-12));
+}
