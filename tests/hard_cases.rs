@@ -86,3 +86,24 @@ fn the_explicit_coupling_at_a_large_step_fails_and_names_its_step_limit() {
     // Only accepted steps are logged: each is a 5 ms step or one of its halves, none past the failure.
     assert!(records.iter().all(|r| r.time_s <= outcome.time_s + 1e-12));
 }
+
+#[test]
+fn a_stop_interrupts_the_set_up_solve_without_waiting_for_it() {
+    // C4 on the paper mesh x2: the steady no-capsule reference (Newton, four LU factorisations of 30k
+    // unknowns) takes about a second before the first step; a stop asked 50 ms into it ends the run there.
+    let mut v = scene_json("c4.json");
+    set(&mut v, "numerics.mesh", json!({"resolution": "paper", "refinement": 2}));
+    let mut sim = Simulation::new(scene(&v));
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    sim.cancel_with(flag.clone());
+    let setter = std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        flag.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
+    let outcome = sim.run(&mut [], None);
+    setter.join().unwrap();
+    println!("{:?}: {} ({} steps, {:?})", outcome.status, outcome.reason, outcome.steps, outcome.counters);
+    assert_eq!(outcome.status, RunStatus::Stopped, "{}", outcome.reason);
+    assert!(outcome.reason.contains("stopped on request"), "{}", outcome.reason);
+    assert_eq!(outcome.steps, 0, "the stop waited for a step");
+}

@@ -320,6 +320,7 @@ fn drive<S: CoupledSystem>(
         if report.iterations >= settings.max_iterations {
             return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
         }
+        fluid.check_cancelled()?;
         if assemble {
             fluid.problem.counters.matrix_assemblies += 1;
             sys.factorize(fluid)?;

@@ -63,6 +63,9 @@ pub enum SolveError {
     /// The solution contains NaN or infinity.
     #[error("the solution is not finite (the run diverged)")]
     NotFinite,
+    /// The solve was asked to stop ([`FluidSolver::cancel`]) between two iterations.
+    #[error("stopped on request")]
+    Cancelled,
 }
 
 /// One system to solve: `L u + N(u) = b` at time `t_s`.
@@ -97,12 +100,26 @@ pub struct FluidSolver {
     symmetric: Option<(SymmetricElimination, SparseLdlt)>,
     factored: Option<Factored>,
     linear: Option<(f64, Vec<f64>)>,
+    /// Set by another thread to stop a solve between two Newton iterations (or before a factorisation), so
+    /// a stop request does not wait for a long step to end.
+    pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl FluidSolver {
     /// Wraps a problem; nothing is factorised yet.
     pub fn new(problem: FluidProblem) -> Self {
-        FluidSolver { problem, lu: SparseLu::new(), symmetric: None, factored: None, linear: None }
+        FluidSolver { problem, lu: SparseLu::new(), symmetric: None, factored: None, linear: None, cancel: None }
+    }
+
+    /// [`SolveError::Cancelled`] when a stop was asked for ([`FluidSolver::cancel`]).
+    ///
+    /// # Errors
+    /// As said.
+    pub fn check_cancelled(&self) -> Result<(), SolveError> {
+        match &self.cancel {
+            Some(flag) if flag.load(std::sync::atomic::Ordering::Relaxed) => Err(SolveError::Cancelled),
+            _ => Ok(()),
+        }
     }
 
     /// The values of `c M + S`, cached for the last `c`.
@@ -216,6 +233,7 @@ impl FluidSolver {
             if report.iterations >= settings.max_iterations {
                 return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
             }
+            self.check_cancelled()?;
             let mut jac = lin;
             self.problem.add_convection(Convection::Newton(&u), Some(&mut jac), None);
             self.lu.factorize(&self.problem.pattern, &jac, &mut self.problem.counters)?;

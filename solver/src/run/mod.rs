@@ -21,7 +21,7 @@ pub use statistics::RunStatistics;
 use crate::coupling::{Capsule, CapsuleDiagnostics, CoupledStep};
 use crate::fluid::time::{History, StepController};
 use crate::fluid::{
-    BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, StepSystem,
+    BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, SolveError, StepSystem,
 };
 use crate::membrane::Membrane;
 use crate::mesh::Mesh;
@@ -57,6 +57,8 @@ pub struct Simulation {
     capsule_diagnostics: Vec<CapsuleDiagnostics>,
     /// The steady no-capsule pressure drop of the same channel (Pa), when the plan asks for it.
     reference_dp: Option<f64>,
+    /// The reference has been solved for (at the first step, so a stop can interrupt it), or is not needed.
+    reference_done: bool,
     /// Steps, peak, extra pressure, the capsules' extremes.
     stats: RunStatistics,
 }
@@ -83,7 +85,7 @@ impl Simulation {
             .max(flow.top_wall_m_per_s.abs())
             .max(flow.bottom_wall_m_per_s.abs())
             .max(1e-12);
-        let problem = FluidProblem::new(mesh.clone(), params, BoundaryData::Channel(flow.clone()));
+        let problem = FluidProblem::new(mesh.clone(), params, BoundaryData::Channel(flow));
         let n = problem.n_dofs();
         let capsules: Vec<Capsule> = scene.capsules.iter().map(|c| Capsule::from_spec(c, &mesh)).collect();
         let (controller, dt_s) = match plan.time_step {
@@ -92,15 +94,6 @@ impl Simulation {
                 (Some(StepController { tolerance, min_step_s: min_dt_s, max_step_s: max_dt_s }), initial_dt_s)
             }
         };
-        let reference_dp = plan
-            .reference_solve
-            .then(|| {
-                let reference = FluidProblem::new(mesh, params, BoundaryData::Channel(flow));
-                // Newton whatever the scene's scheme: a linearly implicit steady solve from rest would be Stokes.
-                let newton = NonlinearSettings { scheme: NonlinearScheme::Newton, ..plan.nonlinear };
-                Self::reference_pressure_drop(reference, &newton, velocity_scale)
-            })
-            .flatten();
         let capsule_diagnostics =
             capsules.iter().enumerate().map(|(i, c)| c.diagnostics(i + 1, &problem, &vec![0.0; n], 0.0)).collect();
         Simulation {
@@ -114,25 +107,57 @@ impl Simulation {
             stats: RunStatistics::new(capsules.len()),
             capsules,
             capsule_diagnostics,
-            reference_dp,
+            reference_dp: None,
+            reference_done: !plan.reference_solve,
             plan,
             scene,
         }
     }
 
-    /// The steady pressure drop of the flow at full inflow without capsules (Pa): one steady solve on a
-    /// separate copy of the problem, so the run's own counters and factorisations are not touched.
-    fn reference_pressure_drop(problem: FluidProblem, nonlinear: &NonlinearSettings, scale: f64) -> Option<f64> {
-        let mut solver = FluidSolver::new(problem);
+    /// Stops the solves between two iterations once `flag` is set (by another thread), so a stop request
+    /// does not wait for a long step or the set-up to end: the step then fails with [`RunError::Stopped`]
+    /// and [`Simulation::run`] ends `stopped`.
+    pub fn cancel_with(&mut self, flag: std::sync::Arc<AtomicBool>) {
+        self.fluid.cancel = Some(flag);
+    }
+
+    /// The steady pressure drop of the flow at full inflow without capsules (Pa), once: one steady solve on a
+    /// separate copy of the problem, so the run's own counters and factorisations are not touched. Newton
+    /// whatever the scene's scheme: a linearly implicit steady solve from rest would be Stokes.
+    fn reference_solve(&mut self) -> Result<(), RunError> {
+        if self.reference_done {
+            return Ok(());
+        }
+        let problem = &self.fluid.problem;
+        let BoundaryData::Channel(flow) = &problem.boundary else {
+            self.reference_done = true;
+            return Ok(());
+        };
+        let reference = FluidProblem::new(problem.mesh.clone(), problem.params, BoundaryData::Channel(flow.clone()));
+        let mut solver = FluidSolver::new(reference);
+        solver.cancel = self.fluid.cancel.clone();
         // Long after any ramp: the boundary data are at their full value.
         let t = 1e6;
         let mut rhs = vec![0.0; solver.problem.n_dofs()];
         solver.problem.add_external_loads(t, &mut rhs);
         let guess = vec![0.0; rhs.len()];
-        let system =
-            StepSystem { c: 0.0, rhs: &rhs, t_s: t, guess: &guess, extrapolated: &guess, velocity_scale: scale };
-        let (u, _) = solver.solve(system, nonlinear).ok()?;
-        Some(solver.problem.pressure_drop(&u))
+        let system = StepSystem {
+            c: 0.0,
+            rhs: &rhs,
+            t_s: t,
+            guess: &guess,
+            extrapolated: &guess,
+            velocity_scale: self.velocity_scale,
+        };
+        let newton = NonlinearSettings { scheme: NonlinearScheme::Newton, ..self.plan.nonlinear };
+        match solver.solve(system, &newton) {
+            Ok((u, _)) => self.reference_dp = Some(solver.problem.pressure_drop(&u)),
+            Err(SolveError::Cancelled) => return Err(RunError::Stopped { t_s: self.time() }),
+            // Without it the run goes on; the summary then has no extra pressure.
+            Err(_) => {}
+        }
+        self.reference_done = true;
+        Ok(())
     }
 
     /// The discrete problem.
@@ -296,6 +321,7 @@ impl Simulation {
                         }
                     }
                 }
+                Err(e @ RunError::Stopped { .. }) => return self.finish(observers, RunStatus::Stopped, e.to_string()),
                 Err(e) => return self.finish(observers, RunStatus::Failed, e.to_string()),
             }
         }

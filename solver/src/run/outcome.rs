@@ -31,6 +31,12 @@ pub enum RunError {
         /// What failed.
         cause: String,
     },
+    /// A stop was asked for while a step was being solved ([`Simulation::cancel_with`]).
+    #[error("stopped on request at t = {t_s:.6} s, during a step")]
+    Stopped {
+        /// Time of the last accepted step (s).
+        t_s: f64,
+    },
     /// The solution blew up.
     #[error("the run diverged at t = {t_s:.6} s: {cause}")]
     Diverged {

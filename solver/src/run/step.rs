@@ -76,11 +76,13 @@ impl Simulation {
         if self.plan.is_steady() {
             return self.steady_solve();
         }
+        self.reference_solve()?;
         let mut rejected = 0u32;
         loop {
             let trial = self.trial(self.step_size());
             let solution = match self.solve(&trial) {
                 Ok(solution) => solution,
+                Err(SolveError::Cancelled) => return Err(RunError::Stopped { t_s: trial.t }),
                 Err(e) => {
                     rejected += 1;
                     self.retry_smaller(&trial, e.to_string())?;
@@ -351,7 +353,10 @@ impl Simulation {
             extrapolated: &guess,
             velocity_scale: self.velocity_scale,
         };
-        let (u, report) = self.fluid.solve(system, &self.plan.nonlinear)?;
+        let (u, report) = match self.fluid.solve(system, &self.plan.nonlinear) {
+            Err(SolveError::Cancelled) => return Err(RunError::Stopped { t_s: 0.0 }),
+            result => result?,
+        };
         let dp = self.fluid.problem.pressure_drop(&u);
         self.history = History::new(0.0, u);
         Ok(self.record(0.0, dp, &report, None, 0))
