@@ -177,10 +177,148 @@ fn vtk_output_is_a_series_paraview_can_open() {
     let frames: Vec<&str> = pvd.lines().filter(|l| l.contains("<DataSet")).collect();
     // One frame per millisecond at least (the first step is shorter than the interval), and the last time.
     assert!(frames.len() >= 3, "{pvd}");
+    let h = 1e-3;
     for f in &frames {
         let file = f.split("file=\"").nth(1).unwrap().split('"').next().unwrap();
         let vtu = std::fs::read_to_string(out.join("vtk").join(file)).unwrap();
         assert!(vtu.contains("NumberOfPoints=\"2835\"") && vtu.contains("NumberOfCells=\"676\""), "{file}");
-        assert!(vtu.contains("Name=\"velocity_m_per_s\"") && vtu.contains("Name=\"pressure_pa\""));
+        let (points, u, p) = (
+            vtu_f64_array(&vtu, "<Points>"),
+            vtu_f64_array(&vtu, "Name=\"velocity_m_per_s\""),
+            vtu_f64_array(&vtu, "Name=\"pressure_pa\""),
+        );
+        assert_eq!((points.len(), u.len(), p.len()), (3 * 2835, 3 * 2835, 2835), "{file}");
+        assert!(u.iter().chain(&p).all(|v| v.is_finite()), "{file}");
+        // The velocity is in-plane (z written as 0) and does not slip on the walls y = +-H/2 (outside the throat;
+        // the throat's walls are curved, so only the straight ends are checked by their y).
+        for k in 0..2835 {
+            assert_eq!(u[3 * k + 2], 0.0, "{file}: node {k}");
+            if (points[3 * k + 1].abs() - h / 2.0).abs() < 1e-12 {
+                assert_eq!((u[3 * k], u[3 * k + 1]), (0.0, 0.0), "{file}: wall node {k}");
+            }
+        }
     }
+
+    // The steady straight channel is plane Poiseuille flow, which the Q2/P1 elements hold exactly: the decoded
+    // nodal velocity is the parabola u = 1.5 V (1 - (2y/H)^2), V = q/H, and the pressure is linear,
+    // p = dp (1 - x/L) with dp = 12 mu q L / H^3 (p = 0 at the do-nothing outlet). What is left is the round-off
+    // of the sparse direct solve, measured 8e-15 V and 4e-15 dp; 1e-10 leaves room for another ordering.
+    let straight = dir.join("straight");
+    let o = capflow(&[
+        "run",
+        root().join("assets/scenes/straight.json").to_str().unwrap(),
+        "--out",
+        straight.to_str().unwrap(),
+        "--quiet",
+        "--vtk",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let pvd = std::fs::read_to_string(straight.join("vtk/series.pvd")).unwrap();
+    assert!(pvd.contains("<DataSet timestep=\"0.0\" part=\"0\" file=\"frame-00000.vtu\"/>"), "{pvd}");
+    let vtu = std::fs::read_to_string(straight.join("vtk/frame-00000.vtu")).unwrap();
+    let (points, u, p) = (
+        vtu_f64_array(&vtu, "<Points>"),
+        vtu_f64_array(&vtu, "Name=\"velocity_m_per_s\""),
+        vtu_f64_array(&vtu, "Name=\"pressure_pa\""),
+    );
+    let (l, mu, q) = (4.5e-3, 1e-3, 2.0845e-6);
+    let (v, dp) = (q / h, 12.0 * mu * q * l / (h * h * h));
+    let (mut u_err, mut p_err) = (0.0_f64, 0.0_f64);
+    for k in 0..p.len() {
+        let (x, y) = (points[3 * k], points[3 * k + 1]);
+        assert!((-1e-15..=l + 1e-15).contains(&x) && y.abs() <= h / 2.0 + 1e-15, "node {k} at ({x}, {y})");
+        let s = 2.0 * y / h;
+        u_err = u_err.max((u[3 * k] - 1.5 * v * (1.0 - s * s)).abs()).max(u[3 * k + 1].abs());
+        p_err = p_err.max((p[k] - dp * (1.0 - x / l)).abs());
+    }
+    println!(
+        "straight channel from its .vtu: |u - parabola| <= {:.1e} V, |p - linear| <= {:.1e} dp",
+        u_err / v,
+        p_err / dp
+    );
+    assert!(u_err < 1e-10 * v, "velocity off the parabola by {u_err} m/s (V = {v} m/s)");
+    assert!(p_err < 1e-10 * dp, "pressure off the linear profile by {p_err} Pa (dp = {dp} Pa)");
+}
+
+/// The Float64 values of the first inline binary `<DataArray>` of a `.vtu` at or after `marker` (`<Points>`, or
+/// `Name="pressure_pa"` inside the array's own tag): base64 of a little-endian UInt64 byte count, then the
+/// little-endian values (`format="binary"`, `header_type="UInt64"`), as ParaView reads them.
+fn vtu_f64_array(vtu: &str, marker: &str) -> Vec<f64> {
+    use base64::Engine;
+    assert!(vtu.contains("header_type=\"UInt64\"") && vtu.contains("byte_order=\"LittleEndian\""));
+    let at = vtu.find(marker).unwrap_or_else(|| panic!("no {marker} in the file"));
+    let tag = vtu[..at].rfind("<DataArray").filter(|&t| !vtu[t..at].contains('>')).unwrap_or(at);
+    let rest = &vtu[tag..];
+    let open = rest.find("format=\"binary\">").unwrap_or_else(|| panic!("{marker}: not an inline binary array"));
+    assert!(rest[..open].contains("type=\"Float64\""), "{marker}: not Float64");
+    let body = &rest[open + "format=\"binary\">".len()..];
+    let body = &body[..body.find("</DataArray>").unwrap()];
+    let bytes = base64::engine::general_purpose::STANDARD.decode(body.trim()).unwrap();
+    let count = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    assert_eq!(count, bytes.len() - 8, "{marker}: the header counts the payload's bytes");
+    bytes[8..].chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()
+}
+
+#[test]
+fn a_run_whose_stderr_is_not_a_terminal_prints_progress_lines() {
+    let dir = temp_dir("progress");
+    let mut s = scene();
+    s["numerics"]["end_time_s"] = json!(0.003);
+    let out = dir.join("run");
+    // `output()` pipes stdout and stderr: no terminal, so no bar is drawn and plain lines are printed instead.
+    let o = capflow(&["run", &write(&dir, &s), "--out", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("progress: ")).collect();
+    assert!(!lines.is_empty(), "no progress line: {err}");
+    // The first step is printed at once: its time, step and dp are those of the log's first row, to the digits
+    // printed (4 decimals of a second, 5 of a pascal).
+    let field = |line: &str, name: &str, end: &str| -> f64 {
+        let rest = line.split(name).nth(1).unwrap_or_else(|| panic!("no {name:?} in {line:?}"));
+        rest.split(end).next().unwrap().trim().parse().unwrap_or_else(|e| panic!("{name:?} in {line:?}: {e}"))
+    };
+    let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    let row: Vec<f64> = log.lines().nth(1).unwrap().split(',').take(5).map(|c| c.parse().unwrap()).collect();
+    let first = lines[0];
+    assert_eq!(field(first, "step ", ","), 1.0, "{first}");
+    assert!((field(first, "t = ", " s of") - row[0]).abs() <= 0.5e-4 + 1e-12, "{first} vs log time {}", row[0]);
+    assert_eq!(field(first, " s of ", " s ("), 0.003, "{first}: the end time");
+    assert!((field(first, "dp = ", " Pa") - row[4]).abs() <= 0.5e-5 + 1e-12, "{first} vs log dp {}", row[4]);
+    // Later lines come a few seconds of wall time apart, never every step.
+    let walls: Vec<f64> = lines.iter().map(|l| field(l, "wall ", " s")).collect();
+    assert!(walls.windows(2).all(|w| w[1] - w[0] >= 2.95), "{walls:?}");
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("progress:"), "progress goes to stderr, results to stdout");
+
+    let o = capflow(&["run", &write(&dir, &s), "--out", dir.join("quiet").to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success());
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("progress:"), "--quiet prints no progress");
+}
+
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_ends_the_output_without_a_panic() {
+    use std::os::fd::OwnedFd;
+    use std::os::unix::net::UnixStream;
+    // The child's stdout is a socket whose other end is already closed, so its first write fails with EPIPE
+    // every time, as `capflow check X | head -1` does once head has gone (a pipe could be read in time).
+    let closed = || {
+        let (ours, theirs) = UnixStream::pair().unwrap();
+        drop(ours);
+        std::process::Stdio::from(OwnedFd::from(theirs))
+    };
+    let dir = temp_dir("closed");
+    let (straight, run) = (root().join("assets/scenes/straight.json"), dir.join("run"));
+    let runs: [&[&str]; 2] = [
+        &["check", straight.to_str().unwrap()],
+        &["run", straight.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"],
+    ];
+    for args in runs {
+        let o = Command::new(env!("CARGO_BIN_EXE_capflow")).args(args).stdout(closed()).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{args:?}: {err}");
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {err}");
+    }
+    // The run went on to its end and wrote its folder.
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("run/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "completed");
 }

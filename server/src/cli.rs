@@ -89,7 +89,7 @@ pub struct RunArgs {
     /// Override the scene's end time (s).
     #[arg(long)]
     pub end_time_s: Option<f64>,
-    /// No progress bar.
+    /// No progress: neither the bar (stderr a terminal) nor the plain line every 3 s (stderr a pipe or file).
     #[arg(long, short)]
     pub quiet: bool,
 }

@@ -4,6 +4,8 @@
 //! and `capflow_server` for `serve`). Errors are reported in words with a non-zero exit code; nothing panics on
 //! bad input. With no subcommand it serves the page (`capflow serve`).
 
+#[macro_use]
+mod stdout;
 mod alloc;
 mod cli;
 mod commands;

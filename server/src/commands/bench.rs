@@ -46,14 +46,14 @@ fn mib(bytes: usize) -> f64 {
 pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result<ExitCode> {
     faer::set_global_parallelism(faer::Par::Seq);
     let refinements: Vec<usize> = [1, 2, 4, 8].into_iter().filter(|&r| r <= max_refinement).collect();
-    println!(
+    outln!(
         "capflow bench fluid: steady Stokes phases, one Navier-Stokes Jacobian, 1 s of the ramped flow (one core)\n"
     );
-    println!(
+    outln!(
         "| mesh | unknowns | Stokes matrix nnz | L D L^T MiB | setup+assembly ms | symbolic ms | numeric ms | solve ms | \
          Stokes solve ms | steady Stokes scene ms | NS Jacobian ms | peak MiB | steady NS dp (Pa) | 1 s ramped flow: wall s (steps) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    outln!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut dps = Vec::new();
     for &r in &refinements {
         alloc::reset_peak();
@@ -128,7 +128,7 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
         } else {
             "-".to_string()
         };
-        println!(
+        outln!(
             "| paper x{r} ({}x{}) | {n} | {nnz} | {:.1} | {t_setup:.1} | {t_sym:.1} | {t_num:.1} | {t_solve:.2} | {:.1} | {t_scene:.1} | {t_jac:.1} | {:.0} | {dp:.7} | {run} |",
             52 * r,
             13 * r,
@@ -137,12 +137,12 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
             mib(peak),
         );
     }
-    println!(
+    outln!(
         "\nLU variants on the steady Stokes matrix (numeric factorisation ms / heap held by the factors MiB), \
          what the Stokes solve used before L D L^T; Navier-Stokes matrices are unsymmetric and still use the LU:\n"
     );
-    println!("| mesh | auto | simplicial | supernodal | auto, Dirichlet dofs eliminated |");
-    println!("|---|---|---|---|---|");
+    outln!("| mesh | auto | simplicial | supernodal | auto, Dirichlet dofs eliminated |");
+    outln!("|---|---|---|---|---|");
     for &r in refinements.iter().filter(|&&r| r <= 4) {
         let sim = Simulation::new(scene(r, false, true)?);
         let p = &sim.fluid.problem;
@@ -182,19 +182,19 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
         let t = Instant::now();
         lu.factorize(&reduced.0, &reduced.1(&rvalues), &mut counters)?;
         cells.push(format!("{:.1} / {:.1}", ms(t), mib(alloc::live_bytes().saturating_sub(before))));
-        println!("| paper x{r} | {} |", cells.join(" | "));
+        outln!("| paper x{r} | {} |", cells.join(" | "));
     }
     if dps.len() >= 3 {
         let k = dps.len();
         let (a, b, c) = (dps[k - 3], dps[k - 2], dps[k - 1]);
         let order = ((a - b) / (b - c)).abs().log2();
         let converged = c + (c - b) / (2f64.powf(order) - 1.0);
-        println!("\nObserved order of dp {order:.2}; Richardson-extrapolated dp {converged:.7} Pa.");
+        outln!("\nObserved order of dp {order:.2}; Richardson-extrapolated dp {converged:.7} Pa.");
         for (r, dp) in refinements.iter().zip(&dps) {
-            println!("  paper x{r}: dp error {:.3e} relative", (dp - converged).abs() / converged);
+            outln!("  paper x{r}: dp error {:.3e} relative", (dp - converged).abs() / converged);
         }
     }
-    println!(
+    outln!(
         "\nL D L^T MiB: the values of L (8 bytes per entry); symbolic ms includes the elimination of the Dirichlet \
          columns and the ordering. Steady Stokes scene ms: Simulation::new and its one solve, end to end."
     );

@@ -58,7 +58,7 @@ pub fn serve(repeats: usize) -> anyhow::Result<ExitCode> {
         let addr = listener.local_addr()?;
         tokio::spawn(axum::serve(listener, app::router(AppState::new(manager.clone()))).into_future());
         let scenes = scenes()?;
-        println!(
+        outln!(
             "capflow bench serve: one run at a time on its own thread, clients on loopback ({} repeats, fastest shown)\n",
             repeats.max(1)
         );
@@ -74,10 +74,10 @@ pub fn serve(repeats: usize) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        println!(
+        outln!(
             "| scene | clients | steps | solver wall s | steps/s | vs no client | frames built | frames/s to one client |"
         );
-        println!("|---|---|---|---|---|---|---|---|");
+        outln!("|---|---|---|---|---|---|---|---|");
         for (s, (name, _)) in scenes.iter().enumerate() {
             let base = best[s][0].map(|m| m.steps as f64 / m.solver_wall_s).unwrap_or(f64::NAN);
             for (c, &(readers, stalled)) in CONFIGS.iter().enumerate() {
@@ -89,7 +89,7 @@ pub fn serve(repeats: usize) -> anyhow::Result<ExitCode> {
                 } else {
                     "-".to_string()
                 };
-                println!(
+                outln!(
                     "| {name} | {clients} | {} | {:.2} | {rate:.1} | {:.3} | {} | {delivered} |",
                     m.steps,
                     m.solver_wall_s,
@@ -98,7 +98,7 @@ pub fn serve(repeats: usize) -> anyhow::Result<ExitCode> {
                 );
             }
         }
-        println!(
+        outln!(
             "\nframes/s to one client: binary frames received by the first reading client over the solver's wall \
              time (at most 30 are built per second, plus the first and the last)."
         );

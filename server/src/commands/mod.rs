@@ -62,6 +62,6 @@ fn check(path: &Path) -> anyhow::Result<ExitCode> {
         Err(code) => return Ok(code),
     };
     let plan = capflow_solver::plan::Plan::from_scene(&scene);
-    println!("{} is valid. Plan:\n{}", path.display(), serde_json::to_string_pretty(&plan)?);
+    outln!("{} is valid. Plan:\n{}", path.display(), serde_json::to_string_pretty(&plan)?);
     Ok(ExitCode::SUCCESS)
 }

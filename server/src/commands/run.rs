@@ -1,19 +1,81 @@
-//! `capflow run`: one scene to its end, with a progress bar, into a run folder.
+//! `capflow run`: one scene to its end, with its progress on stderr, into a run folder.
 
 use crate::cli::RunArgs;
 use capflow_solver::output::RunFolder;
 use capflow_solver::run::{Observer, RunStatus, Simulation, StepRecord};
 use indicatif::{ProgressBar, ProgressStyle};
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Shows the simulated time and the pressure drop as the run goes.
-struct Progress(ProgressBar);
+/// Wall time between two progress lines when stderr is not a terminal (s): often enough that a batch job's log
+/// shows the run is alive, seldom enough that a long run's log stays short.
+const LINE_INTERVAL_S: f64 = 3.0;
+
+/// How the run's progress is shown on stderr.
+enum Progress {
+    /// `--quiet`: nothing.
+    Quiet,
+    /// A terminal: a bar with the simulated time, dp and dt, redrawn in place.
+    Bar(ProgressBar),
+    /// Not a terminal (a pipe, a file, a batch job's log), where a bar is not drawn: one plain line at the first
+    /// step and then every [`LINE_INTERVAL_S`] of wall time; the wall time of the last one printed.
+    Lines(Option<f64>),
+}
+
+impl Progress {
+    fn new(quiet: bool) -> Self {
+        if quiet {
+            return Progress::Quiet;
+        }
+        if !std::io::stderr().is_terminal() {
+            return Progress::Lines(None);
+        }
+        let bar = ProgressBar::new(1000);
+        bar.set_style(
+            ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {percent:>3}% {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        Progress::Bar(bar)
+    }
+
+    fn finish(&self) {
+        if let Progress::Bar(bar) = self {
+            bar.finish_and_clear();
+        }
+    }
+}
 
 impl Observer for Progress {
     fn step(&mut self, sim: &Simulation, r: &StepRecord) -> std::io::Result<()> {
-        self.0.set_position((r.time_s / sim.end_time() * 1000.0).round() as u64);
-        self.0.set_message(format!("t = {:.4} s  dp = {:.5} Pa  dt = {:.2e} s", r.time_s, r.pressure_drop_pa, r.dt_s));
+        match self {
+            Progress::Quiet => {}
+            Progress::Bar(bar) => {
+                bar.set_position((r.time_s / sim.end_time() * 1000.0).round() as u64);
+                bar.set_message(format!(
+                    "t = {:.4} s  dp = {:.5} Pa  dt = {:.2e} s",
+                    r.time_s, r.pressure_drop_pa, r.dt_s
+                ));
+            }
+            Progress::Lines(last) => {
+                if last.is_none_or(|t| r.wall_time_s - t >= LINE_INTERVAL_S) {
+                    *last = Some(r.wall_time_s);
+                    // A closed stderr must not stop the run: its results are in its folder.
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "progress: t = {:.4} s of {:.4} s ({:.0}%), step {}, dt = {:.2e} s, dp = {:.5} Pa, wall {:.1} s",
+                        r.time_s,
+                        sim.end_time(),
+                        100.0 * r.time_s / sim.end_time(),
+                        r.step,
+                        r.dt_s,
+                        r.pressure_drop_pa,
+                        r.wall_time_s
+                    );
+                }
+            }
+        }
         Ok(())
     }
 }
@@ -45,16 +107,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         sim.plan.time.name()
     );
     let mut folder = RunFolder::new(&out, vtk, frame);
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(1000) };
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {percent:>3}% {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    let mut progress = Progress(bar);
+    let mut progress = Progress::new(args.quiet);
     let outcome = sim.run(&mut [&mut folder, &mut progress], None);
-    progress.0.finish_and_clear();
-    println!(
+    progress.finish();
+    outln!(
         "{:?}: {}\n  steps {}, wall time {:.2} s, peak dp {:.6} Pa at t = {:.4} s, final dp {:.6} Pa\n  \
          factorisations {} (symbolic {}), solves {}, Newton iterations {}, rejected steps {}\n  written to {}",
         outcome.status,

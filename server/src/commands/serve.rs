@@ -36,7 +36,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
             .await
             .with_context(|| format!("cannot bind {}:{}", args.addr, args.port))?;
         let addr = listener.local_addr()?;
-        println!("capflow serving on http://{addr}/");
+        outln!("capflow serving on http://{addr}/");
         tracing::info!("data directory {}, at most {max_runs} runs at once", args.data_dir.display());
         if !args.no_default_run {
             let c4 = parse_submission(assets::C4_SCENE).map_err(|e| anyhow::anyhow!("the C4 scene: {:?}", e.errors))?;

@@ -175,8 +175,8 @@ fn report(sweep: &Sweep, out: &Path, timing: Option<&results::SweepTiming>) -> a
         let p = out.join(name);
         std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
     }
-    println!("{md}");
-    println!("written to {}: results.md, results.csv, {}", out.display(), written.join(", "));
+    outln!("{md}");
+    outln!("written to {}: results.md, results.csv, {}", out.display(), written.join(", "));
     let all_done = rows.iter().all(|r| r.status == "completed");
     Ok(if all_done { ExitCode::SUCCESS } else { ExitCode::from(3) })
 }
