@@ -5,12 +5,16 @@
 //! has moved and the dp chart has 20 points, pauses and resumes, downloads log.csv through the page and checks
 //! it against the charts, and saves `OUTDIR/page.png` (printed below: look at it).
 //!
-//! Needs Node 20, Debian's Chromium at /usr/bin/chromium (or `CHROMIUM`) and `(cd tests/browser && npm ci)`;
-//! `.ci/run` installs all three. `CAPFLOW_E2E_ALLOW_STATIC_MEMBRANE=1` passes `--allow-static-membrane` (for a
-//! solver whose capsule does not move yet); it is off by default.
+//! Needs Node 20, Debian's Chromium at /usr/bin/chromium (or `CHROMIUM`) and playwright-core in
+//! `tests/browser/node_modules`. `tests/browser/install.sh` installs them (`.ci/run` calls it). The test runs
+//! `npm ci` itself when `node_modules` is missing or older than `package-lock.json` and npm is there; when
+//! something is still missing it prints `browser test skipped: <what>; run tests/browser/install.sh` and passes,
+//! so `cargo test` on a machine without a browser runs every other test, unless `CAPFLOW_REQUIRE_BROWSER=1`
+//! (set by `.ci/run`) makes it fail with that message. `CAPFLOW_E2E_ALLOW_STATIC_MEMBRANE=1` passes
+//! `--allow-static-membrane` (for a solver whose capsule does not move yet); it is off by default.
 
-use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
@@ -59,18 +63,83 @@ fn start_server(data_dir: &std::path::Path) -> (Server, String) {
     (server, url)
 }
 
+/// The major version of `node`, or why there is none.
+fn node_major_version() -> Result<u32, String> {
+    let out = Command::new("node").arg("--version").output().map_err(|e| format!("Node 20 (no `node`: {e})"))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    // `node --version` prints `v20.20.2`.
+    text.trim()
+        .trim_start_matches('v')
+        .split('.')
+        .next()
+        .and_then(|m| m.parse().ok())
+        .ok_or_else(|| format!("Node 20 (`node --version` printed {:?})", text.trim()))
+}
+
+/// Whether `node_modules` needs `npm ci`: npm writes `node_modules/.package-lock.json` last, so its absence means
+/// no install (or a broken one), and a lock file newer than it means the pinned versions changed since.
+fn node_modules_stale(browser_dir: &Path) -> bool {
+    let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    match (
+        modified(&browser_dir.join("node_modules/.package-lock.json")),
+        modified(&browser_dir.join("package-lock.json")),
+    ) {
+        (Some(installed), Some(lock)) => installed < lock,
+        _ => true,
+    }
+}
+
+/// Checks what the test needs, running `npm ci` when `node_modules` is missing or stale and npm is there.
+/// Returns the Chromium to use, or what is still missing, in words.
+fn prerequisites(browser_dir: &Path) -> Result<String, String> {
+    let mut missing = Vec::new();
+    match node_major_version() {
+        Ok(major) if major >= 20 => {}
+        Ok(major) => missing.push(format!("Node 20 (this is Node {major})")),
+        Err(e) => missing.push(e),
+    }
+    if missing.is_empty() && node_modules_stale(browser_dir) {
+        // The npm registry is reachable where the tests run; a failure is reported as the missing module.
+        println!("tests/browser: npm ci --no-audit --no-fund");
+        match Command::new("npm").args(["ci", "--no-audit", "--no-fund"]).current_dir(browser_dir).output() {
+            Ok(out) if out.status.success() => {}
+            Ok(out) => missing.push(format!(
+                "playwright-core (`npm ci` in tests/browser failed, {}: {})",
+                out.status,
+                String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
+            )),
+            Err(e) => missing.push(format!("playwright-core (no `npm`: {e})")),
+        }
+    }
+    if missing.is_empty() && !browser_dir.join("node_modules/playwright-core").exists() {
+        missing.push("playwright-core (not in tests/browser/node_modules after `npm ci`)".to_string());
+    }
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    if !Path::new(&chromium).exists() {
+        missing.push(format!("Chromium (none at {chromium}; set CHROMIUM or apt-get install chromium)"));
+    }
+    if missing.is_empty() {
+        Ok(chromium)
+    } else {
+        Err(missing.join(", "))
+    }
+}
+
 #[test]
 fn the_page_runs_pauses_resumes_and_downloads_in_chromium() {
     let browser_dir = root().join("tests/browser");
-    assert!(
-        browser_dir.join("node_modules/playwright-core").exists(),
-        "playwright-core is not installed: run `(cd tests/browser && npm ci)` (.ci/run does)"
-    );
-    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    assert!(
-        std::path::Path::new(&chromium).exists(),
-        "no Chromium at {chromium}: `apt-get install chromium` (.ci/run does) or set CHROMIUM"
-    );
+    let chromium = match prerequisites(&browser_dir) {
+        Ok(chromium) => chromium,
+        Err(missing) => {
+            let message = format!("browser test skipped: {missing}; run tests/browser/install.sh");
+            if std::env::var("CAPFLOW_REQUIRE_BROWSER").is_ok_and(|v| v == "1") {
+                panic!("{message} (CAPFLOW_REQUIRE_BROWSER=1: the browser test may not be skipped)");
+            }
+            // Straight to stderr, past the test harness's capture, so that a passing `cargo test` still says it.
+            let _ = writeln!(std::io::stderr(), "{message}");
+            return;
+        }
+    };
 
     let work = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("browser-e2e");
     let _ = std::fs::remove_dir_all(&work);
@@ -81,7 +150,7 @@ fn the_page_runs_pauses_resumes_and_downloads_in_chromium() {
 
     let (_server, url) = start_server(&data_dir);
     let mut e2e = Command::new("node");
-    e2e.current_dir(root()).arg("tests/browser/e2e.mjs").arg(&url).arg(&out_dir);
+    e2e.current_dir(root()).env("CHROMIUM", &chromium).arg("tests/browser/e2e.mjs").arg(&url).arg(&out_dir);
     if std::env::var("CAPFLOW_E2E_ALLOW_STATIC_MEMBRANE").is_ok_and(|v| v == "1") {
         e2e.arg("--allow-static-membrane");
     }
