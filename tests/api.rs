@@ -126,20 +126,17 @@ async fn health_the_page_and_unknown_paths() {
     let index = s.get("/").await;
     assert_eq!(index.status, StatusCode::OK);
     assert!(index.content_type.starts_with("text/html"), "{}", index.content_type);
-    assert!(index.text().to_lowercase().contains("<html") || index.text().contains("no page"));
-    // The page's files, with the content types a browser needs for ES modules and styles, when the page is built in.
-    if root().join("web/index.html").exists() {
-        for (file, kind) in
-            [("app.js", "javascript"), ("view.js", "javascript"), ("chart.js", "javascript"), ("style.css", "text/css")]
-        {
-            if !root().join("web").join(file).exists() {
-                continue;
-            }
-            let a = s.get(&format!("/{file}")).await;
-            assert_eq!(a.status, StatusCode::OK, "{file}");
-            assert!(a.content_type.contains(kind), "{file}: {}", a.content_type);
-            assert_eq!(a.body, std::fs::read(root().join("web").join(file)).unwrap(), "{file} is served as written");
-        }
+    // The page is the one in web/, embedded in the binary byte for byte (not the "no page" stand-in the server
+    // answers when it was built without web/).
+    assert_eq!(index.body, std::fs::read(root().join("web/index.html")).unwrap(), "GET / is web/index.html");
+    // Its files, with the content types a browser needs for ES modules and styles.
+    for (file, kind) in
+        [("app.js", "javascript"), ("view.js", "javascript"), ("chart.js", "javascript"), ("style.css", "text/css")]
+    {
+        let a = s.get(&format!("/{file}")).await;
+        assert_eq!(a.status, StatusCode::OK, "{file}");
+        assert!(a.content_type.contains(kind), "{file}: {}", a.content_type);
+        assert_eq!(a.body, std::fs::read(root().join("web").join(file)).unwrap(), "{file} is served as written");
     }
     for path in ["/nope.js", "/api/nope", "/api/runs/r-000001/nope"] {
         let a = s.get(path).await;

@@ -133,7 +133,7 @@ fn the_page_runs_pauses_resumes_and_downloads_in_chromium() {
         Err(missing) => {
             let message = format!("browser test skipped: {missing}; run tests/browser/install.sh");
             if std::env::var("CAPFLOW_REQUIRE_BROWSER").is_ok_and(|v| v == "1") {
-                panic!("{message} (CAPFLOW_REQUIRE_BROWSER=1: the browser test may not be skipped)");
+                panic!("{message} (CAPFLOW_REQUIRE_BROWSER=1: a skip is a failure)");
             }
             // Straight to stderr, past the test harness's capture, so that a passing `cargo test` still says it.
             let _ = writeln!(std::io::stderr(), "{message}");

@@ -276,7 +276,19 @@ fn a_membrane_ten_times_stiffer_than_c5_runs_at_c1s_step() {
         last.dt_s, last.time_s, last.pressure_drop_pa, d.pressure_inside_pa - d.pressure_outside_pa, 1.0 / 0.35e-3, d.membrane.taylor_deformation, d.area_change_pct, d.restored_area_pct
     );
     assert!((last.time_s - 0.3).abs() < 1e-9);
-    assert!(last.pressure_drop_pa.is_finite() && last.pressure_drop_pa.abs() < 10.0);
+    // dp at 0.3 s (the capsule entering the throat), measured 1.3832 Pa with this test's command
+    // (`cargo test --release -p capflow-tests --test capsule stiffer`); asserted to 1%: the run is deterministic,
+    // and 1% is a tenth of the gap to C5 below, so a change to the coupling that moved it by more is a change
+    // of result, to look at, not round-off.
+    assert!((last.pressure_drop_pa / 1.3832 - 1.0).abs() < 0.01, "dp {} Pa, measured 1.3832 Pa", last.pressure_drop_pa);
+    // And above C5's (E = 0.1 N/m) at the same time and step, measured 1.2590 Pa: a stiffer membrane deforms less
+    // as it enters the throat, so it blocks more of it, the paper's ordering of C4 and C5.
+    let (_, c5) = run_asset("c5.json", |v| {
+        v["numerics"]["time_step"] = c1["numerics"]["time_step"].clone();
+        set(v, "numerics.end_time_s", json!(0.3));
+    });
+    let c5_dp = c5.last().unwrap().pressure_drop_pa;
+    assert!(last.pressure_drop_pa > 1.05 * c5_dp, "E = 1 N/m: dp {} Pa, C5: {c5_dp} Pa", last.pressure_drop_pa);
     let jump = d.pressure_inside_pa - d.pressure_outside_pa;
     assert!((jump / (1.0 / 0.35e-3) - 1.0).abs() < 0.05, "Laplace jump {jump} Pa");
     assert!(d.membrane.taylor_deformation < 0.01);
@@ -285,18 +297,26 @@ fn a_membrane_ten_times_stiffer_than_c5_runs_at_c1s_step() {
 
 #[test]
 fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
-    // C5 (E = 0.1 N/m) at its 5 ms step: far above the explicit limit ~ mu h / E.
+    // C5 (E = 0.1 N/m) at its 5 ms step, some 6000 times the explicit limit ~ mu h / E = 1e-3 * 7.7e-5 / 0.1 s
+    // (0.8 us; h = H/13 on the paper mesh). Measured with this test's command: the very first step throws a
+    // membrane point out of the channel, upstream of the inlet, and the run fails saying so.
     let mut v = scene_json("c5.json");
     set(&mut v, "numerics.coupling", json!("explicit"));
     set(&mut v, "numerics.end_time_s", json!(0.1));
     let mut sim = Simulation::new(scene(&v));
     let outcome = sim.run(&mut [], None);
-    println!("explicit C5 at 5 ms: {:?}: {}", outcome.status, outcome.reason);
-    let blown = outcome.status == capflow_solver::run::RunStatus::Failed
-        || sim.capsule_diagnostics()[0].membrane.taylor_deformation > 0.5
-        || !outcome.final_pressure_drop_pa.is_finite()
-        || outcome.final_pressure_drop_pa.abs() > 100.0;
-    assert!(blown, "the explicit coupling was stable at 5 ms: {outcome:?}");
+    println!("explicit C5 at 5 ms: {:?} after {} steps: {}", outcome.status, outcome.steps, outcome.reason);
+    assert_eq!(outcome.status, capflow_solver::run::RunStatus::Failed, "{outcome:?}");
+    assert_eq!((outcome.steps, outcome.time_s), (0, 0.0), "the very first step fails: {outcome:?}");
+    for words in ["left the channel at t = 0.005000 s", "upstream of the inlet", "too large for the explicit coupling"]
+    {
+        assert!(outcome.reason.contains(words), "the reason should say {words:?}: {}", outcome.reason);
+    }
+    // The implicit coupling (the default) runs the same scene at the same step.
+    set(&mut v, "numerics.coupling", json!("implicit"));
+    let outcome = Simulation::new(scene(&v)).run(&mut [], None);
+    assert_eq!(outcome.status, capflow_solver::run::RunStatus::Completed, "{}", outcome.reason);
+    assert_eq!(outcome.steps, 20);
 }
 
 /// One coupled step from the state of `sim`, solved by the bordered system and by the condensed one (the

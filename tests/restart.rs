@@ -207,9 +207,13 @@ fn no_subcommand_serves_case_c4_and_remote_addresses_need_a_flag() {
     assert_eq!((c4["modulus_n_per_m"].as_f64(), c4["diameter_mm"].as_f64()), (Some(0.01), Some(0.7)));
     assert_eq!(c4["end_time_s"], 1.0);
     assert!(dir.join("r-000001/scene.json").exists(), "the data directory comes from CAPFLOW_DATA_DIR");
-    let (status, page) = server.get("");
-    assert_eq!(status, 200);
-    assert!(page.to_lowercase().contains("<html") || page.contains("no page"));
+    // The page the binary serves is web/ as built in, byte for byte.
+    for (path, file) in [("", "index.html"), ("app.js", "app.js")] {
+        let (status, page) = server.get_bytes(path);
+        assert_eq!(status, 200, "/{path}");
+        let written = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../web").join(file)).unwrap();
+        assert!(page == written, "/{path} is not web/{file} ({} bytes against {})", page.len(), written.len());
+    }
     server.kill();
 
     for (args, env) in [(vec!["serve", "--addr", "0.0.0.0", "--port", "0"], None), (vec!["serve"], Some("0.0.0.0"))] {

@@ -344,3 +344,50 @@ async fn the_membrane_moves_with_the_flow() {
     let (a0, a1) = (first.header.capsules[0].area_mm2, end.header.capsules[0].area_mm2);
     assert!((a1 / a0 - 1.0).abs() < 5e-3, "{a0} -> {a1}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_frame_of_the_steady_straight_channel_carries_poiseuille_flow() {
+    let (addr, manager) = server("poiseuille").await;
+    let scene = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/scenes/straight.json"),
+    )
+    .unwrap();
+    let id = submit(&manager, &scene);
+    let mut ws = connect(addr, &id).await;
+    let m = mesh(&mut ws).await;
+    let nodes = numbers(&m["nodes_mm"]);
+    let (frames, last) = frames_to_the_end(&mut ws).await;
+    assert_eq!(last["status"], "completed", "{last}");
+    // One steady solve at t = 0, so every frame is that solution.
+    let f = frames.last().unwrap();
+    assert_eq!((f.header.step, f.header.time_s, f.header.status.as_str()), (1, 0.0, "completed"));
+    let (p, u) = (f.array("pressure_pa").unwrap(), f.array("velocity_mm_per_s").unwrap());
+    assert_eq!((2 * p.len(), u.len()), (nodes.len(), nodes.len()));
+    // Plane Poiseuille flow, which the Q2/P1 elements hold exactly (tests/cli.rs finds it to 1e-14 in the VTK
+    // file's f64): u = 1.5 V (1 - (2y/H)^2) with V = q/H = 2.0845 mm/s, v = 0, and p = dp (1 - x/L) with
+    // dp = 12 mu q L / H^3 and p = 0 at the outlet. The frame's arrays are f32, whose rounding is below 6e-8 of
+    // each value: tolerances of 1e-7 of the largest speed and of dp.
+    let (h, l, v) = (1.0, 4.5, 2.0845);
+    let dp = 12.0 * 1e-3 * 2.0845e-6 * 4.5e-3 / 1e-9;
+    for k in 0..p.len() {
+        let (x, y) = (nodes[2 * k], nodes[2 * k + 1]);
+        let s = 2.0 * y / h;
+        let exact = 1.5 * v * (1.0 - s * s);
+        assert!((f64::from(u[2 * k]) - exact).abs() < 1e-7 * 1.5 * v, "node {k} ({x}, {y}): u {} vs {exact}", u[2 * k]);
+        assert!(f64::from(u[2 * k + 1]).abs() < 1e-7 * 1.5 * v, "node {k}: v {}", u[2 * k + 1]);
+        let exact = dp * (1.0 - x / l);
+        assert!((f64::from(p[k]) - exact).abs() < 1e-7 * dp, "node {k} ({x}, {y}): p {} vs {exact}", p[k]);
+    }
+    assert!((f.header.pressure_drop_pa - dp).abs() < 1e-8 * dp, "header dp {}", f.header.pressure_drop_pa);
+    assert!((f.header.inflow_velocity_mm_per_s - v).abs() < 1e-12);
+    // The header's dp is the run's log row of the same step (written with 10 digits).
+    let log = std::fs::read_to_string(manager.data_dir().join(&id).join("log.csv")).unwrap();
+    let row: Vec<&str> = log.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!(row[1], "1", "{log}");
+    let logged: f64 = row[4].parse().unwrap();
+    assert!(
+        (f.header.pressure_drop_pa - logged).abs() < 1e-9 * dp,
+        "header {} vs log {logged}",
+        f.header.pressure_drop_pa
+    );
+}

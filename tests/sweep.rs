@@ -108,17 +108,48 @@ fn a_small_sweep_writes_its_table_and_figures() {
         assert!(number(&header, row, "wall_time_s") > 0.0);
         assert!(number(&header, row, "mean_step_wall_ms") > 0.0);
     }
-    // The straight channel is exact Poiseuille flow: dp = 12 mu q L / H^3.
+    for row in &rows {
+        // The mean step is the wall time over the steps, to the digits written.
+        let (wall, steps) = (number(&header, row, "wall_time_s"), number(&header, row, "steps"));
+        let mean = number(&header, row, "mean_step_wall_ms");
+        assert!((mean - 1e3 * wall / steps).abs() < 1e-9 * mean, "{row:?}");
+    }
+    // The straight channel is exact Poiseuille flow, dp = 12 mu q L / H^3 (results.csv keeps 6 decimals of a
+    // pascal here), found by one steady solve at t = 0: one step, one factorisation; it is its own baseline.
     let poiseuille = 12.0 * 1e-3 * 2.0845e-6 * 4.5e-3 / 1e-9;
     assert!((number(&header, plain, "peak_dp_pa") - poiseuille).abs() < 1e-8 * poiseuille);
-    assert!(number(&header, plain, "extra_dp_vs_no_capsule_run_pa").abs() < 1e-12);
-    assert_eq!(cell(&header, plain, "final_area_change_pct"), "", "no capsule, no area");
-    // The capsule: 10 steps of 5 ms, a pressure above the capsule-free one, an area kept.
+    assert_eq!(number(&header, plain, "peak_time_s"), 0.0);
+    assert_eq!((number(&header, plain, "steps"), number(&header, plain, "numeric_factorisations")), (1.0, 1.0));
+    assert_eq!(number(&header, plain, "extra_dp_vs_no_capsule_run_pa"), 0.0);
+    assert_eq!(number(&header, plain, "final_dp_vs_no_capsule_pct"), 0.0);
+    for column in ["final_area_change_pct", "max_abs_area_change_pct", "extra_dp_vs_steady_pa"] {
+        assert_eq!(cell(&header, plain, column), "", "no capsule, no {column}");
+    }
+    // The capsule: 10 steps of 5 ms, each with its own factorisation (the membrane moves, so the coupled matrix
+    // changes every step).
     assert_eq!(number(&header, capsule, "steps"), 10.0);
+    assert_eq!(number(&header, capsule, "numeric_factorisations"), 10.0);
     assert_eq!(number(&header, capsule, "end_time_s"), 0.05);
-    assert!(number(&header, capsule, "extra_dp_vs_no_capsule_run_pa") > 0.0);
-    assert!(number(&header, capsule, "max_abs_area_change_pct") < 5.0);
-    number(&header, capsule, "final_area_change_pct");
+    // Its baseline is the steady Poiseuille run, constant in time, so the extra dp against that run is the peak
+    // minus the Poiseuille dp, and the same as the extra dp against one steady solve (the solver's number).
+    let (peak, extra) =
+        (number(&header, capsule, "peak_dp_pa"), number(&header, capsule, "extra_dp_vs_no_capsule_run_pa"));
+    assert!((extra - (peak - poiseuille)).abs() < 1e-8, "extra {extra} Pa, peak {peak} Pa");
+    assert!((number(&header, capsule, "extra_dp_vs_steady_pa") - extra).abs() < 1e-8);
+    assert_eq!(number(&header, capsule, "extra_dp_vs_no_capsule_run_time_s"), number(&header, capsule, "peak_time_s"));
+    // Measured (this test's command): the peak, 2.1789 Pa, is at the first step (t = 5 ms), while the flow and the
+    // membrane settle; at 0.05 s the capsule (0.6 mm in the 1 mm channel) adds 5.135% to the Poiseuille dp. The
+    // run is deterministic; 2% leaves room for changes of detail in the coupling, not for a different result.
+    assert_eq!(number(&header, capsule, "peak_time_s"), 0.005);
+    assert!((peak / 2.1789 - 1.0).abs() < 0.02, "peak dp {peak} Pa, measured 2.1789 Pa");
+    let final_extra = number(&header, capsule, "final_dp_vs_no_capsule_pct");
+    assert!((final_extra / 5.135 - 1.0).abs() < 0.02, "final dp {final_extra}% above Poiseuille, measured 5.135%");
+    // The area: the capsule pressure holds the end-of-step area exactly, and no points are inserted in 10 steps,
+    // so what is left is round-off, measured 1.3e-13%; the exact constraint made up 8.5e-7% over the run.
+    let (final_area, max_area) =
+        (number(&header, capsule, "final_area_change_pct"), number(&header, capsule, "max_abs_area_change_pct"));
+    assert!(max_area < 1e-10 && final_area.abs() <= max_area, "area change {final_area}%, largest {max_area}%");
+    assert!(number(&header, capsule, "restored_area_pct") < 1e-5);
 
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("| straight-capsule | completed |"), "{md}");
