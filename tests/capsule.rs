@@ -298,8 +298,10 @@ fn a_membrane_ten_times_stiffer_than_c5_runs_at_c1s_step() {
 #[test]
 fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
     // C5 (E = 0.1 N/m) at its 5 ms step, some 6000 times the explicit limit ~ mu h / E = 1e-3 * 7.7e-5 / 0.1 s
-    // (0.8 us; h = H/13 on the paper mesh). Measured with this test's command: the very first step throws a
-    // membrane point out of the channel, upstream of the inlet, and the run fails saying so.
+    // (0.8 us; h = H/13 on the paper mesh). Measured with this test's command: the first 5 ms step is refused
+    // (its membrane points jump by more than an element), one 2.5 ms half is accepted, and the next fails at
+    // every halving down to 78 us, its largest speed growing tenfold in one step; the run fails naming the
+    // explicit coupling's limit and the setting to change.
     let mut v = scene_json("c5.json");
     set(&mut v, "numerics.coupling", json!("explicit"));
     set(&mut v, "numerics.end_time_s", json!(0.1));
@@ -307,11 +309,13 @@ fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
     let outcome = sim.run(&mut [], None);
     println!("explicit C5 at 5 ms: {:?} after {} steps: {}", outcome.status, outcome.steps, outcome.reason);
     assert_eq!(outcome.status, capflow_solver::run::RunStatus::Failed, "{outcome:?}");
-    assert_eq!((outcome.steps, outcome.time_s), (0, 0.0), "the very first step fails: {outcome:?}");
-    for words in ["left the channel at t = 0.005000 s", "upstream of the inlet", "too large for the explicit coupling"]
+    assert!(outcome.steps <= 1 && outcome.time_s <= 0.0025, "it fails within the first 5 ms step: {outcome:?}");
+    for words in
+        ["the fixed step dt = 5.000e-3 s failed", "explicit coupling's step limit", "mu h / E", "numerics.coupling"]
     {
         assert!(outcome.reason.contains(words), "the reason should say {words:?}: {}", outcome.reason);
     }
+    assert!(outcome.capsules[0].left_through_outlet_s.is_none(), "a blow-up is no outlet exit");
     // The implicit coupling (the default) runs the same scene at the same step.
     set(&mut v, "numerics.coupling", json!("implicit"));
     let outcome = Simulation::new(scene(&v)).run(&mut [], None);
