@@ -67,12 +67,6 @@ pub fn mat_axpy(a: &mut Mat2, s: f64, b: &Mat2) {
     }
 }
 
-/// The transpose of `m`.
-#[inline]
-pub fn transpose(m: &Mat2) -> Mat2 {
-    [[m[0][0], m[1][0]], [m[0][1], m[1][1]]]
-}
-
 /// The 2×2 identity.
 pub const IDENTITY: Mat2 = [[1.0, 0.0], [0.0, 1.0]];
 
@@ -116,23 +110,62 @@ pub fn signed_area(points: &[[f64; 2]]) -> f64 {
     (0..n).map(|i| cross(sub(points[i], origin), sub(points[(i + 1) % n], origin))).sum::<f64>() / 2.0
 }
 
+/// The segments `(X_i, X_{i+1})` of the closed polygon, the last one closing it.
+pub fn edges(points: &[[f64; 2]]) -> impl Iterator<Item = ([f64; 2], [f64; 2])> + '_ {
+    points.iter().zip(points.iter().cycle().skip(1)).map(|(&p, &q)| (p, q))
+}
+
+/// The smallest axis-aligned box holding the points: its lower-left and upper-right corners (m).
+pub fn bounding_box(points: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
+    points.iter().fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(lo, hi), p| {
+        ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
+    })
+}
+
 /// Whether `x` lies inside the closed polygon (even-odd crossing rule; either orientation). Points exactly on
 /// the outline may go either way.
 pub fn polygon_contains(points: &[[f64; 2]], x: [f64; 2]) -> bool {
-    let n = points.len();
     let mut inside = false;
-    let mut j = n.wrapping_sub(1);
-    for i in 0..n {
-        let (a, b) = (points[i], points[j]);
+    for (a, b) in edges(points) {
         if (a[1] > x[1]) != (b[1] > x[1]) {
             let x_cross = a[0] + (x[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
             if x[0] < x_cross {
                 inside = !inside;
             }
         }
-        j = i;
     }
     inside
+}
+
+/// Whether the segments `a0 a1` and `b0 b1` cross at a point inside both; segments that only touch (an end on
+/// the other segment, or collinear overlap) do not count.
+pub fn segments_cross(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2]) -> bool {
+    let orient = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| cross(sub(q, p), sub(r, p));
+    let (d1, d2) = (orient(b0, b1, a0), orient(b0, b1, a1));
+    let (d3, d4) = (orient(a0, a1, b0), orient(a0, a1, b1));
+    d1 * d2 < 0.0 && d3 * d4 < 0.0
+}
+
+/// A point where the regions of two closed polygons overlap (a vertex of one inside the other, or the midpoint
+/// of an edge that crosses the other's outline), or `None` when they are disjoint (m).
+pub fn polygons_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> Option<[f64; 2]> {
+    let (amin, amax) = bounding_box(a);
+    let (bmin, bmax) = bounding_box(b);
+    if amax[0] < bmin[0] || bmax[0] < amin[0] || amax[1] < bmin[1] || bmax[1] < amin[1] {
+        return None;
+    }
+    if let Some(&p) =
+        a.iter().find(|&&p| polygon_contains(b, p)).or_else(|| b.iter().find(|&&p| polygon_contains(a, p)))
+    {
+        return Some(p);
+    }
+    // Two thin shapes can cross with no vertex of either inside the other.
+    for (a0, a1) in edges(a) {
+        if edges(b).any(|(b0, b1)| segments_cross(a0, a1, b0, b1)) {
+            return Some(scale(0.5, add(a0, a1)));
+        }
+    }
+    None
 }
 
 #[cfg(test)]
@@ -156,5 +189,34 @@ mod tests {
         cw.reverse();
         assert_eq!(signed_area(&cw), -1.0);
         assert!(polygon_contains(&cw, [1.5, 1.5]));
+    }
+
+    #[test]
+    fn bounding_box_and_crossings() {
+        let tri = [[0.0, 0.0], [2.0, 1.0], [0.5, 3.0]];
+        assert_eq!(bounding_box(&tri), ([0.0, 0.0], [2.0, 3.0]));
+        let closing: Vec<_> = edges(&tri).collect();
+        assert_eq!(closing.len(), 3);
+        assert_eq!(closing[2], ([0.5, 3.0], [0.0, 0.0]));
+        assert!(segments_cross([0.0, 0.0], [1.0, 1.0], [0.0, 1.0], [1.0, 0.0]));
+        assert!(!segments_cross([0.0, 0.0], [1.0, 1.0], [2.0, 0.0], [3.0, 1.0]));
+        // Touching at an end is not crossing.
+        assert!(!segments_cross([0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0]));
+    }
+
+    #[test]
+    fn overlap_by_a_vertex_by_crossing_edges_or_not_at_all() {
+        let sq = |x: f64, y: f64| [[x, y], [x + 1.0, y], [x + 1.0, y + 1.0], [x, y + 1.0]];
+        assert_eq!(polygons_overlap(&sq(0.0, 0.0), &sq(0.5, 0.5)), Some([1.0, 1.0]));
+        assert_eq!(polygons_overlap(&sq(0.0, 0.0), &sq(2.0, 0.0)), None);
+        // The boxes overlap but the triangles do not.
+        let lower = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let upper = [[1.0, 1.0], [0.1, 1.0], [1.0, 0.1]];
+        assert_eq!(polygons_overlap(&lower, &upper), None);
+        // A thin cross: no vertex of either inside the other, only the edges cross, at (0, 0).
+        let along = [[-1.0, -0.01], [1.0, -0.01], [1.0, 0.01], [-1.0, 0.01]];
+        let across = [[-0.01, -1.0], [0.01, -1.0], [0.01, 1.0], [-0.01, 1.0]];
+        // The first edge of `along` that crosses `across` is its lower one; its midpoint is reported.
+        assert_eq!(polygons_overlap(&along, &across), Some([0.0, -0.01]));
     }
 }

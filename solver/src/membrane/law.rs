@@ -12,7 +12,7 @@
 //! released in still fluid shrinks. The Hookean and neo-Hookean laws are stress-free at `λ = 1`; the neo-Hookean
 //! one is scaled so that its small-strain modulus `dT/dλ(1)` is `E`, and softens to `E/4` at large stretch.
 
-use crate::scene::{MembraneSpec, TensionLaw as LawKind};
+use crate::scene::{MembraneLawKind as LawKind, MembraneSpec};
 
 /// A membrane tension law `T(λ)`.
 pub trait TensionLaw {

@@ -97,7 +97,7 @@ impl Membrane {
     /// With fewer than 3 points, or two consecutive points at the same place.
     pub fn new(
         points: Vec<[f64; 2]>,
-        law: scene::TensionLaw,
+        law: scene::MembraneLawKind,
         modulus_n_per_m: f64,
         bending_modulus_n_m: f64,
         spontaneous_curvature_per_m: f64,
@@ -246,17 +246,6 @@ impl Membrane {
     /// Tensions `T_i = T(λ_i)` of all segments (N/m).
     pub fn segment_tensions(&self) -> Vec<f64> {
         self.stretches().into_iter().map(|lambda| self.law.tension(lambda)).collect()
-    }
-
-    /// Unit tangents `t_i` of all segments (dimensionless), along the curve's direction.
-    pub fn segment_tangents(&self) -> Vec<[f64; 2]> {
-        let n = self.len();
-        (0..n)
-            .map(|i| {
-                let d = sub(self.points[(i + 1) % n], self.points[i]);
-                scale(1.0 / norm(d), d)
-            })
-            .collect()
     }
 
     /// Whether bending terms are present (`k_b ≠ 0`).

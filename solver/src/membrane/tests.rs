@@ -5,7 +5,7 @@ use std::f64::consts::PI;
 
 use super::curve::cross;
 use super::*;
-use crate::scene::TensionLaw as Kind;
+use crate::scene::MembraneLawKind as Kind;
 
 const KINDS: [Kind; 3] = [Kind::Paper, Kind::Hookean, Kind::NeoHookean];
 const R: f64 = 1.5e-4;
