@@ -85,11 +85,6 @@ impl ChannelGeometry {
         }
     }
 
-    /// The narrowest gap (m): `alpha H`.
-    pub fn throat_gap_m(&self) -> f64 {
-        self.constriction_ratio * self.height_m
-    }
-
     /// True when the point `(x_m, y_m)` lies inside the channel (walls included).
     pub fn contains(&self, x_m: f64, y_m: f64) -> bool {
         (0.0..=self.length_m).contains(&x_m) && y_m.abs() <= self.half_height_m(x_m)

@@ -62,11 +62,6 @@ impl ChannelFlow {
         let norm = (1.0 + dy * dy).sqrt();
         [speed / norm, speed * dy / norm]
     }
-
-    /// The flow rate per unit width through the inlet at `t_s` (m^2/s).
-    pub fn flow_rate_at(&self, height_m: f64, t_s: f64) -> f64 {
-        height_m * (self.mean_velocity_at(t_s) + 0.5 * (self.top_wall_m_per_s + self.bottom_wall_m_per_s))
-    }
 }
 
 impl BoundaryData {

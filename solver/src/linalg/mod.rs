@@ -125,11 +125,6 @@ impl SparseLu {
         self.scratch = None;
     }
 
-    /// True once a numeric factorisation exists.
-    pub fn is_factorised(&self) -> bool {
-        self.factorised
-    }
-
     /// Overwrites `x` (the right-hand side) with the solution of `A x = b`.
     ///
     /// # Errors
