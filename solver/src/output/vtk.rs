@@ -40,6 +40,9 @@ use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use base64::engine::general_purpose::STANDARD;
+use base64::write::EncoderWriter;
+
 /// VTK cell type id of the 9-node biquadratic quadrilateral.
 const VTK_BIQUADRATIC_QUAD: u8 = 28;
 
@@ -141,20 +144,20 @@ pub fn write_vtu(path: &Path, mesh: &QuadMesh, point_fields: &[Field], cell_fiel
     // Node indices are below a slice length, hence below isize::MAX, so `as i64` is lossless.
     write_data_array(&mut out, "Int64", Some("connectivity"), 1, n_cells * NODES_PER_CELL * 8, |b64| {
         for &node in mesh.cells.iter().flatten() {
-            b64.put(&(node as i64).to_le_bytes())?;
+            b64.write_all(&(node as i64).to_le_bytes())?;
         }
         Ok(())
     })?;
     // VTK offsets are the end of each cell's connectivity, without a leading zero.
     write_data_array(&mut out, "Int64", Some("offsets"), 1, n_cells * 8, |b64| {
         for c in 1..=n_cells {
-            b64.put(&((c * NODES_PER_CELL) as i64).to_le_bytes())?;
+            b64.write_all(&((c * NODES_PER_CELL) as i64).to_le_bytes())?;
         }
         Ok(())
     })?;
     write_data_array(&mut out, "UInt8", Some("types"), 1, n_cells, |b64| {
         for _ in 0..n_cells {
-            b64.put(&[VTK_BIQUADRATIC_QUAD])?;
+            b64.write_all(&[VTK_BIQUADRATIC_QUAD])?;
         }
         Ok(())
     })?;
@@ -205,7 +208,7 @@ pub fn write_polylines_vtp(path: &Path, curves: &[&[[f64; 2]]], point_fields: &[
         let mut start = 0;
         for curve in curves {
             for i in (start..start + curve.len()).chain([start]) {
-                b64.put(&(i as i64).to_le_bytes())?;
+                b64.write_all(&(i as i64).to_le_bytes())?;
             }
             start += curve.len();
         }
@@ -215,7 +218,7 @@ pub fn write_polylines_vtp(path: &Path, curves: &[&[[f64; 2]]], point_fields: &[
         let mut end = 0;
         for curve in curves {
             end += curve.len() + 1;
-            b64.put(&(end as i64).to_le_bytes())?;
+            b64.write_all(&(end as i64).to_le_bytes())?;
         }
         Ok(())
     })?;
@@ -412,12 +415,12 @@ fn write_field_section<W: Write>(out: &mut W, tag: &str, fields: &[Field]) -> io
             if field.components == 2 {
                 for xy in field.values.chunks_exact(2) {
                     for v in [xy[0], xy[1], 0.0] {
-                        b64.put(&v.to_le_bytes())?;
+                        b64.write_all(&v.to_le_bytes())?;
                     }
                 }
             } else {
                 for v in field.values {
-                    b64.put(&v.to_le_bytes())?;
+                    b64.write_all(&v.to_le_bytes())?;
                 }
             }
             Ok(())
@@ -431,7 +434,7 @@ fn write_points<W: Write>(out: &mut W, points: impl Iterator<Item = [f64; 2]>, n
     write_data_array(out, "Float64", None, 3, n_points * 3 * 8, |b64| {
         for [x, y] in points {
             for v in [x, y, 0.0] {
-                b64.put(&v.to_le_bytes())?;
+                b64.write_all(&v.to_le_bytes())?;
             }
         }
         Ok(())
@@ -447,7 +450,7 @@ fn write_data_array<W: Write>(
     name: Option<&str>,
     components: usize,
     payload_bytes: usize,
-    body: impl FnOnce(&mut Base64Writer<'_, W>) -> io::Result<()>,
+    body: impl FnOnce(&mut dyn Write) -> io::Result<()>,
 ) -> io::Result<()> {
     const INDENT: &str = "        ";
     write!(out, "{INDENT}<DataArray type=\"{vtk_type}\"")?;
@@ -456,12 +459,14 @@ fn write_data_array<W: Write>(
     }
     write!(out, " NumberOfComponents=\"{components}\" format=\"binary\">\n{INDENT}  ")?;
     // Uncompressed inline data is one base64 stream of header and payload together (as VTK
-    // itself writes it); encoding them separately would put padding in the middle.
-    let mut b64 = Base64Writer::new(out);
-    b64.put(&(payload_bytes as u64).to_le_bytes())?;
-    body(&mut b64)?;
-    let written = b64.finish()?;
-    debug_assert_eq!(written, 8 + payload_bytes, "DataArray size header is wrong");
+    // itself writes it); encoding them separately would put padding in the middle. The encoder
+    // streams into `out`, so the raw bytes are never held in memory.
+    {
+        let mut b64 = EncoderWriter::new(&mut *out, &STANDARD);
+        b64.write_all(&(payload_bytes as u64).to_le_bytes())?;
+        body(&mut b64)?;
+        b64.finish()?;
+    }
     write!(out, "\n{INDENT}</DataArray>\n")
 }
 
@@ -479,69 +484,6 @@ fn escape_xml(text: &str) -> String {
         }
     }
     escaped
-}
-
-const BASE64_ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-
-/// Streaming standard base64 encoder (RFC 4648, with `=` padding), so arrays are encoded
-/// straight into the output without building the raw bytes in memory first.
-struct Base64Writer<'w, W: Write> {
-    out: &'w mut W,
-    group: [u8; 3],
-    group_len: usize,
-    buf: [u8; 1024],
-    buf_len: usize,
-    total_in: usize,
-}
-
-impl<'w, W: Write> Base64Writer<'w, W> {
-    fn new(out: &'w mut W) -> Self {
-        Self { out, group: [0; 3], group_len: 0, buf: [0; 1024], buf_len: 0, total_in: 0 }
-    }
-
-    fn put(&mut self, bytes: &[u8]) -> io::Result<()> {
-        for &byte in bytes {
-            self.group[self.group_len] = byte;
-            self.group_len += 1;
-            if self.group_len == 3 {
-                self.emit(self.group, 3)?;
-                self.group_len = 0;
-            }
-        }
-        self.total_in += bytes.len();
-        Ok(())
-    }
-
-    /// Encodes the first `len` bytes of `group` as four characters.
-    fn emit(&mut self, group: [u8; 3], len: usize) -> io::Result<()> {
-        if self.buf_len + 4 > self.buf.len() {
-            self.out.write_all(&self.buf[..self.buf_len])?;
-            self.buf_len = 0;
-        }
-        let bits = (u32::from(group[0]) << 16) | (u32::from(group[1]) << 8) | u32::from(group[2]);
-        let sextet = |shift: u32| BASE64_ALPHABET[((bits >> shift) & 0x3f) as usize];
-        let mut chars = [sextet(18), sextet(12), sextet(6), sextet(0)];
-        if len < 3 {
-            chars[3] = b'=';
-        }
-        if len < 2 {
-            chars[2] = b'=';
-        }
-        self.buf[self.buf_len..self.buf_len + 4].copy_from_slice(&chars);
-        self.buf_len += 4;
-        Ok(())
-    }
-
-    /// Pads and writes out the rest; returns the number of input bytes encoded.
-    fn finish(mut self) -> io::Result<usize> {
-        if self.group_len > 0 {
-            let mut group = [0; 3];
-            group[..self.group_len].copy_from_slice(&self.group[..self.group_len]);
-            self.emit(group, self.group_len)?;
-        }
-        self.out.write_all(&self.buf[..self.buf_len])?;
-        Ok(self.total_in)
-    }
 }
 
 #[cfg(test)]
@@ -569,37 +511,10 @@ mod tests {
         }
     }
 
-    fn encode(bytes: &[u8]) -> String {
-        let mut out = Vec::new();
-        let mut b64 = Base64Writer::new(&mut out);
-        b64.put(bytes).unwrap();
-        assert_eq!(b64.finish().unwrap(), bytes.len());
-        String::from_utf8(out).unwrap()
-    }
-
+    /// The bytes of base64 `text`, decoded by the base64 crate (whitespace around it ignored).
     fn decode(text: &str) -> Vec<u8> {
-        let sextet = |c: u8| -> u32 {
-            let v = match c {
-                b'A'..=b'Z' => c - b'A',
-                b'a'..=b'z' => c - b'a' + 26,
-                b'0'..=b'9' => c - b'0' + 52,
-                b'+' => 62,
-                b'/' => 63,
-                b'=' => 0,
-                _ => panic!("invalid base64 character {:?}", c as char),
-            };
-            u32::from(v)
-        };
-        let chars: Vec<u8> = text.bytes().filter(|c| !c.is_ascii_whitespace()).collect();
-        assert_eq!(chars.len() % 4, 0, "base64 length not a multiple of 4");
-        let mut bytes = Vec::new();
-        for quad in chars.chunks(4) {
-            let padding = quad.iter().filter(|&&c| c == b'=').count();
-            let bits = quad.iter().fold(0u32, |acc, &c| (acc << 6) | sextet(c));
-            let group = [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8];
-            bytes.extend_from_slice(&group[..3 - padding]);
-        }
-        bytes
+        use base64::Engine as _;
+        STANDARD.decode(text.trim()).expect("valid base64")
     }
 
     /// Decoded payload of the first DataArray whose opening tag ends after `marker` (an
@@ -675,35 +590,6 @@ mod tests {
             })
             .collect();
         (points, cells)
-    }
-
-    #[test]
-    fn base64_known_vectors() {
-        assert_eq!(encode(b""), "");
-        assert_eq!(encode(b"f"), "Zg==");
-        assert_eq!(encode(b"fo"), "Zm8=");
-        assert_eq!(encode(b"foo"), "Zm9v");
-        assert_eq!(encode(b"foob"), "Zm9vYg==");
-        assert_eq!(encode(b"fooba"), "Zm9vYmE=");
-        assert_eq!(encode(b"foobar"), "Zm9vYmFy");
-    }
-
-    #[test]
-    fn base64_round_trips_all_bytes_and_chunking() {
-        let bytes: Vec<u8> = (0..=255).collect();
-        let whole = encode(&bytes);
-        assert_eq!(decode(&whole), bytes);
-
-        // Uneven pieces and an internal buffer overflow must not change the stream.
-        let long: Vec<u8> = (0..5000u32).map(|i| (i * 7 % 256) as u8).collect();
-        let mut out = Vec::new();
-        let mut b64 = Base64Writer::new(&mut out);
-        for piece in long.chunks(5) {
-            b64.put(piece).unwrap();
-        }
-        b64.finish().unwrap();
-        assert_eq!(String::from_utf8(out).unwrap(), encode(&long));
-        assert_eq!(decode(&encode(&long)), long);
     }
 
     #[test]
