@@ -184,3 +184,25 @@ fn vtk_output_is_a_series_paraview_can_open() {
         assert!(vtu.contains("Name=\"velocity_m_per_s\"") && vtu.contains("Name=\"pressure_pa\""));
     }
 }
+
+#[test]
+fn check_lists_every_problem_of_a_scene() {
+    // An unknown field used to stop the parsing and hide the range checks: all three problems are listed, each
+    // with its path, value and limit.
+    let dir = temp_dir("check-all");
+    let mut s = scene();
+    s["fluid"]["colour"] = json!("blue");
+    s["channel"]["constriction_ratio"] = json!(1.3);
+    s["capsules"] = json!([{"shape": {"kind": "circle", "diameter_mm": 0.3}, "centre_mm": [0.6, 0.0],
+                            "membrane": {"modulus_n_per_m": -0.1}}]);
+    let o = capflow(&["check", &write(&dir, &s)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("(3 problems)"), "{err}");
+    let lines: Vec<&str> = err.lines().skip(1).map(str::trim).collect();
+    assert_eq!(lines.len(), 3, "{err}");
+    assert!(lines[0].starts_with("line 1, column ") && lines[0].contains("fluid.colour = \"blue\": unknown field"));
+    assert_eq!(lines[1], "channel.constriction_ratio = 1.3: must be in (0, 1] (throat gap / inlet height)");
+    assert_eq!(lines[2], "capsules[0].membrane.modulus_n_per_m = -0.1: must be > 0 (N/m)");
+    assert!(o.stdout.is_empty(), "no plan for an invalid scene");
+}
