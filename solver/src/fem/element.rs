@@ -18,6 +18,8 @@
 //! (Boffi and Gastaldi; Arnold, Boffi and Falk 2002); the physical P1 keeps Q2/P1disc inf-sup stable and of order
 //! 2 in pressure, 3 in velocity.
 
+use nalgebra::{Matrix2, SMatrix, SVector};
+
 /// Number of velocity (and geometry) nodes per element.
 pub const Q2_NODES: usize = 9;
 /// Number of pressure modes per element.
@@ -65,32 +67,22 @@ pub struct MappedPoint {
 }
 
 /// Evaluates the isoparametric map of the element with node coordinates `nodes` at reference point `xi`.
+///
+/// With the node coordinates as the columns of `X` (2 x 9) and the reference gradients as the rows of `G`
+/// (9 x 2), the Jacobian is `J = X G` (`J_rc = d x_r / d xi_c`) and the physical gradients are the rows of
+/// `G J^-1`, i.e. `grad phi_k = J^-T grad_ref phi_k`. A degenerate element (`det J = 0`) gets NaN gradients,
+/// which the mesh's positive-Jacobian check rules out.
 #[inline]
 pub fn map_point(nodes: &[[f64; 2]; Q2_NODES], xi: [f64; 2]) -> MappedPoint {
     let (phi, gref) = q2_shape(xi[0], xi[1]);
-    let mut x = [0.0; 2];
-    // j[r][c] = d x_r / d xi_c
-    let mut j = [[0.0; 2]; 2];
-    for k in 0..Q2_NODES {
-        for r in 0..2 {
-            x[r] += phi[k] * nodes[k][r];
-            for c in 0..2 {
-                j[r][c] += nodes[k][r] * gref[k][c];
-            }
-        }
-    }
-    let det_j = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-    // grad_phi = J^{-T} grad_ref phi
-    let inv = 1.0 / det_j;
-    let j_inv_t = [[j[1][1] * inv, -j[1][0] * inv], [-j[0][1] * inv, j[0][0] * inv]];
-    let mut grad_phi = [[0.0; 2]; Q2_NODES];
-    for k in 0..Q2_NODES {
-        grad_phi[k] = [
-            j_inv_t[0][0] * gref[k][0] + j_inv_t[0][1] * gref[k][1],
-            j_inv_t[1][0] * gref[k][0] + j_inv_t[1][1] * gref[k][1],
-        ];
-    }
-    MappedPoint { x, det_j, phi, grad_phi }
+    let x_nodes = SMatrix::<f64, 2, Q2_NODES>::from_fn(|r, k| nodes[k][r]);
+    let g_ref = SMatrix::<f64, Q2_NODES, 2>::from_fn(|k, c| gref[k][c]);
+    let x = x_nodes * SVector::<f64, Q2_NODES>::from(phi);
+    let j: Matrix2<f64> = x_nodes * g_ref;
+    let det_j = j.determinant();
+    let j_inv = j.try_inverse().unwrap_or_else(|| Matrix2::from_element(f64::NAN));
+    let grad = g_ref * j_inv;
+    MappedPoint { x: [x[0], x[1]], det_j, phi, grad_phi: std::array::from_fn(|k| [grad[(k, 0)], grad[(k, 1)]]) }
 }
 
 /// The physical P1 pressure basis of one element: origin `x_K` and scales `h` (m).
@@ -150,6 +142,8 @@ mod tests {
         let m = map_point(&nodes, [0.3, -0.7]);
         assert!((m.x[0] - 0.3).abs() < 1e-15);
         assert!((m.x[1] + 0.7 * (1.0 + 0.2 * 0.09)).abs() < 1e-15);
+        // J = [[1, 0], [0.4 xi eta, 1 + 0.2 xi^2]], so det J = 1 + 0.2 xi^2.
+        assert!((m.det_j - (1.0 + 0.2 * 0.09)).abs() < 1e-15, "{}", m.det_j);
         // The gradient of the physical function f = x + 2 y, interpolated exactly by the nodes.
         let f: Vec<f64> = nodes.iter().map(|n| n[0] + 2.0 * n[1]).collect();
         let g = (0..Q2_NODES).fold([0.0, 0.0], |s, k| [s[0] + f[k] * m.grad_phi[k][0], s[1] + f[k] * m.grad_phi[k][1]]);
