@@ -1,8 +1,12 @@
 //! The run folder: `log.csv`, `summary.json`, `scene.json`, and optionally `vtk/`.
 //!
-//! The log is written and flushed row by row, and the summary is rewritten at the start and the end, so a run
-//! that is killed still leaves everything it computed, and a summary whose status says `running` tells that it
-//! was cut off. Users read millimetres and seconds; every column names its unit.
+//! The log is written and flushed row by row, and the summary is rewritten at the start, at most every
+//! [`SUMMARY_INTERVAL`] of wall time while the run goes (status `running` and the outcome so far) and at the end,
+//! so a run that is killed still leaves everything it computed, and a summary whose status says `running` tells
+//! that it was cut off and how far it had got. Users read millimetres and seconds; every column names its unit.
+//!
+//! The log's columns are defined once, in [`STEP_COLUMNS`] and [`CAPSULE_COLUMNS`]: name, number format and
+//! field of [`LogRow`]. The writer ([`LogRow::write`]) and the reader ([`LogTable::parse`]) both go through them.
 
 use super::vtk::{write_polylines_vtp, write_vtu, Field, PvdSeries, QuadMesh};
 use crate::fem::Q2_NODES;
@@ -13,40 +17,329 @@ use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
-/// The header of `log.csv`; units in every column name.
-pub const LOG_HEADER: &str = "time_s,step,dt_s,inflow_velocity_mm_per_s,pressure_drop_pa,newton_iterations,\
-residual_n_per_m,error_estimate,rejected_steps,wall_time_s";
+/// The longest wall time between two rewrites of `summary.json` while a run goes: how much progress a killed
+/// run's summary can miss, against the cost of serialising the scene and the plan again.
+pub const SUMMARY_INTERVAL: Duration = Duration::from_secs(2);
 
-/// The columns of each capsule `i` (1-based) appended to [`LOG_HEADER`], `{i}` standing for the number.
-pub const CAPSULE_COLUMNS: [&str; 15] = [
-    "capsule{i}_area_mm2",
-    "capsule{i}_area_change_pct",
-    "capsule{i}_perimeter_mm",
-    "capsule{i}_centroid_x_mm",
-    "capsule{i}_centroid_y_mm",
-    "capsule{i}_velocity_x_mm_per_s",
-    "capsule{i}_velocity_y_mm_per_s",
-    "capsule{i}_taylor_deformation",
-    "capsule{i}_tension_max_n_per_m",
-    "capsule{i}_tension_min_n_per_m",
-    "capsule{i}_pressure_inside_pa",
-    "capsule{i}_pressure_outside_pa",
-    "capsule{i}_points",
-    "capsule{i}_wall_contacts",
-    "capsule{i}_restored_area_pct",
+/// How a column's numbers are written: each quantity with the digits it carries.
+#[derive(Clone, Copy, Debug)]
+enum Format {
+    /// Fixed point with this many decimals.
+    Fixed(usize),
+    /// Exponent notation with this many decimals in the mantissa.
+    Exp(usize),
+    /// A count, written as an integer.
+    Count,
+}
+
+/// One column of the log: its name (the unit in it), how it is written, and which field of the row `R` it holds.
+/// `get` is `None` for an empty cell, `set` stores a cell read back.
+pub struct Column<R> {
+    /// The name; capsule columns have `{i}` where the capsule's number stands.
+    pub name: &'static str,
+    format: Format,
+    /// An empty cell is allowed (an estimate that was not made).
+    optional: bool,
+    get: fn(&R) -> Option<f64>,
+    set: fn(&mut R, Option<f64>),
+}
+
+/// One row of `log.csv`: one accepted step, in the log's units (s, mm, Pa).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LogRow {
+    /// Time at the end of the step (s).
+    pub time_s: f64,
+    /// Step number, from 1.
+    pub step: u64,
+    /// Step size (s); 0 for a steady solve.
+    pub dt_s: f64,
+    /// Mean inflow velocity (mm/s).
+    pub inflow_velocity_mm_per_s: f64,
+    /// Mean inlet pressure minus mean outlet pressure (Pa).
+    pub pressure_drop_pa: f64,
+    /// Newton iterations of the step (1 for a linear solve).
+    pub newton_iterations: u64,
+    /// Last Newton residual (N/m per unit width).
+    pub residual_n_per_m: f64,
+    /// Estimated relative local error of the step; `None` when not estimated (an empty cell).
+    pub error_estimate: Option<f64>,
+    /// Steps rejected before this one was accepted.
+    pub rejected_steps: u64,
+    /// Wall time since the run started (s).
+    pub wall_time_s: f64,
+    /// Each capsule of the scene, in its order; `None` once it has left through the outlet (empty cells).
+    pub capsules: Vec<Option<CapsuleRow>>,
+}
+
+/// The columns of one capsule in a [`LogRow`] (mm, s, Pa, N/m).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CapsuleRow {
+    /// Enclosed area (mm²).
+    pub area_mm2: f64,
+    /// Area change since t = 0 (%).
+    pub area_change_pct: f64,
+    /// Perimeter (mm).
+    pub perimeter_mm: f64,
+    /// Centroid x (mm).
+    pub centroid_x_mm: f64,
+    /// Centroid y (mm).
+    pub centroid_y_mm: f64,
+    /// Centroid velocity x over the step (mm/s).
+    pub velocity_x_mm_per_s: f64,
+    /// Centroid velocity y over the step (mm/s).
+    pub velocity_y_mm_per_s: f64,
+    /// Taylor deformation of the equivalent ellipse (dimensionless).
+    pub taylor_deformation: f64,
+    /// Largest segment tension (N/m).
+    pub tension_max_n_per_m: f64,
+    /// Smallest segment tension (N/m).
+    pub tension_min_n_per_m: f64,
+    /// Mean pressure inside, at least one element away from the membrane (Pa).
+    pub pressure_inside_pa: f64,
+    /// Mean pressure outside, within the bounding box grown by half (Pa).
+    pub pressure_outside_pa: f64,
+    /// Lagrangian points.
+    pub points: u64,
+    /// Points moved back from a wall so far.
+    pub wall_contacts: u64,
+    /// Area the exact end-of-step constraint made up so far against the plain one (% of the initial area).
+    pub restored_area_pct: f64,
+}
+
+/// A column holding a plain number field of the row.
+macro_rules! column {
+    ($field:ident, $name:expr, $format:expr) => {
+        Column {
+            name: $name,
+            format: $format,
+            optional: false,
+            get: |r| Some(r.$field as f64),
+            // Counts are written as integers and read back exactly, well below 2^53.
+            set: |r, v| r.$field = v.unwrap_or_default() as _,
+        }
+    };
+}
+
+/// The columns of every row, in the order written; units in the names.
+pub const STEP_COLUMNS: [Column<LogRow>; 10] = [
+    column!(time_s, "time_s", Format::Fixed(9)),
+    column!(step, "step", Format::Count),
+    column!(dt_s, "dt_s", Format::Exp(6)),
+    column!(inflow_velocity_mm_per_s, "inflow_velocity_mm_per_s", Format::Fixed(9)),
+    column!(pressure_drop_pa, "pressure_drop_pa", Format::Exp(9)),
+    column!(newton_iterations, "newton_iterations", Format::Count),
+    column!(residual_n_per_m, "residual_n_per_m", Format::Exp(3)),
+    Column {
+        name: "error_estimate",
+        format: Format::Exp(3),
+        optional: true,
+        get: |r| r.error_estimate,
+        set: |r, v| r.error_estimate = v,
+    },
+    column!(rejected_steps, "rejected_steps", Format::Count),
+    column!(wall_time_s, "wall_time_s", Format::Fixed(4)),
 ];
+
+/// The columns of each capsule `i` (1-based), appended to [`STEP_COLUMNS`] capsule by capsule.
+pub const CAPSULE_COLUMNS: [Column<CapsuleRow>; 15] = [
+    column!(area_mm2, "capsule{i}_area_mm2", Format::Exp(9)),
+    column!(area_change_pct, "capsule{i}_area_change_pct", Format::Exp(6)),
+    column!(perimeter_mm, "capsule{i}_perimeter_mm", Format::Exp(9)),
+    column!(centroid_x_mm, "capsule{i}_centroid_x_mm", Format::Fixed(9)),
+    column!(centroid_y_mm, "capsule{i}_centroid_y_mm", Format::Fixed(9)),
+    column!(velocity_x_mm_per_s, "capsule{i}_velocity_x_mm_per_s", Format::Exp(6)),
+    column!(velocity_y_mm_per_s, "capsule{i}_velocity_y_mm_per_s", Format::Exp(6)),
+    column!(taylor_deformation, "capsule{i}_taylor_deformation", Format::Exp(6)),
+    column!(tension_max_n_per_m, "capsule{i}_tension_max_n_per_m", Format::Exp(6)),
+    column!(tension_min_n_per_m, "capsule{i}_tension_min_n_per_m", Format::Exp(6)),
+    column!(pressure_inside_pa, "capsule{i}_pressure_inside_pa", Format::Exp(6)),
+    column!(pressure_outside_pa, "capsule{i}_pressure_outside_pa", Format::Exp(6)),
+    column!(points, "capsule{i}_points", Format::Count),
+    column!(wall_contacts, "capsule{i}_wall_contacts", Format::Count),
+    column!(restored_area_pct, "capsule{i}_restored_area_pct", Format::Exp(6)),
+];
+
+/// The name of a capsule column for capsule `i` (1-based), e.g. `capsule1_area_change_pct`.
+pub fn capsule_column_name(column: &Column<CapsuleRow>, i: usize) -> String {
+    column.name.replace("{i}", &i.to_string())
+}
 
 /// The header of the log of a run with `capsules` capsules.
 pub fn log_header(capsules: usize) -> String {
-    let mut h = LOG_HEADER.to_string();
+    let mut names: Vec<String> = STEP_COLUMNS.iter().map(|c| c.name.to_string()).collect();
     for i in 1..=capsules {
-        for c in CAPSULE_COLUMNS {
-            h.push(',');
-            h.push_str(&c.replace("{i}", &i.to_string()));
+        names.extend(CAPSULE_COLUMNS.iter().map(|c| capsule_column_name(c, i)));
+    }
+    names.join(",")
+}
+
+fn write_cell<W: Write>(out: &mut W, format: Format, value: Option<f64>) -> std::io::Result<()> {
+    match (value, format) {
+        (None, _) => Ok(()),
+        (Some(v), Format::Fixed(d)) => write!(out, "{v:.d$}"),
+        (Some(v), Format::Exp(d)) => write!(out, "{v:.d$e}"),
+        (Some(v), Format::Count) => write!(out, "{}", v as u64),
+    }
+}
+
+impl LogRow {
+    /// The row of an accepted step of a run with `capsules` capsules (SI converted to the log's mm).
+    pub fn of(r: &StepRecord, capsules: usize) -> Self {
+        LogRow {
+            time_s: r.time_s,
+            step: r.step,
+            dt_s: r.dt_s,
+            inflow_velocity_mm_per_s: r.inflow_velocity_m_per_s * 1e3,
+            pressure_drop_pa: r.pressure_drop_pa,
+            newton_iterations: u64::from(r.newton_iterations),
+            residual_n_per_m: r.residual,
+            error_estimate: r.error_estimate,
+            rejected_steps: u64::from(r.rejected),
+            wall_time_s: r.wall_time_s,
+            capsules: (1..=capsules)
+                .map(|number| {
+                    let d = r.capsules.iter().find(|d| d.capsule == number)?;
+                    let m = &d.membrane;
+                    Some(CapsuleRow {
+                        area_mm2: m.area_m2 * 1e6,
+                        area_change_pct: d.area_change_pct,
+                        perimeter_mm: m.perimeter_m * 1e3,
+                        centroid_x_mm: m.centroid_m[0] * 1e3,
+                        centroid_y_mm: m.centroid_m[1] * 1e3,
+                        velocity_x_mm_per_s: d.centroid_velocity_m_per_s[0] * 1e3,
+                        velocity_y_mm_per_s: d.centroid_velocity_m_per_s[1] * 1e3,
+                        taylor_deformation: m.taylor_deformation,
+                        tension_max_n_per_m: m.max_tension_n_per_m,
+                        tension_min_n_per_m: m.min_tension_n_per_m,
+                        pressure_inside_pa: d.pressure_inside_pa,
+                        pressure_outside_pa: d.pressure_outside_pa,
+                        points: m.points as u64,
+                        wall_contacts: d.wall_contacts,
+                        restored_area_pct: d.restored_area_pct,
+                    })
+                })
+                .collect(),
         }
     }
-    h
+
+    /// Writes the row as one CSV line (with its newline), in the columns of [`log_header`].
+    ///
+    /// # Errors
+    /// When `out` cannot be written.
+    pub fn write<W: Write>(&self, out: &mut W) -> std::io::Result<()> {
+        for (k, c) in STEP_COLUMNS.iter().enumerate() {
+            if k > 0 {
+                out.write_all(b",")?;
+            }
+            write_cell(out, c.format, (c.get)(self))?;
+        }
+        for capsule in &self.capsules {
+            for c in &CAPSULE_COLUMNS {
+                out.write_all(b",")?;
+                // A capsule that has left through the outlet has no diagnostics: its cells stay empty.
+                write_cell(out, c.format, capsule.as_ref().and_then(c.get))?;
+            }
+        }
+        out.write_all(b"\n")
+    }
+}
+
+/// A log that could not be read: where and why.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("log line {line}: {message}")]
+pub struct LogError {
+    /// Line of the file (1-based; 1 is the header).
+    pub line: usize,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// `log.csv` read back: every complete row, columns found by name in the header (their order and any other
+/// columns do not matter), the number of capsules from the capsule columns present.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LogTable {
+    /// Capsules in the log (capsule columns `capsule1_...` to `capsule{n}_...`).
+    pub capsules: usize,
+    /// The rows, in the file's order.
+    pub rows: Vec<LogRow>,
+}
+
+impl LogTable {
+    /// Reads and parses the log at `path`.
+    ///
+    /// # Errors
+    /// When the file cannot be read, or [`LogTable::parse`] fails (as `InvalidData`).
+    pub fn read(path: &Path) -> std::io::Result<LogTable> {
+        let text = std::fs::read_to_string(path)?;
+        LogTable::parse(&text).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
+    }
+
+    /// Parses a log's text. A last line without its newline was cut short by a killed run and is left out.
+    ///
+    /// # Errors
+    /// [`LogError`] for a missing column, a row with the wrong number of cells, a cell that is not a number,
+    /// an empty cell where one is required, or a capsule with some cells empty and some not.
+    pub fn parse(text: &str) -> Result<LogTable, LogError> {
+        let mut lines: Vec<&str> = text.split('\n').collect();
+        // After the last newline: "" for a complete file, else the row being written when the run was killed.
+        lines.pop();
+        let err = |line: usize, message: String| LogError { line, message };
+        let Some(header) = lines.first() else { return Err(err(1, "the log is empty (no header)".into())) };
+        let names: Vec<&str> = header.split(',').map(str::trim).collect();
+        let find = |name: &str| names.iter().position(|n| *n == name);
+        let step_cells = STEP_COLUMNS
+            .iter()
+            .map(|c| find(c.name).ok_or_else(|| err(1, format!("no column {}", c.name))))
+            .collect::<Result<Vec<usize>, _>>()?;
+        let mut capsule_cells: Vec<Vec<usize>> = Vec::new();
+        while let Some(first) = find(&capsule_column_name(&CAPSULE_COLUMNS[0], capsule_cells.len() + 1)) {
+            let i = capsule_cells.len() + 1;
+            let mut cells = vec![first];
+            for c in &CAPSULE_COLUMNS[1..] {
+                let name = capsule_column_name(c, i);
+                cells.push(find(&name).ok_or_else(|| err(1, format!("no column {name}")))?);
+            }
+            capsule_cells.push(cells);
+        }
+        let mut table = LogTable { capsules: capsule_cells.len(), rows: Vec::with_capacity(lines.len()) };
+        for (k, line) in lines.iter().enumerate().skip(1) {
+            let n = k + 1;
+            if line.trim().is_empty() {
+                continue;
+            }
+            let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+            if cells.len() != names.len() {
+                return Err(err(n, format!("{} cells, the header has {}", cells.len(), names.len())));
+            }
+            let value = |at: usize, name: &str, optional: bool| -> Result<Option<f64>, LogError> {
+                match cells[at] {
+                    "" if optional => Ok(None),
+                    "" => Err(err(n, format!("{name} is empty"))),
+                    s => s.parse().map(Some).map_err(|e| err(n, format!("{name} = {s:?} is not a number: {e}"))),
+                }
+            };
+            let mut row = LogRow::default();
+            for (c, &at) in STEP_COLUMNS.iter().zip(&step_cells) {
+                (c.set)(&mut row, value(at, c.name, c.optional)?);
+            }
+            for (i, at) in capsule_cells.iter().enumerate() {
+                let empty = at.iter().filter(|&&a| cells[a].is_empty()).count();
+                if empty == at.len() {
+                    row.capsules.push(None);
+                    continue;
+                }
+                let mut capsule = CapsuleRow::default();
+                for (c, &a) in CAPSULE_COLUMNS.iter().zip(at) {
+                    (c.set)(&mut capsule, value(a, &capsule_column_name(c, i + 1), c.optional)?);
+                }
+                row.capsules.push(Some(capsule));
+            }
+            table.rows.push(row);
+        }
+        Ok(table)
+    }
 }
 
 /// Sizes of the discrete problem, for the summary.
@@ -83,14 +376,23 @@ pub struct RunFolder {
     log: Option<BufWriter<File>>,
     vtk: Option<(PvdSeries, f64)>,
     frame_interval_s: f64,
+    summary_interval: Duration,
+    last_summary: Option<Instant>,
 }
 
 impl RunFolder {
-    /// A run folder at `dir` (created if needed); `vtk` adds a VTK series written every frame interval.
+    /// A run folder at `dir` (created if needed); `vtk` adds a VTK series written every frame interval (s).
     pub fn new(dir: impl Into<PathBuf>, vtk: bool, frame_interval_s: f64) -> Self {
         let dir = dir.into();
         let vtk = vtk.then(|| (PvdSeries::new(dir.join("vtk").join("series.pvd")), f64::NEG_INFINITY));
-        RunFolder { dir, log: None, vtk, frame_interval_s }
+        RunFolder { dir, log: None, vtk, frame_interval_s, summary_interval: SUMMARY_INTERVAL, last_summary: None }
+    }
+
+    /// The same folder with `summary.json` rewritten at most every `interval` of wall time while the run goes
+    /// (instead of [`SUMMARY_INTERVAL`]); `Duration::ZERO` rewrites it after every step.
+    pub fn with_summary_interval(mut self, interval: Duration) -> Self {
+        self.summary_interval = interval;
+        self
     }
 
     /// The folder.
@@ -98,7 +400,8 @@ impl RunFolder {
         &self.dir
     }
 
-    fn write_summary(&self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
+    fn write_summary(&mut self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
+        self.last_summary = Some(Instant::now());
         let p = sim.problem();
         let summary = Summary {
             outcome: outcome.clone(),
@@ -173,51 +476,16 @@ impl Observer for RunFolder {
 
     fn step(&mut self, sim: &Simulation, r: &StepRecord) -> std::io::Result<()> {
         if let Some(log) = self.log.as_mut() {
-            write!(
-                log,
-                "{:.9},{},{:.6e},{:.9},{:.9e},{},{:.3e},{},{},{:.4}",
-                r.time_s,
-                r.step,
-                r.dt_s,
-                r.inflow_velocity_m_per_s * 1e3,
-                r.pressure_drop_pa,
-                r.newton_iterations,
-                r.residual,
-                r.error_estimate.map(|e| format!("{e:.3e}")).unwrap_or_default(),
-                r.rejected,
-                r.wall_time_s
-            )?;
-            // A capsule that has left through the outlet has no diagnostics: its cells stay empty.
-            for number in 1..=sim.capsules().len() {
-                let Some(d) = r.capsules.iter().find(|d| d.capsule == number) else {
-                    write!(log, "{}", ",".repeat(CAPSULE_COLUMNS.len()))?;
-                    continue;
-                };
-                let m = &d.membrane;
-                write!(
-                    log,
-                    ",{:.9e},{:.6e},{:.9e},{:.9},{:.9},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{:.6e}",
-                    m.area_m2 * 1e6,
-                    d.area_change_pct,
-                    m.perimeter_m * 1e3,
-                    m.centroid_m[0] * 1e3,
-                    m.centroid_m[1] * 1e3,
-                    d.centroid_velocity_m_per_s[0] * 1e3,
-                    d.centroid_velocity_m_per_s[1] * 1e3,
-                    m.taylor_deformation,
-                    m.max_tension_n_per_m,
-                    m.min_tension_n_per_m,
-                    d.pressure_inside_pa,
-                    d.pressure_outside_pa,
-                    m.points,
-                    d.wall_contacts,
-                    d.restored_area_pct
-                )?;
-            }
-            writeln!(log)?;
+            LogRow::of(r, sim.capsules().len()).write(log)?;
             log.flush()?;
         }
-        self.write_vtk_frame(sim, r.time_s)
+        self.write_vtk_frame(sim, r.time_s)?;
+        // The last step's summary is written by `finished`, with the final status.
+        let due = self.last_summary.is_none_or(|t| t.elapsed() >= self.summary_interval);
+        if due && !sim.is_finished() {
+            self.write_summary(sim, &sim.outcome(RunStatus::Running, "running"))?;
+        }
+        Ok(())
     }
 
     fn finished(&mut self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
@@ -225,5 +493,154 @@ impl Observer for RunFolder {
             log.flush()?;
         }
         self.write_summary(sim, outcome)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A row whose every value is the double nearest a decimal with fewer significant digits than its column
+    /// writes, so it reads back exactly. `step` and the capsules' `k` are powers of two: scaling by them maps
+    /// the nearest double of a decimal onto the nearest double of the scaled decimal.
+    fn row(step: u64, capsules: Vec<Option<CapsuleRow>>) -> LogRow {
+        LogRow {
+            time_s: 0.005 * step as f64,
+            step,
+            dt_s: 0.005,
+            inflow_velocity_mm_per_s: 2.0845,
+            pressure_drop_pa: -0.2365148 * step as f64,
+            newton_iterations: 3,
+            residual_n_per_m: 1.25e-9,
+            error_estimate: (step % 2 == 0).then_some(4.5e-5),
+            rejected_steps: step - 1,
+            wall_time_s: 0.125 * step as f64,
+            capsules,
+        }
+    }
+
+    fn capsule(k: f64) -> CapsuleRow {
+        CapsuleRow {
+            area_mm2: 0.38484510 * k,
+            area_change_pct: -1.5e-4 * k,
+            perimeter_mm: 2.19911486,
+            centroid_x_mm: 0.45 * k,
+            centroid_y_mm: -0.001,
+            velocity_x_mm_per_s: 3.25,
+            velocity_y_mm_per_s: -0.0625,
+            taylor_deformation: 0.0125,
+            tension_max_n_per_m: 0.015,
+            tension_min_n_per_m: 0.0095,
+            pressure_inside_pa: 33.34,
+            pressure_outside_pa: -0.5,
+            points: 48,
+            wall_contacts: 7,
+            restored_area_pct: 2.5e-3 * k,
+        }
+    }
+
+    fn written(rows: &[LogRow], capsules: usize) -> String {
+        let mut out = format!("{}\n", log_header(capsules)).into_bytes();
+        for r in rows {
+            r.write(&mut out).unwrap();
+        }
+        String::from_utf8(out).unwrap()
+    }
+
+    #[test]
+    fn rows_written_by_the_writer_read_back_exactly() {
+        let rows = vec![
+            row(1, vec![Some(capsule(1.0)), Some(capsule(2.0))]),
+            row(2, vec![Some(capsule(4.0)), Some(capsule(8.0))]),
+            // The first capsule has left through the outlet: its cells are empty.
+            row(4, vec![None, Some(capsule(16.0))]),
+        ];
+        let text = written(&rows, 2);
+        assert!(text.lines().nth(3).unwrap().contains(&",".repeat(CAPSULE_COLUMNS.len() + 1)), "{text}");
+        let table = LogTable::parse(&text).unwrap();
+        assert_eq!(table, LogTable { capsules: 2, rows: rows.clone() });
+
+        // Columns are found by name: reversed, with a column the reader does not know, the rows are the same.
+        let reversed: String = text
+            .lines()
+            .enumerate()
+            .map(|(k, l)| {
+                let mut cells: Vec<&str> = l.split(',').rev().collect();
+                cells.insert(4, if k == 0 { "note" } else { "x" });
+                cells.join(",") + "\n"
+            })
+            .collect();
+        assert_eq!(LogTable::parse(&reversed).unwrap(), table);
+
+        // The row a kill cut short (no newline yet) is left out; a full row with a cell missing is an error.
+        let cut = format!("{text}{}", &written(&rows[..1], 2).lines().nth(1).unwrap()[..40]);
+        assert_eq!(LogTable::parse(&cut).unwrap(), table);
+        let short = text.replacen(",1,", ",", 1);
+        assert_eq!(LogTable::parse(&short).unwrap_err().line, 2);
+        let e = LogTable::parse("time_s,step\n").unwrap_err();
+        assert_eq!((e.line, e.message.as_str()), (1, "no column dt_s"));
+    }
+
+    #[test]
+    fn a_killed_run_leaves_a_running_summary_with_how_far_it_got() {
+        let scene = Scene::from_json_str(
+            r#"{"version": 1,
+                "channel": {"height_mm": 1.0, "length_mm": 4.5, "constriction_ratio": 0.43,
+                            "throat": {"shape": "cosine", "centre_mm": 1.5, "length_mm": 1.0}},
+                "fluid": {"density_kg_per_m3": 1000.0, "viscosity_pa_s": 0.001, "model": "stokes"},
+                "inflow": {"flow_rate_mm2_per_s": 2.0845, "ramp": {"kind": "parabolic", "time_s": 0.02}},
+                "numerics": {"mesh": {"resolution": "paper"}, "time_step": {"kind": "fixed", "dt_s": 0.005},
+                             "end_time_s": 1.0},
+                "capsules": [{"shape": {"kind": "circle", "diameter_mm": 0.5}, "centre_mm": [0.45, 0.0],
+                              "membrane": {"law": "paper", "modulus_n_per_m": 0.05}}]}"#,
+        )
+        .unwrap();
+        let base = std::env::temp_dir().join(format!("capflow-killed-run-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        let mut every_step = RunFolder::new(base.join("every-step"), false, 0.01).with_summary_interval(Duration::ZERO);
+        let mut hourly =
+            RunFolder::new(base.join("hourly"), false, 0.01).with_summary_interval(Duration::from_secs(3600));
+        let mut sim = Simulation::new(scene);
+        every_step.started(&sim).unwrap();
+        hourly.started(&sim).unwrap();
+        // Eight steps, past the ramp (0.02 s), and no `finished`: the run is killed.
+        let steps = 8;
+        for _ in 0..steps {
+            let r = sim.step().unwrap();
+            every_step.step(&sim, &r).unwrap();
+            hourly.step(&sim, &r).unwrap();
+        }
+        drop((every_step, hourly));
+
+        let summary = |dir: &str| -> RunOutcome {
+            serde_json::from_str(&std::fs::read_to_string(base.join(dir).join("summary.json")).unwrap()).unwrap()
+        };
+        let s = summary("every-step");
+        let (peak_pa, peak_time_s) = sim.peak_pressure_drop().unwrap();
+        // serde_json's default float parser can be one unit in the last place off (it is exact only with its
+        // `float_roundtrip` feature): the summary's numbers are compared to 1e-15.
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-15 * b.abs();
+        assert_eq!((s.status, s.steps), (RunStatus::Running, steps));
+        assert!(close(s.time_s, sim.time()), "{} vs {}", s.time_s, sim.time());
+        assert!(close(s.peak_pressure_drop_pa, peak_pa) && close(s.peak_time_s, peak_time_s), "{s:?}");
+        assert_eq!(s.capsules.len(), 1);
+        // The log says the same: as many rows, the last at the summary's time, its largest dp the summary's peak
+        // (to the 10 significant digits the log writes dp with).
+        let log = LogTable::read(&base.join("every-step").join("log.csv")).unwrap();
+        assert_eq!((log.capsules, log.rows.len() as u64), (1, steps));
+        assert_eq!(log.rows.last().unwrap().time_s, (s.time_s * 1e9).round() / 1e9);
+        let top = log.rows.iter().max_by(|a, b| a.pressure_drop_pa.total_cmp(&b.pressure_drop_pa)).unwrap();
+        assert!(
+            (top.pressure_drop_pa - peak_pa).abs() <= 1e-9 * peak_pa.abs(),
+            "{} vs {peak_pa}",
+            top.pressure_drop_pa
+        );
+        assert_eq!(top.time_s, (peak_time_s * 1e9).round() / 1e9);
+        // The peak is not simply the last step's dp (here it is the first step's, the start from rest).
+        assert!(top.step < steps, "peak at step {}", top.step);
+        // Within the interval the summary is not rewritten: it still says the start.
+        let h = summary("hourly");
+        assert_eq!((h.status, h.steps, h.time_s), (RunStatus::Running, 0, 0.0));
+        std::fs::remove_dir_all(&base).unwrap();
     }
 }

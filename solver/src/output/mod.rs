@@ -4,4 +4,4 @@
 pub mod log;
 pub mod vtk;
 
-pub use log::{RunFolder, Summary};
+pub use log::{LogRow, LogTable, RunFolder, Summary};
