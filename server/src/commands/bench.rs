@@ -17,7 +17,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 fn scene(refinement: usize, ramped: bool, stokes: bool) -> anyhow::Result<Scene> {
-    let mut s = Scene::from_json_str(super::DEFAULT_SCENE)?;
+    let mut s = Scene::from_json_str(capflow_server::assets::NO_CAPSULE_SCENE)?;
     s.numerics.mesh.resolution = Some(match refinement {
         1 => Resolution::Paper,
         2 => Resolution::PaperX2,

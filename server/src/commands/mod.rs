@@ -12,9 +12,6 @@ use capflow_solver::scene::Scene;
 use std::path::Path;
 use std::process::ExitCode;
 
-/// The scene run when none is given: the paper's channel without a capsule.
-pub const DEFAULT_SCENE: &str = include_str!("../../../assets/scenes/no-capsule.json");
-
 /// Runs the command; `Ok` carries the exit code (a failed run is exit code 3, a bad scene 2).
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
@@ -38,7 +35,8 @@ pub fn load_scene(path: Option<&Path>) -> anyhow::Result<Result<Scene, ExitCode>
             std::fs::read_to_string(p).with_context(|| format!("cannot read the scene {}", p.display()))?,
             p.display().to_string(),
         ),
-        None => (DEFAULT_SCENE.to_string(), "the embedded no-capsule scene".to_string()),
+        // The scene run when none is given: the paper's channel without a capsule.
+        None => (capflow_server::assets::NO_CAPSULE_SCENE.to_string(), "the embedded no-capsule scene".to_string()),
     };
     match Scene::from_json_str(&text) {
         Ok(s) => Ok(Ok(s)),
