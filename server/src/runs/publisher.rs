@@ -19,21 +19,12 @@ pub struct Publisher<'a> {
     framed_step: Option<u64>,
     step: u64,
     pressure_drop_pa: f64,
-    progress: Progress,
 }
 
 impl<'a> Publisher<'a> {
     /// The publisher of `run`.
     pub fn new(run: &'a Run) -> Self {
-        Publisher {
-            run,
-            seq: 0,
-            last_frame: None,
-            framed_step: None,
-            step: 0,
-            pressure_drop_pa: 0.0,
-            progress: Progress::default(),
-        }
+        Publisher { run, seq: 0, last_frame: None, framed_step: None, step: 0, pressure_drop_pa: 0.0 }
     }
 
     fn publish(&mut self, sim: &Simulation, status: &str) {
@@ -54,12 +45,9 @@ impl Observer for Publisher<'_> {
     fn step(&mut self, sim: &Simulation, r: &StepRecord) -> std::io::Result<()> {
         self.step = r.step;
         self.pressure_drop_pa = r.pressure_drop_pa;
-        let p = &mut self.progress;
-        (p.time_s, p.steps) = (r.time_s, r.step);
-        if r.step == 1 || r.pressure_drop_pa > p.peak_pressure_drop_pa {
-            (p.peak_pressure_drop_pa, p.peak_time_s) = (r.pressure_drop_pa, r.time_s);
-        }
-        self.run.record_progress(self.progress);
+        // The solver's own record of the peak, the one the log's summary has too.
+        let (peak_pressure_drop_pa, peak_time_s) = sim.peak_pressure_drop().unwrap_or((0.0, 0.0));
+        self.run.record_progress(Progress { time_s: r.time_s, steps: r.step, peak_pressure_drop_pa, peak_time_s });
         let interval = Duration::from_secs_f64(1.0 / FRAMES_PER_S);
         // The last step's frame is left to `finished`, which gives it the final status.
         if !sim.is_finished() && self.last_frame.is_none_or(|t| t.elapsed() >= interval) {

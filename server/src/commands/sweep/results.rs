@@ -8,6 +8,7 @@
 //! time; and the cost (steps, mean step wall time, numeric factorisations, wall time).
 
 use super::file::Sweep;
+use capflow_solver::output::log::{CapsuleRow, LogTable};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -53,58 +54,36 @@ pub fn read_case(dir: &Path, name: &str) -> CaseData {
         }
         Err(e) => data.reason = format!("no summary.json in {}: {e}", dir.display()),
     }
-    match std::fs::read_to_string(dir.join("log.csv")) {
-        Ok(text) => {
-            if let Err(e) = parse_log(&text, &mut data) {
-                data.status = "missing".into();
-                data.reason = format!("{}: {e}", dir.join("log.csv").display());
-            }
-        }
+    let path = dir.join("log.csv");
+    match LogTable::read(&path) {
+        Ok(log) => take_log(&log, &mut data),
         Err(e) => {
             data.status = "missing".into();
-            data.reason = format!("no log.csv in {}: {e}", dir.display());
+            data.reason = if e.kind() == std::io::ErrorKind::NotFound {
+                format!("no log.csv in {}: {e}", dir.display())
+            } else {
+                format!("{}: {e}", path.display())
+            };
         }
     }
     data
 }
 
-/// Reads the columns the report needs, by name; a last row cut short (a killed run) is skipped.
-fn parse_log(text: &str, data: &mut CaseData) -> Result<(), String> {
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().ok_or("empty log")?.split(',').collect();
-    let column = |name: &str| header.iter().position(|h| *h == name);
-    let t = column("time_s").ok_or("no column time_s")?;
-    let dp = column("pressure_drop_pa").ok_or("no column pressure_drop_pa")?;
-    let area = column("capsule1_area_change_pct");
-    let wall = column("wall_time_s");
-    let restored = column("capsule1_restored_area_pct");
-    let mut areas = Vec::new();
-    let mut restored_series = Vec::new();
-    for line in lines {
-        let row: Vec<&str> = line.split(',').collect();
-        if row.len() != header.len() {
-            continue;
-        }
-        let num = |i: usize| row[i].trim().parse::<f64>().unwrap_or(f64::NAN);
-        data.time_s.push(num(t));
-        data.dp_pa.push(num(dp));
-        if let Some(a) = area {
-            areas.push(num(a));
-        }
-        if let Some(r) = restored {
-            // Empty once the capsule has left through the outlet: the last value in the channel is the final one.
-            if num(r).is_finite() {
-                data.restored_area_pct = Some(num(r));
-            }
-            restored_series.push(num(r));
-        }
-        if let Some(w) = wall {
-            data.last_wall_time_s = Some(num(w));
-        }
+/// The series the report needs, from the log; capsule 1's numbers are NaN where it has left the channel.
+fn take_log(log: &LogTable, data: &mut CaseData) {
+    data.time_s = log.rows.iter().map(|r| r.time_s).collect();
+    data.dp_pa = log.rows.iter().map(|r| r.pressure_drop_pa).collect();
+    if log.capsules > 0 {
+        let first = |value: fn(&CapsuleRow) -> f64| -> Vec<f64> {
+            log.rows.iter().map(|r| r.capsules[0].as_ref().map_or(f64::NAN, value)).collect()
+        };
+        data.area_change_pct = Some(first(|c| c.area_change_pct));
+        let restored = first(|c| c.restored_area_pct);
+        // The last value in the channel is the final one.
+        data.restored_area_pct = restored.iter().rev().copied().find(|v| v.is_finite());
+        data.restored_area_series = Some(restored);
     }
-    data.area_change_pct = area.map(|_| areas);
-    data.restored_area_series = restored.map(|_| restored_series);
-    Ok(())
+    data.last_wall_time_s = log.rows.last().map(|r| r.wall_time_s);
 }
 
 /// A baseline curve `dp_0(t)`, linear between its samples; one sample (a steady run) is constant in time.
@@ -396,6 +375,7 @@ pub fn markdown(sweep: &Sweep, rows: &[Row], timing: Option<&SweepTiming>, figur
 #[cfg(test)]
 mod tests {
     use super::*;
+    use capflow_solver::output::log::{log_header, LogRow};
 
     #[test]
     fn interpolation_is_exact_at_samples_and_linear_between() {
@@ -410,14 +390,41 @@ mod tests {
     }
 
     #[test]
-    fn log_columns_are_found_by_name_and_a_cut_row_is_skipped() {
-        let mut d = CaseData::default();
-        let log = "step,time_s,x,pressure_drop_pa,capsule1_area_change_pct,wall_time_s\n\
-                   1,0.1,9,0.5,-0.1,0.2\n2,0.2,9,0.7,-0.3,0.4\n3,0.3,9";
-        parse_log(log, &mut d).unwrap();
-        assert_eq!(d.time_s, [0.1, 0.2]);
-        assert_eq!(d.dp_pa, [0.5, 0.7]);
-        assert_eq!(d.area_change_pct, Some(vec![-0.1, -0.3]));
-        assert_eq!(d.last_wall_time_s, Some(0.4));
+    fn a_case_is_read_from_the_log_the_run_folder_writes() {
+        let dir = std::env::temp_dir().join(format!("capflow-sweep-case-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let capsule = |area: f64, restored: f64| {
+            Some(CapsuleRow { area_change_pct: area, restored_area_pct: restored, ..CapsuleRow::default() })
+        };
+        let rows = [
+            (0.125, 0.5, capsule(-0.25, 0.5)),
+            (0.25, 0.75, capsule(-0.5, 1.5)),
+            // Capsule 1 has left through the outlet.
+            (0.375, 0.625, None),
+        ];
+        let mut log = format!("{}\n", log_header(1)).into_bytes();
+        for (k, (t, dp, c)) in rows.into_iter().enumerate() {
+            let row = LogRow {
+                time_s: t,
+                step: k as u64 + 1,
+                pressure_drop_pa: dp,
+                wall_time_s: 2.0 * t,
+                capsules: vec![c],
+                ..LogRow::default()
+            };
+            row.write(&mut log).unwrap();
+        }
+        std::fs::write(dir.join("log.csv"), log).unwrap();
+        let d = read_case(&dir, "case");
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!((d.time_s, d.dp_pa), (vec![0.125, 0.25, 0.375], vec![0.5, 0.75, 0.625]));
+        let area = d.area_change_pct.unwrap();
+        assert_eq!(area[..2], [-0.25, -0.5]);
+        assert!(area[2].is_nan(), "no area once the capsule has left: {area:?}");
+        assert_eq!(d.restored_area_pct, Some(1.5), "the last value in the channel");
+        assert_eq!(d.last_wall_time_s, Some(0.75));
+        // No summary.json was written: the case says so, but its log is read.
+        assert_eq!(d.status, "missing");
+        assert!(d.reason.contains("no summary.json"), "{}", d.reason);
     }
 }
