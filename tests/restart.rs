@@ -1,9 +1,11 @@
 //! The real server binary. Restarts on one data directory: a run that completed and one cut off by a kill are
-//! both listed after the restart (completed, interrupted) and their logs download; ids keep increasing even
+//! both listed after the restart (completed, interrupted: as far as its last running summary says) and their
+//! logs download; ids keep increasing even
 //! after the newest run is deleted; a run going when the server gets SIGTERM is stopped, and says so. And how it
 //! starts: no subcommand is `serve` (environment variables read, case C4 started at once); a non-loopback
 //! address is refused without `--allow-remote`.
 
+use capflow_solver::output::log::LogTable;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -108,10 +110,7 @@ impl Drop for Server {
 }
 
 fn log_times(csv: &str) -> Vec<f64> {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let t = header.iter().position(|h| *h == "time_s").unwrap();
-    lines.map(|l| l.split(',').nth(t).unwrap().parse().unwrap()).collect()
+    LogTable::parse(csv).unwrap().rows.iter().map(|r| r.time_s).collect()
 }
 
 fn ids(list: &Value) -> Vec<(String, String)> {
@@ -136,7 +135,17 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     let (status, partial) = first.get(&format!("api/runs/{cut}/log.csv"));
     assert_eq!(status, 200);
     assert!(log_times(&partial).len() >= 3, "the log of a running run downloads");
+    // The run folder rewrites the running summary every 2 s of wall time: wait for a rewrite after some steps.
+    let summary_path = dir.join(&cut).join("summary.json");
+    let read_summary = || -> Value { serde_json::from_str(&std::fs::read_to_string(&summary_path).unwrap()).unwrap() };
+    let start = Instant::now();
+    while read_summary()["steps"].as_u64().unwrap() == 0 {
+        assert!(start.elapsed() < Duration::from_secs(60), "the running summary was never rewritten");
+        std::thread::sleep(Duration::from_millis(50));
+    }
     first.kill();
+    let last_summary = read_summary();
+    assert_eq!(last_summary["status"], "running");
 
     let second = Server::start(&dir, "second.log");
     let list = second.json("api/runs");
@@ -145,14 +154,26 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     assert_eq!(d, &done_info, "the completed run is listed as it was");
     assert_eq!(c["name"], "cut off");
     assert!(c["reason"].as_str().unwrap().contains("server stopped"), "{c}");
-    // Its log, as far as it got; the list says how far.
+    // Its log, as far as it got; the list says how far its last summary had got (at most 2 s before the kill),
+    // and that is a row of the log: the step's time (to the log's 9 decimals) and the peak dp of the rows up to it.
     let (status, log) = second.get(&format!("api/runs/{cut}/log.csv"));
     assert_eq!(status, 200);
+    let table = LogTable::parse(&log).unwrap();
     let times = log_times(&log);
     assert!(times.len() >= 3 && times.windows(2).all(|w| w[1] > w[0]));
-    assert_eq!(c["steps"].as_u64().unwrap() as usize, times.len());
-    assert_eq!(c["time_s"].as_f64().unwrap(), *times.last().unwrap());
-    assert!(c["time_s"].as_f64().unwrap() < 30.0);
+    let steps = c["steps"].as_u64().unwrap();
+    assert_eq!(
+        (c["steps"].clone(), c["time_s"].clone()),
+        (last_summary["steps"].clone(), last_summary["time_s"].clone())
+    );
+    assert!(steps >= 1 && steps as usize <= times.len(), "{steps} steps listed, {} in the log", times.len());
+    let t = c["time_s"].as_f64().unwrap();
+    assert_eq!(times[steps as usize - 1], (t * 1e9).round() / 1e9);
+    assert!(t < 30.0);
+    let peak = table.rows[..steps as usize].iter().map(|r| r.pressure_drop_pa).fold(f64::NEG_INFINITY, f64::max);
+    let listed_peak = c["peak_pressure_drop_pa"].as_f64().unwrap();
+    // The log writes dp with 10 significant digits.
+    assert!((listed_peak - peak).abs() <= 1e-9 * peak.abs(), "listed peak {listed_peak} Pa, the log's {peak} Pa");
     let (status, log) = second.get(&format!("api/runs/{done}/log.csv"));
     assert_eq!(status, 200);
     assert_eq!(log_times(&log).len() as u64, d["steps"].as_u64().unwrap());

@@ -5,7 +5,7 @@
 use crate::assets;
 use crate::error::ApiError;
 use crate::runs::persist;
-use crate::runs::request::parse_submission;
+use crate::runs::request::{self, parse_submission};
 use crate::runs::{RunInfo, RunManager, RunState, RunsError};
 use crate::socket;
 use axum::body::Bytes;
@@ -46,6 +46,7 @@ impl AppState {
 pub fn router(state: Arc<AppState>) -> Router {
     Router::new()
         .route("/api/health", get(health))
+        .route("/api/defaults", get(defaults))
         .route("/api/runs", get(list_runs).post(create_run))
         .route("/api/runs/{id}", get(get_run).delete(delete_run))
         .route("/api/runs/{id}/pause", post(pause_run))
@@ -111,6 +112,11 @@ async fn health(State(s): State<Arc<AppState>>) -> Json<Health> {
         cores: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         max_concurrent_runs: s.runs.max_active(),
     })
+}
+
+/// The short form's fields: each one's default (case C4's value) and limits, for the page's form.
+async fn defaults() -> Result<Json<request::Defaults>, ApiError> {
+    request::defaults().map(Json)
 }
 
 #[derive(Serialize)]

@@ -250,15 +250,15 @@ impl Run {
             queue_position: live.queue_position,
             created_unix_s: self.record.created_unix_s,
             time_s: live.progress.time_s,
-            end_time_s: p.end_time_s,
+            end_time_s: p.end_time_s(),
             steps: live.progress.steps,
             peak_pressure_drop_pa: live.progress.peak_pressure_drop_pa,
             peak_time_s: live.progress.peak_time_s,
             reason: live.reason.clone(),
-            modulus_n_per_m: p.modulus_n_per_m,
-            diameter_mm: p.diameter_mm,
-            ramp: p.ramp.clone(),
-            resolution: p.resolution.clone(),
+            modulus_n_per_m: p.form.modulus_n_per_m,
+            diameter_mm: p.form.diameter_mm,
+            ramp: p.ramp(),
+            resolution: p.resolution(),
         }
     }
 

@@ -4,10 +4,14 @@
 //! holds the last id handed out, so ids keep increasing across restarts even when runs are deleted.
 //!
 //! After a restart every folder is read back: the summary says how a run ended, and one that still says
-//! `running` was cut off by the stop of the server: it is `interrupted`, and its log tells how far it got.
+//! `running` was cut off by the stop of the server: it is `interrupted`, and its summary (rewritten by the run
+//! folder every [`SUMMARY_INTERVAL`] while the run went) tells how far it got.
 
+use super::request::{kebab, ShortForm};
 use super::{Progress, RunState};
-use capflow_solver::scene::{Scene, ShapeSpec};
+use capflow_solver::output::log::SUMMARY_INTERVAL;
+use capflow_solver::run::{RunOutcome, RunStatus};
+use capflow_solver::scene::Scene;
 use serde::{Deserialize, Serialize};
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
@@ -16,68 +20,64 @@ use std::path::{Path, PathBuf};
 pub const RECORD_FILE: &str = "run.json";
 const LAST_ID_FILE: &str = "last-id";
 
-/// The headline parameters of a run, for the run list.
+/// The headline parameters of a run, for the run list: the short form that describes its scene, and what the
+/// short form cannot say (how many capsules, a mesh that is not a named resolution).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Parameters {
-    /// Membrane modulus E of the first capsule (N/m); `None` without a capsule.
-    pub modulus_n_per_m: Option<f64>,
-    /// Diameter d of the first capsule (mm), for circles and biconcave cells.
-    pub diameter_mm: Option<f64>,
-    /// Inflow ramp: `parabolic`, `tanh` or `none`.
-    pub ramp: String,
-    /// Mesh: a named resolution (`paper`, `paper-x2`, ...) or `NXxNY` elements.
-    pub resolution: String,
-    /// Simulated time asked for (s).
-    pub end_time_s: f64,
+    /// E and d of the first capsule (`None` without one), ramp, named resolution, end time, coupling; no name
+    /// (the record has it).
+    #[serde(flatten)]
+    pub form: ShortForm,
+    /// Elements along and across, when the mesh is not a named resolution.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub elements: Option<[usize; 2]>,
     /// Number of capsules.
     pub capsules: usize,
 }
 
 impl Parameters {
-    /// The name of a unit enum as the scene file spells it (`paper-x2`, `tanh`).
-    pub fn kebab<T: Serialize>(v: &T) -> String {
-        serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
-    }
-
     /// The parameters of `scene`.
     pub fn of(scene: &Scene) -> Self {
-        let capsule = scene.capsules.first();
-        let mesh = &scene.numerics.mesh;
-        let resolution = match mesh.resolution {
-            Some(r) if mesh.refinement == 1 => Self::kebab(&r),
-            _ => {
-                let (nx, ny) = mesh.elements();
-                format!("{nx}x{ny}")
-            }
-        };
-        Parameters {
-            modulus_n_per_m: capsule.map(|c| c.membrane.modulus_n_per_m),
-            diameter_mm: capsule.and_then(|c| match c.shape {
-                ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => Some(diameter_mm),
-                ShapeSpec::Ellipse { .. } => None,
-            }),
-            ramp: Self::kebab(&scene.inflow.ramp.kind),
-            resolution,
-            end_time_s: scene.numerics.end_time_s,
-            capsules: scene.capsules.len(),
+        let form = ShortForm::of(scene);
+        let (nx, ny) = scene.numerics.mesh.elements();
+        let elements = form.resolution.is_none().then_some([nx, ny]);
+        Parameters { form, elements, capsules: scene.capsules.len() }
+    }
+
+    /// The mesh: its named resolution (`paper`, `paper-x2`, ...) or `NXxNY` elements.
+    pub fn resolution(&self) -> String {
+        match (self.form.resolution, self.elements) {
+            (Some(r), _) => kebab(&r),
+            (None, Some([nx, ny])) => format!("{nx}x{ny}"),
+            (None, None) => String::new(),
         }
+    }
+
+    /// The inflow ramp as the scene file spells it.
+    pub fn ramp(&self) -> String {
+        self.form.ramp.map(|r| kebab(&r)).unwrap_or_default()
+    }
+
+    /// Simulated time asked for (s).
+    pub fn end_time_s(&self) -> f64 {
+        self.form.end_time_s.unwrap_or_default()
     }
 
     /// A short description, e.g. `E = 0.01 N/m, d = 0.7 mm, parabolic ramp, paper mesh, 1 s`.
     pub fn label(&self) -> String {
         let mut parts = Vec::new();
-        if let Some(e) = self.modulus_n_per_m {
+        if let Some(e) = self.form.modulus_n_per_m {
             parts.push(format!("E = {e} N/m"));
         }
-        if let Some(d) = self.diameter_mm {
+        if let Some(d) = self.form.diameter_mm {
             parts.push(format!("d = {d} mm"));
         }
         if self.capsules == 0 {
             parts.push("no capsule".into());
         }
-        parts.push(format!("{} ramp", self.ramp));
-        parts.push(format!("{} mesh", self.resolution));
-        parts.push(format!("{} s", self.end_time_s));
+        parts.push(format!("{} ramp", self.ramp()));
+        parts.push(format!("{} mesh", self.resolution()));
+        parts.push(format!("{} s", self.end_time_s()));
         parts.join(", ")
     }
 }
@@ -192,69 +192,61 @@ pub fn load(data_dir: &Path) -> io::Result<(Vec<StoredRun>, u64)> {
 }
 
 fn load_one(number: u64, dir: &Path) -> io::Result<StoredRun> {
-    let record: RunRecord = serde_json::from_slice(&std::fs::read(dir.join(RECORD_FILE))?).map_err(io::Error::other)?;
+    let record = read_record(dir)?;
     let scene = std::fs::read_to_string(dir.join("scene.json")).ok().and_then(|s| Scene::from_json_str(&s).ok());
-    let summary: Option<serde_json::Value> =
+    // The solver's summary: its outcome is at the top level (the scene, plan and sizes beside it are not needed).
+    let summary: Option<RunOutcome> =
         std::fs::read(dir.join("summary.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
     let (state, progress, reason) = match (&summary, &record.ended) {
-        (Some(s), _) if s["status"] != "running" => {
-            let state = match s["status"].as_str() {
-                Some("completed") => RunState::Completed,
-                Some("stopped") => RunState::Stopped,
-                _ => RunState::Failed,
-            };
+        (Some(s), _) => {
             let progress = Progress {
-                time_s: s["time_s"].as_f64().unwrap_or(0.0),
-                steps: s["steps"].as_u64().unwrap_or(0),
-                peak_pressure_drop_pa: s["peak_pressure_drop_pa"].as_f64().unwrap_or(0.0),
-                peak_time_s: s["peak_time_s"].as_f64().unwrap_or(0.0),
+                time_s: s.time_s,
+                steps: s.steps,
+                peak_pressure_drop_pa: s.peak_pressure_drop_pa,
+                peak_time_s: s.peak_time_s,
             };
-            (state, progress, s["reason"].as_str().map(str::to_string))
+            let (state, reason) = match s.status {
+                RunStatus::Completed => (RunState::Completed, s.reason.clone()),
+                RunStatus::Stopped => (RunState::Stopped, s.reason.clone()),
+                RunStatus::Failed => (RunState::Failed, s.reason.clone()),
+                // The run folder rewrites a running summary every few seconds: this is how far it had got then.
+                RunStatus::Running => (
+                    RunState::Interrupted,
+                    format!(
+                        "the server stopped while this run was going; its summary, rewritten every {} s, last said \
+                         t = {:.6} s after {} steps; its log so far is kept",
+                        SUMMARY_INTERVAL.as_secs_f64(),
+                        s.time_s,
+                        s.steps
+                    ),
+                ),
+            };
+            (state, progress, Some(reason))
         }
         (None, Some(ended)) => (ended.status, Progress::default(), Some(ended.reason.clone())),
-        _ => {
-            let progress = log_progress(&dir.join("log.csv")).unwrap_or_default();
-            let reason = if summary.is_some() {
-                format!(
-                    "the server stopped while this run was going, at t = {:.6} s after {} steps; its log so far is kept",
-                    progress.time_s, progress.steps
-                )
-            } else {
-                "the server stopped before this run started".to_string()
-            };
-            (RunState::Interrupted, progress, Some(reason))
+        (None, None) => {
+            (RunState::Interrupted, Progress::default(), Some("the server stopped before this run started".into()))
         }
     };
     Ok(StoredRun { number, dir: dir.to_path_buf(), record, state, progress, reason, scene })
 }
 
-/// How far a run got, from its log: the last row's time and step, and the peak pressure drop.
-fn log_progress(path: &Path) -> Option<Progress> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next()?.split(',').collect();
-    let column = |name: &str| header.iter().position(|h| *h == name);
-    let (t, s, dp) = (column("time_s")?, column("step")?, column("pressure_drop_pa")?);
-    let mut p = Progress { peak_pressure_drop_pa: f64::NEG_INFINITY, ..Progress::default() };
-    for line in lines {
-        let cells: Vec<&str> = line.split(',').collect();
-        // A row cut short by the kill is skipped.
-        let (Some(time), Some(step), Some(drop)) = (
-            cells.get(t).and_then(|c| c.parse::<f64>().ok()),
-            cells.get(s).and_then(|c| c.parse::<u64>().ok()),
-            cells.get(dp).and_then(|c| c.parse::<f64>().ok()),
-        ) else {
-            continue;
-        };
-        (p.time_s, p.steps) = (time, step);
-        if drop > p.peak_pressure_drop_pa {
-            (p.peak_pressure_drop_pa, p.peak_time_s) = (drop, time);
+/// Reads `run.json`. Records written before the parameters were a short form spelt a mesh that is not a named
+/// resolution `NXxNY` under `resolution`; such a record is read with the counts under `elements`.
+fn read_record(dir: &Path) -> io::Result<RunRecord> {
+    let mut value: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join(RECORD_FILE))?).map_err(io::Error::other)?;
+    if let Some(p) = value.get_mut("parameters").and_then(serde_json::Value::as_object_mut) {
+        let counts = p.get("resolution").and_then(serde_json::Value::as_str).and_then(|r| {
+            let (nx, ny) = r.split_once('x')?;
+            Some([nx.parse::<usize>().ok()?, ny.parse::<usize>().ok()?])
+        });
+        if let Some(counts) = counts {
+            p.remove("resolution");
+            p.insert("elements".into(), serde_json::json!(counts));
         }
     }
-    if p.steps == 0 {
-        p.peak_pressure_drop_pa = 0.0;
-    }
-    Some(p)
+    serde_json::from_value(value).map_err(io::Error::other)
 }
 
 /// The whole run folder as a zip archive (deflate), its entries under `prefix/`.

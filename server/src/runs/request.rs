@@ -6,8 +6,9 @@ use super::persist::Parameters;
 use crate::assets;
 use crate::error::{ApiError, FieldError};
 use axum::http::StatusCode;
-use capflow_solver::scene::{CouplingKind, RampKind, Resolution, Scene, ShapeSpec};
-use serde::Deserialize;
+use capflow_solver::scene::{CouplingKind, RampKind, Resolution, Scene, ShapeSpec, TimeStepSpec};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 
 /// The longest simulated time a run of this server may ask for (s). The scene format allows far more
 /// (`scene::MAX_END_TIME_S`), for `capflow run`; a shared server keeps runs to minutes of wall time.
@@ -20,13 +21,13 @@ pub const MAX_ELEMENTS: usize = 208 * 52;
 /// Longest run name (characters).
 pub const MAX_NAME_CHARS: usize = 200;
 
-/// The short form of a run: E, d, ramp, resolution, end time; whatever is missing keeps case C4's value.
-#[derive(Debug, Default, Deserialize)]
+/// The short form of a run: E, d, ramp, resolution, end time, coupling and a name; whatever is missing keeps
+/// case C4's value. The one list of the short form's fields: `GET /api/defaults` ([`defaults`]) describes each
+/// (the page builds its form from that answer), and the run list's parameters ([`Parameters`]) are a short form.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ShortForm {
-    /// A name for the run list.
-    pub name: Option<String>,
-    /// Membrane modulus E (N/m).
+    /// Membrane modulus E of the capsule (N/m).
     pub modulus_n_per_m: Option<f64>,
     /// Capsule diameter d (mm).
     pub diameter_mm: Option<f64>,
@@ -38,6 +39,315 @@ pub struct ShortForm {
     pub end_time_s: Option<f64>,
     /// Fluid-membrane coupling: implicit or explicit.
     pub coupling: Option<CouplingKind>,
+    /// A name for the run list; empty or missing: the parameters' label.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+}
+
+impl ShortForm {
+    /// The short form that describes `scene`: its first capsule's E and diameter (of a circle or a biconcave
+    /// cell), its ramp, its mesh when that is a named resolution, its end time and coupling; no name.
+    pub fn of(scene: &Scene) -> Self {
+        let capsule = scene.capsules.first();
+        let mesh = &scene.numerics.mesh;
+        ShortForm {
+            modulus_n_per_m: capsule.map(|c| c.membrane.modulus_n_per_m),
+            diameter_mm: capsule.and_then(|c| match c.shape {
+                ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => Some(diameter_mm),
+                ShapeSpec::Ellipse { .. } => None,
+            }),
+            ramp: Some(scene.inflow.ramp.kind),
+            resolution: mesh.resolution.filter(|_| mesh.refinement == 1),
+            end_time_s: Some(scene.numerics.end_time_s),
+            coupling: Some(scene.numerics.coupling),
+            name: None,
+        }
+    }
+
+    /// Lays the given fields over `scene` (case C4), unchecked.
+    fn apply(&self, scene: &mut Scene) -> Result<(), ApiError> {
+        // An empty name is replaced by the parameters' label.
+        scene.name = self.name.clone().unwrap_or_default();
+        let capsule = scene.capsules.first_mut().ok_or_else(|| ApiError::internal("the C4 scene", "has no capsule"))?;
+        if let Some(e) = self.modulus_n_per_m {
+            capsule.membrane.modulus_n_per_m = e;
+        }
+        if let Some(d) = self.diameter_mm {
+            capsule.shape = ShapeSpec::Circle { diameter_mm: d };
+        }
+        if let Some(ramp) = self.ramp {
+            scene.inflow.ramp.kind = ramp;
+        }
+        if let Some(r) = self.resolution {
+            scene.numerics.mesh.resolution = Some(r);
+            scene.numerics.mesh.elements_along = None;
+            scene.numerics.mesh.elements_across = None;
+            scene.numerics.mesh.refinement = 1;
+        }
+        if let Some(t) = self.end_time_s {
+            scene.numerics.end_time_s = t;
+            // A run shorter than C4's fixed step takes one step of its whole length.
+            if let TimeStepSpec::Fixed { dt_s } = &mut scene.numerics.time_step {
+                if t > 0.0 && *dt_s > t {
+                    *dt_s = t;
+                }
+            }
+        }
+        if let Some(c) = self.coupling {
+            scene.numerics.coupling = c;
+        }
+        Ok(())
+    }
+}
+
+/// What `GET /api/defaults` answers: the scene the short form is laid over, and each short-form field with its
+/// default (that scene's value, read from the embedded `c4.json`) and what the server accepts.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Defaults {
+    /// The scene under the short form.
+    pub base: Base,
+    /// The fields, in the form's order.
+    pub fields: Vec<FieldSpec>,
+}
+
+/// The scene under the short form, for the form's description of its defaults.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Base {
+    /// Its name (`c4`).
+    pub scene: String,
+    /// Inlet height H (mm).
+    pub height_mm: f64,
+    /// Narrowest gap of the throat, alpha H (mm).
+    pub throat_gap_mm: f64,
+    /// Flow rate per unit depth q (mm²/s), when the scene gives it so.
+    pub flow_rate_mm2_per_s: Option<f64>,
+    /// Fluid density (kg/m³).
+    pub density_kg_per_m3: f64,
+    /// Fluid viscosity (Pa s).
+    pub viscosity_pa_s: f64,
+}
+
+/// One field of the short form: its name in the request, how the form labels it, its unit and what it takes.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct FieldSpec {
+    /// The field's name in `POST /api/runs` (and in its errors).
+    pub name: &'static str,
+    /// What the form calls it.
+    pub label: &'static str,
+    /// Its unit, as the form shows it; `None` for choices and text.
+    pub unit: Option<&'static str>,
+    /// Its default and its limits.
+    #[serde(flatten)]
+    pub kind: FieldKind,
+}
+
+/// A field's default and limits, by kind (`"type"` in the answer).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+#[serde(tag = "type", rename_all = "kebab-case")]
+pub enum FieldKind {
+    /// A number in `(min, max]`, `[min, max)` ... as the flags say; `max` `None`: no upper limit.
+    Number {
+        /// The default, in the field's unit.
+        default: f64,
+        /// Lower limit.
+        min: f64,
+        /// Whether `min` itself is refused.
+        min_exclusive: bool,
+        /// Upper limit, if any.
+        max: Option<f64>,
+        /// Whether `max` itself is refused.
+        max_exclusive: bool,
+        /// The increment the value naturally comes in (C4's fixed time step for the end time), if any.
+        step: Option<f64>,
+    },
+    /// One of a list.
+    Choice {
+        /// The default value.
+        default: String,
+        /// The values accepted, in order.
+        choices: Vec<Choice>,
+    },
+    /// Free text.
+    Text {
+        /// The default (empty: the run is named after its parameters).
+        default: String,
+        /// Longest accepted text (characters).
+        max_chars: usize,
+    },
+}
+
+/// One accepted value of a choice field.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Choice {
+    /// The value as the request spells it.
+    pub value: String,
+    /// What the form shows.
+    pub label: String,
+}
+
+/// The short form's fields with case C4's values and the limits the validation applies: the scene format's
+/// (every value > 0, a capsule that fits in the channel) and this server's ([`MAX_END_TIME_S`],
+/// [`MAX_ELEMENTS`], [`MAX_NAME_CHARS`]).
+///
+/// # Errors
+/// An internal error when the embedded C4 scene is not a valid one-capsule scene.
+pub fn defaults() -> Result<Defaults, ApiError> {
+    let c4 = c4_scene()?;
+    let missing = |what: &str| ApiError::internal("the C4 scene", format!("has no {what}"));
+    // Every field of the short form, so that a new one cannot be left out of the answer.
+    let ShortForm { modulus_n_per_m, diameter_mm, ramp, resolution, end_time_s, coupling, name: _ } =
+        ShortForm::of(&c4);
+    let positive = |default: f64, max: Option<(f64, bool)>, step: Option<f64>| FieldKind::Number {
+        default,
+        min: 0.0,
+        min_exclusive: true,
+        max: max.map(|m| m.0),
+        max_exclusive: max.is_some_and(|m| m.1),
+        step,
+    };
+    let ramp_time_s = c4.inflow.ramp.time_s;
+    let ramp_label = |kind: RampKind, name: &str| match kind {
+        RampKind::None => format!("{name} (impulsive start)"),
+        _ => format!("{name} ({ramp_time_s} s)"),
+    };
+    // The resolutions a short-form run may use: those the server's limits accept on C4's channel.
+    let resolutions = choices::<Resolution>(|r, name| {
+        let mut scene = c4.clone();
+        ShortForm { resolution: Some(r), ..ShortForm::default() }.apply(&mut scene).ok()?;
+        let (nx, ny) = r.elements();
+        (scene.validate().is_ok() && server_limits(&scene).is_empty()).then(|| format!("{name} ({nx} × {ny} elements)"))
+    });
+    let coupling_label = |kind: CouplingKind, name: &str| match kind {
+        CouplingKind::Implicit => format!("{name} (membrane force at the end of the step)"),
+        CouplingKind::Explicit => format!("{name} (the paper's: membrane force at the start of the step)"),
+    };
+    let dt_s = match c4.numerics.time_step {
+        TimeStepSpec::Fixed { dt_s } => Some(dt_s),
+        TimeStepSpec::Adaptive { .. } => None,
+    };
+    let fields = vec![
+        FieldSpec {
+            name: "modulus_n_per_m",
+            label: "membrane modulus E",
+            unit: Some("N/m"),
+            kind: positive(modulus_n_per_m.ok_or_else(|| missing("capsule"))?, None, None),
+        },
+        FieldSpec {
+            name: "diameter_mm",
+            label: "capsule diameter d",
+            unit: Some("mm"),
+            kind: positive(
+                diameter_mm.ok_or_else(|| missing("circular capsule"))?,
+                largest_diameter_mm(&c4).map(|d| (d, true)),
+                None,
+            ),
+        },
+        FieldSpec {
+            name: "ramp",
+            label: "inflow ramp",
+            unit: None,
+            kind: FieldKind::Choice {
+                default: kebab(&ramp),
+                choices: choices::<RampKind>(|k, name| Some(ramp_label(k, name))),
+            },
+        },
+        FieldSpec {
+            name: "resolution",
+            label: "mesh resolution",
+            unit: None,
+            kind: FieldKind::Choice {
+                default: kebab(&resolution.ok_or_else(|| missing("named mesh resolution"))?),
+                choices: resolutions,
+            },
+        },
+        FieldSpec {
+            name: "end_time_s",
+            label: "end time",
+            unit: Some("s"),
+            kind: positive(
+                end_time_s.unwrap_or_default(),
+                Some((MAX_END_TIME_S.min(capflow_solver::scene::MAX_END_TIME_S), false)),
+                dt_s,
+            ),
+        },
+        FieldSpec {
+            name: "coupling",
+            label: "membrane coupling",
+            unit: None,
+            kind: FieldKind::Choice {
+                default: kebab(&coupling),
+                choices: choices::<CouplingKind>(|k, name| Some(coupling_label(k, name))),
+            },
+        },
+        FieldSpec {
+            name: "name",
+            label: "name",
+            unit: None,
+            kind: FieldKind::Text { default: String::new(), max_chars: MAX_NAME_CHARS },
+        },
+    ];
+    let base = Base {
+        scene: c4.name.clone(),
+        height_mm: c4.channel.height_mm,
+        throat_gap_mm: c4.channel.constriction_ratio * c4.channel.height_mm,
+        flow_rate_mm2_per_s: c4.inflow.flow_rate_mm2_per_s,
+        density_kg_per_m3: c4.fluid.density_kg_per_m3,
+        viscosity_pa_s: c4.fluid.viscosity_pa_s,
+    };
+    Ok(Defaults { base, fields })
+}
+
+/// The embedded case C4.
+fn c4_scene() -> Result<Scene, ApiError> {
+    Scene::from_json_str(assets::C4_SCENE).map_err(|e| ApiError::internal("the embedded C4 scene is invalid", e))
+}
+
+/// The name of a unit enum's value as the scene file spells it (`paper-x2`, `tanh`).
+pub fn kebab<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
+}
+
+/// The values of the unit enum `T` that `label` gives a label (`None`: not offered), in declaration order.
+fn choices<T: DeserializeOwned + Copy>(label: impl Fn(T, &str) -> Option<String>) -> Vec<Choice> {
+    serde_names::<T>()
+        .iter()
+        .filter_map(|&name| {
+            let value: T = serde_json::from_value(serde_json::Value::from(name)).ok()?;
+            Some(Choice { value: name.to_string(), label: label(value, name)? })
+        })
+        .collect()
+}
+
+/// The smallest diameter (mm) of the first capsule of `scene`, as a circle at its centre, that does not fit
+/// in the channel by the scene's own check, to 9 significant digits; `None` if even the channel's length fits.
+/// Bisection on [`Scene::validate`], so the limit is the check's, however the walls are shaped.
+fn largest_diameter_mm(scene: &Scene) -> Option<f64> {
+    let fits = |d: f64| {
+        let mut s = scene.clone();
+        s.capsules.first_mut().map(|c| c.shape = ShapeSpec::Circle { diameter_mm: d });
+        match s.validate() {
+            Ok(()) => true,
+            Err(e) => {
+                !e.errors().iter().any(|e| e.path == "capsules[0].centre_mm" || e.path.starts_with("capsules[0].shape"))
+            }
+        }
+    };
+    let (mut lo, mut hi) = (0.0, scene.channel.height_mm);
+    while fits(hi) {
+        (lo, hi) = (hi, 2.0 * hi);
+        if hi > 2.0 * scene.channel.length_mm {
+            return None;
+        }
+    }
+    for _ in 0..64 {
+        let mid = 0.5 * (lo + hi);
+        if fits(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    format!("{hi:.8e}").parse().ok()
 }
 
 /// A request turned into a scene, with the name and parameters the run list shows.
@@ -126,38 +436,8 @@ fn short_form_scene(body: &str) -> Result<Scene, ApiError> {
             column: Some(inner.column()),
         }])
     })?;
-    let mut scene = Scene::from_json_str(assets::C4_SCENE)
-        .map_err(|e| ApiError::internal("the embedded C4 scene is invalid", e))?;
-    // An empty name is replaced by the parameters' label.
-    scene.name = form.name.clone().unwrap_or_default();
-    let capsule = scene.capsules.first_mut().ok_or_else(|| ApiError::internal("the C4 scene", "has no capsule"))?;
-    if let Some(e) = form.modulus_n_per_m {
-        capsule.membrane.modulus_n_per_m = e;
-    }
-    if let Some(d) = form.diameter_mm {
-        capsule.shape = ShapeSpec::Circle { diameter_mm: d };
-    }
-    if let Some(ramp) = form.ramp {
-        scene.inflow.ramp.kind = ramp;
-    }
-    if let Some(r) = form.resolution {
-        scene.numerics.mesh.resolution = Some(r);
-        scene.numerics.mesh.elements_along = None;
-        scene.numerics.mesh.elements_across = None;
-        scene.numerics.mesh.refinement = 1;
-    }
-    if let Some(t) = form.end_time_s {
-        scene.numerics.end_time_s = t;
-        // A run shorter than C4's fixed step takes one step of its whole length.
-        if let capflow_solver::scene::TimeStepSpec::Fixed { dt_s } = &mut scene.numerics.time_step {
-            if t > 0.0 && *dt_s > t {
-                *dt_s = t;
-            }
-        }
-    }
-    if let Some(c) = form.coupling {
-        scene.numerics.coupling = c;
-    }
+    let mut scene = c4_scene()?;
+    form.apply(&mut scene)?;
     scene.description = format!(
         "Case C4 of the paper with the short-form parameters of the server's form: {}",
         Parameters::of(&scene).label()
@@ -166,6 +446,19 @@ fn short_form_scene(body: &str) -> Result<Scene, ApiError> {
         Ok(()) => Vec::new(),
         Err(e) => e.errors().iter().map(FieldError::from).collect(),
     };
+    if let Some(d) = form.diameter_mm.filter(|_| errors.iter().any(|e| e.path == "capsules[0].centre_mm")) {
+        if let (Some(max), Some(c)) = (largest_diameter_mm(&scene), scene.capsules.first()) {
+            errors.push(FieldError::new(
+                "capsules[0].shape.diameter_mm",
+                d.to_string(),
+                format!(
+                    "must be less than {max} mm, the diameter of the smallest circle centred at ({}, {}) mm that \
+                     does not fit in the channel",
+                    c.centre_mm[0], c.centre_mm[1]
+                ),
+            ));
+        }
+    }
     if form.name.as_ref().is_some_and(|n| n.chars().count() > MAX_NAME_CHARS) {
         errors.push(FieldError::new("name", "", format!("must have at most {MAX_NAME_CHARS} characters")));
     }
@@ -193,11 +486,11 @@ fn to_short_form(e: &mut FieldError, scene: &Scene) {
     } else if e.path == "numerics.end_time_s" {
         ("end_time_s", Some(scene.numerics.end_time_s.to_string()))
     } else if e.path.starts_with("numerics.mesh") {
-        ("resolution", scene.numerics.mesh.resolution.map(|r| Parameters::kebab(&r)))
+        ("resolution", scene.numerics.mesh.resolution.map(|r| kebab(&r)))
     } else if e.path.starts_with("inflow.ramp") {
-        ("ramp", Some(Parameters::kebab(&scene.inflow.ramp.kind)))
+        ("ramp", Some(kebab(&scene.inflow.ramp.kind)))
     } else if e.path == "numerics.coupling" {
-        ("coupling", Some(Parameters::kebab(&scene.numerics.coupling)))
+        ("coupling", Some(kebab(&scene.numerics.coupling)))
     } else {
         return;
     };
@@ -232,6 +525,59 @@ fn server_limits(scene: &Scene) -> Vec<FieldError> {
     errors
 }
 
+/// The names serde reads the unit enum or struct `T` by (its variants or its fields, renamed as the scene file
+/// spells them), in declaration order: serde hands them to `deserialize_enum` and `deserialize_struct`, so the
+/// list is the type's own, never retyped.
+fn serde_names<T: DeserializeOwned>() -> &'static [&'static str] {
+    use serde::de::{Error, Visitor};
+
+    #[derive(Debug)]
+    struct Names(&'static [&'static str]);
+    impl std::fmt::Display for Names {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "{:?}", self.0)
+        }
+    }
+    impl std::error::Error for Names {}
+    impl Error for Names {
+        fn custom<M: std::fmt::Display>(_: M) -> Self {
+            Names(&[])
+        }
+    }
+    /// A deserializer that holds no data and answers every request with the names it was asked for.
+    struct Probe;
+    impl<'de> serde::Deserializer<'de> for Probe {
+        type Error = Names;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Names> {
+            Err(Names(&[]))
+        }
+        fn deserialize_enum<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            variants: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Names> {
+            Err(Names(variants))
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Names> {
+            Err(Names(fields))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf option unit
+            unit_struct newtype_struct seq tuple tuple_struct map identifier ignored_any
+        }
+    }
+    match T::deserialize(Probe) {
+        Err(Names(names)) => names,
+        Ok(_) => &[],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -242,9 +588,41 @@ mod tests {
         let c4 = Scene::from_json_str(assets::C4_SCENE).unwrap();
         assert_eq!(s.scene.capsules, c4.capsules);
         assert_eq!(s.scene.numerics, c4.numerics);
-        assert_eq!(s.parameters.modulus_n_per_m, Some(0.01));
-        assert_eq!(s.parameters.diameter_mm, Some(0.7));
-        assert_eq!(s.parameters.resolution, "paper");
+        assert_eq!(s.parameters.form.modulus_n_per_m, Some(0.01));
+        assert_eq!(s.parameters.form.diameter_mm, Some(0.7));
+        assert_eq!(s.parameters.resolution(), "paper");
+    }
+
+    #[test]
+    fn the_short_form_of_a_scene_gives_the_scene_back() {
+        let body = r#"{"modulus_n_per_m": 0.05, "diameter_mm": 0.4, "ramp": "tanh", "resolution": "paper-x2",
+                       "end_time_s": 0.5, "coupling": "explicit"}"#;
+        let s = parse_submission(body).unwrap();
+        let form = ShortForm::of(&s.scene);
+        assert_eq!(form, serde_json::from_str(body).unwrap());
+        let again = parse_submission(&serde_json::to_string(&form).unwrap()).unwrap();
+        assert_eq!((again.scene.capsules, again.scene.numerics), (s.scene.capsules, s.scene.numerics));
+    }
+
+    #[test]
+    fn the_defaults_describe_every_short_form_field_with_the_limits_the_checks_apply() {
+        let d = defaults().unwrap();
+        let names: Vec<&str> = d.fields.iter().map(|f| f.name).collect();
+        assert_eq!(names, serde_names::<ShortForm>());
+        let field = |name: &str| &d.fields.iter().find(|f| f.name == name).unwrap().kind;
+        // C4's capsule is centred 0.45 mm from the inlet, where the channel is 1 mm high: the inlet bounds it.
+        let FieldKind::Number { max: Some(max), max_exclusive: true, .. } = field("diameter_mm") else { panic!() };
+        assert_eq!(*max, 0.9);
+        assert!(parse_submission(r#"{"diameter_mm": 0.8999}"#).is_ok());
+        let e = parse_submission(r#"{"diameter_mm": 0.9}"#).unwrap_err();
+        assert!(e.errors.iter().any(|e| e.message.starts_with("must be less than 0.9 mm")), "{e:?}");
+        // paper-x8 (416 x 104) is over the server's mesh limit, the three others are not.
+        let FieldKind::Choice { choices, .. } = field("resolution") else { panic!() };
+        let values: Vec<&str> = choices.iter().map(|c| c.value.as_str()).collect();
+        assert_eq!(values, ["paper", "paper-x2", "paper-x4"]);
+        assert_eq!(choices[2].label, "paper-x4 (208 × 52 elements)");
+        let FieldKind::Choice { choices, .. } = field("ramp") else { panic!() };
+        assert_eq!(choices.iter().map(|c| c.value.as_str()).collect::<Vec<_>>(), ["parabolic", "tanh", "none"]);
     }
 
     #[test]
