@@ -108,11 +108,14 @@ pub struct CapsuleRow {
     pub restored_area_pct: f64,
 }
 
-/// A column holding a plain number field of the row.
+/// A column holding a plain number field of the row, named as the field (after `$prefix`).
 macro_rules! column {
-    ($field:ident, $name:expr, $format:expr) => {
+    ($field:ident, $format:expr) => {
+        column!("", $field, $format)
+    };
+    ($prefix:literal, $field:ident, $format:expr) => {
         Column {
-            name: $name,
+            name: concat!($prefix, stringify!($field)),
             format: $format,
             optional: false,
             get: |r| Some(r.$field as f64),
@@ -122,15 +125,15 @@ macro_rules! column {
     };
 }
 
-/// The columns of every row, in the order written; units in the names.
+/// The columns of every row, in the order written; units in the names (the fields' names).
 pub const STEP_COLUMNS: [Column<LogRow>; 10] = [
-    column!(time_s, "time_s", Format::Fixed(9)),
-    column!(step, "step", Format::Count),
-    column!(dt_s, "dt_s", Format::Exp(6)),
-    column!(inflow_velocity_mm_per_s, "inflow_velocity_mm_per_s", Format::Fixed(9)),
-    column!(pressure_drop_pa, "pressure_drop_pa", Format::Exp(9)),
-    column!(newton_iterations, "newton_iterations", Format::Count),
-    column!(residual_n_per_m, "residual_n_per_m", Format::Exp(3)),
+    column!(time_s, Format::Fixed(9)),
+    column!(step, Format::Count),
+    column!(dt_s, Format::Exp(6)),
+    column!(inflow_velocity_mm_per_s, Format::Fixed(9)),
+    column!(pressure_drop_pa, Format::Exp(9)),
+    column!(newton_iterations, Format::Count),
+    column!(residual_n_per_m, Format::Exp(3)),
     Column {
         name: "error_estimate",
         format: Format::Exp(3),
@@ -138,27 +141,27 @@ pub const STEP_COLUMNS: [Column<LogRow>; 10] = [
         get: |r| r.error_estimate,
         set: |r, v| r.error_estimate = v,
     },
-    column!(rejected_steps, "rejected_steps", Format::Count),
-    column!(wall_time_s, "wall_time_s", Format::Fixed(4)),
+    column!(rejected_steps, Format::Count),
+    column!(wall_time_s, Format::Fixed(4)),
 ];
 
 /// The columns of each capsule `i` (1-based), appended to [`STEP_COLUMNS`] capsule by capsule.
 pub const CAPSULE_COLUMNS: [Column<CapsuleRow>; 15] = [
-    column!(area_mm2, "capsule{i}_area_mm2", Format::Exp(9)),
-    column!(area_change_pct, "capsule{i}_area_change_pct", Format::Exp(6)),
-    column!(perimeter_mm, "capsule{i}_perimeter_mm", Format::Exp(9)),
-    column!(centroid_x_mm, "capsule{i}_centroid_x_mm", Format::Fixed(9)),
-    column!(centroid_y_mm, "capsule{i}_centroid_y_mm", Format::Fixed(9)),
-    column!(velocity_x_mm_per_s, "capsule{i}_velocity_x_mm_per_s", Format::Exp(6)),
-    column!(velocity_y_mm_per_s, "capsule{i}_velocity_y_mm_per_s", Format::Exp(6)),
-    column!(taylor_deformation, "capsule{i}_taylor_deformation", Format::Exp(6)),
-    column!(tension_max_n_per_m, "capsule{i}_tension_max_n_per_m", Format::Exp(6)),
-    column!(tension_min_n_per_m, "capsule{i}_tension_min_n_per_m", Format::Exp(6)),
-    column!(pressure_inside_pa, "capsule{i}_pressure_inside_pa", Format::Exp(6)),
-    column!(pressure_outside_pa, "capsule{i}_pressure_outside_pa", Format::Exp(6)),
-    column!(points, "capsule{i}_points", Format::Count),
-    column!(wall_contacts, "capsule{i}_wall_contacts", Format::Count),
-    column!(restored_area_pct, "capsule{i}_restored_area_pct", Format::Exp(6)),
+    column!("capsule{i}_", area_mm2, Format::Exp(9)),
+    column!("capsule{i}_", area_change_pct, Format::Exp(6)),
+    column!("capsule{i}_", perimeter_mm, Format::Exp(9)),
+    column!("capsule{i}_", centroid_x_mm, Format::Fixed(9)),
+    column!("capsule{i}_", centroid_y_mm, Format::Fixed(9)),
+    column!("capsule{i}_", velocity_x_mm_per_s, Format::Exp(6)),
+    column!("capsule{i}_", velocity_y_mm_per_s, Format::Exp(6)),
+    column!("capsule{i}_", taylor_deformation, Format::Exp(6)),
+    column!("capsule{i}_", tension_max_n_per_m, Format::Exp(6)),
+    column!("capsule{i}_", tension_min_n_per_m, Format::Exp(6)),
+    column!("capsule{i}_", pressure_inside_pa, Format::Exp(6)),
+    column!("capsule{i}_", pressure_outside_pa, Format::Exp(6)),
+    column!("capsule{i}_", points, Format::Count),
+    column!("capsule{i}_", wall_contacts, Format::Count),
+    column!("capsule{i}_", restored_area_pct, Format::Exp(6)),
 ];
 
 /// The name of a capsule column for capsule `i` (1-based), e.g. `capsule1_area_change_pct`.
@@ -512,7 +515,7 @@ mod tests {
             pressure_drop_pa: -0.2365148 * step as f64,
             newton_iterations: 3,
             residual_n_per_m: 1.25e-9,
-            error_estimate: (step % 2 == 0).then_some(4.5e-5),
+            error_estimate: step.is_multiple_of(2).then_some(4.5e-5),
             rejected_steps: step - 1,
             wall_time_s: 0.125 * step as f64,
             capsules,
@@ -556,6 +559,14 @@ mod tests {
             row(4, vec![None, Some(capsule(16.0))]),
         ];
         let text = written(&rows, 2);
+        // The names are the format's, as the README documents them.
+        let header = "time_s,step,dt_s,inflow_velocity_mm_per_s,pressure_drop_pa,newton_iterations,\
+                      residual_n_per_m,error_estimate,rejected_steps,wall_time_s,capsule1_area_mm2,\
+                      capsule1_area_change_pct,capsule1_perimeter_mm,capsule1_centroid_x_mm,capsule1_centroid_y_mm,\
+                      capsule1_velocity_x_mm_per_s,capsule1_velocity_y_mm_per_s,capsule1_taylor_deformation,\
+                      capsule1_tension_max_n_per_m,capsule1_tension_min_n_per_m,capsule1_pressure_inside_pa,\
+                      capsule1_pressure_outside_pa,capsule1_points,capsule1_wall_contacts,capsule1_restored_area_pct";
+        assert_eq!(log_header(1), header);
         assert!(text.lines().nth(3).unwrap().contains(&",".repeat(CAPSULE_COLUMNS.len() + 1)), "{text}");
         let table = LogTable::parse(&text).unwrap();
         assert_eq!(table, LogTable { capsules: 2, rows: rows.clone() });
