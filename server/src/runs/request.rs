@@ -1,6 +1,7 @@
 //! What `POST /api/runs` accepts: a whole scene (it has a `"version"` field) or the short form, which is laid
 //! over the embedded case C4. Both are validated by the scene's own rules, then against the server's tighter
 //! limits; every problem names its field (short-form fields under their short names), the value and the limit.
+//! [`defaults`] describes the short form (`GET /api/defaults`) from the same scene and the same limits.
 
 use super::persist::Parameters;
 use crate::assets;
@@ -141,6 +142,36 @@ pub struct FieldSpec {
     pub kind: FieldKind,
 }
 
+impl FieldSpec {
+    /// A number that must be > 0 (as every number of the short form must), with no upper limit yet.
+    fn positive(name: &'static str, label: &'static str, unit: &'static str, default: f64) -> Self {
+        let kind =
+            FieldKind::Number { default, min: 0.0, min_exclusive: true, max: None, max_exclusive: false, step: None };
+        FieldSpec { name, label, unit: Some(unit), kind }
+    }
+
+    /// The same number field with an upper limit (`(max, exclusive)`), if any.
+    fn with_max(mut self, limit: Option<(f64, bool)>) -> Self {
+        if let FieldKind::Number { max, max_exclusive, .. } = &mut self.kind {
+            (*max, *max_exclusive) = (limit.map(|l| l.0), limit.is_some_and(|l| l.1));
+        }
+        self
+    }
+
+    /// The same number field with the increment its values come in, if any.
+    fn with_step(mut self, increment: Option<f64>) -> Self {
+        if let FieldKind::Number { step, .. } = &mut self.kind {
+            *step = increment;
+        }
+        self
+    }
+
+    /// A choice among `choices`, `default` first selected.
+    fn choice<T: Serialize>(name: &'static str, label: &'static str, default: &T, choices: Vec<Choice>) -> Self {
+        FieldSpec { name, label, unit: None, kind: FieldKind::Choice { default: kebab(default), choices } }
+    }
+}
+
 /// A field's default and limits, by kind (`"type"` in the answer).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 #[serde(tag = "type", rename_all = "kebab-case")]
@@ -197,14 +228,6 @@ pub fn defaults() -> Result<Defaults, ApiError> {
     // Every field of the short form, so that a new one cannot be left out of the answer.
     let ShortForm { modulus_n_per_m, diameter_mm, ramp, resolution, end_time_s, coupling, name: _ } =
         ShortForm::of(&c4);
-    let positive = |default: f64, max: Option<(f64, bool)>, step: Option<f64>| FieldKind::Number {
-        default,
-        min: 0.0,
-        min_exclusive: true,
-        max: max.map(|m| m.0),
-        max_exclusive: max.is_some_and(|m| m.1),
-        step,
-    };
     let ramp_time_s = c4.inflow.ramp.time_s;
     let ramp_label = |kind: RampKind, name: &str| match kind {
         RampKind::None => format!("{name} (impulsive start)"),
@@ -218,67 +241,44 @@ pub fn defaults() -> Result<Defaults, ApiError> {
         (scene.validate().is_ok() && server_limits(&scene).is_empty()).then(|| format!("{name} ({nx} × {ny} elements)"))
     });
     let coupling_label = |kind: CouplingKind, name: &str| match kind {
-        CouplingKind::Implicit => format!("{name} (membrane force at the end of the step)"),
-        CouplingKind::Explicit => format!("{name} (the paper's: membrane force at the start of the step)"),
+        CouplingKind::Implicit => name.to_string(),
+        CouplingKind::Explicit => format!("{name} (the paper's)"),
     };
     let dt_s = match c4.numerics.time_step {
         TimeStepSpec::Fixed { dt_s } => Some(dt_s),
         TimeStepSpec::Adaptive { .. } => None,
     };
     let fields = vec![
-        FieldSpec {
-            name: "modulus_n_per_m",
-            label: "membrane modulus E",
-            unit: Some("N/m"),
-            kind: positive(modulus_n_per_m.ok_or_else(|| missing("capsule"))?, None, None),
-        },
-        FieldSpec {
-            name: "diameter_mm",
-            label: "capsule diameter d",
-            unit: Some("mm"),
-            kind: positive(
-                diameter_mm.ok_or_else(|| missing("circular capsule"))?,
-                largest_diameter_mm(&c4).map(|d| (d, true)),
-                None,
-            ),
-        },
-        FieldSpec {
-            name: "ramp",
-            label: "inflow ramp",
-            unit: None,
-            kind: FieldKind::Choice {
-                default: kebab(&ramp),
-                choices: choices::<RampKind>(|k, name| Some(ramp_label(k, name))),
-            },
-        },
-        FieldSpec {
-            name: "resolution",
-            label: "mesh resolution",
-            unit: None,
-            kind: FieldKind::Choice {
-                default: kebab(&resolution.ok_or_else(|| missing("named mesh resolution"))?),
-                choices: resolutions,
-            },
-        },
-        FieldSpec {
-            name: "end_time_s",
-            label: "end time",
-            unit: Some("s"),
-            kind: positive(
-                end_time_s.unwrap_or_default(),
-                Some((MAX_END_TIME_S.min(capflow_solver::scene::MAX_END_TIME_S), false)),
-                dt_s,
-            ),
-        },
-        FieldSpec {
-            name: "coupling",
-            label: "membrane coupling",
-            unit: None,
-            kind: FieldKind::Choice {
-                default: kebab(&coupling),
-                choices: choices::<CouplingKind>(|k, name| Some(coupling_label(k, name))),
-            },
-        },
+        FieldSpec::positive(
+            "modulus_n_per_m",
+            "membrane modulus E",
+            "N/m",
+            modulus_n_per_m.ok_or_else(|| missing("capsule"))?,
+        )
+        .with_max(None),
+        FieldSpec::positive(
+            "diameter_mm",
+            "capsule diameter d",
+            "mm",
+            diameter_mm.ok_or_else(|| missing("circular capsule"))?,
+        )
+        .with_max(largest_diameter_mm(&c4).map(|d| (d, true))),
+        FieldSpec::choice("ramp", "inflow ramp", &ramp, choices::<RampKind>(|k, name| Some(ramp_label(k, name)))),
+        FieldSpec::choice(
+            "resolution",
+            "mesh resolution",
+            &resolution.ok_or_else(|| missing("named mesh resolution"))?,
+            resolutions,
+        ),
+        FieldSpec::positive("end_time_s", "end time", "s", end_time_s.unwrap_or_default())
+            .with_max(Some((MAX_END_TIME_S.min(capflow_solver::scene::MAX_END_TIME_S), false)))
+            .with_step(dt_s),
+        FieldSpec::choice(
+            "coupling",
+            "membrane coupling",
+            &coupling,
+            choices::<CouplingKind>(|k, name| Some(coupling_label(k, name))),
+        ),
         FieldSpec {
             name: "name",
             label: "name",
@@ -324,7 +324,9 @@ fn choices<T: DeserializeOwned + Copy>(label: impl Fn(T, &str) -> Option<String>
 fn largest_diameter_mm(scene: &Scene) -> Option<f64> {
     let fits = |d: f64| {
         let mut s = scene.clone();
-        s.capsules.first_mut().map(|c| c.shape = ShapeSpec::Circle { diameter_mm: d });
+        if let Some(c) = s.capsules.first_mut() {
+            c.shape = ShapeSpec::Circle { diameter_mm: d };
+        }
         match s.validate() {
             Ok(()) => true,
             Err(e) => {
