@@ -11,7 +11,6 @@ const POLL_MS = 2000;
 const CURRENT_COLOR = "#c2185b";
 const REFERENCE_COLOR = "#5f6368";
 const OVERLAY_COLORS = ["#1f77b4", "#e08a00", "#2ca02c", "#7b4fc9", "#8c564b", "#0097a7", "#6b8e23"];
-const FORM_FIELDS = ["name", "modulus_n_per_m", "diameter_mm", "ramp", "resolution", "end_time_s"];
 
 // ---------------------------------------------------------------------------------------------------------------
 // Protocol helpers (pure functions)
@@ -92,6 +91,67 @@ function sig(value, digits = 4) {
   return Number(value).toPrecision(digits);
 }
 
+/** A number field's limits as the form says them, e.g. "> 0, ≤ 60" (from GET /api/defaults). */
+export function rangeText(field) {
+  const parts = [`${field.min_exclusive ? ">" : "≥"} ${field.min}`];
+  if (field.max !== null && field.max !== undefined) parts.push(`${field.max_exclusive ? "<" : "≤"} ${field.max}`);
+  return parts.join(", ");
+}
+
+/** One field of the new-run form, built from its description in GET /api/defaults. */
+function formField(field) {
+  const box = document.createElement("div");
+  box.className = "field";
+  const id = `f-${field.name}`;
+  const label = document.createElement("label");
+  label.htmlFor = id;
+  label.textContent = field.label;
+  const note = [field.unit, field.type === "number" ? rangeText(field) : null].filter(Boolean).join("; ");
+  const unit = note || (field.type === "text" && field.default === "" ? "optional" : "");
+  if (unit) {
+    const span = document.createElement("span");
+    span.className = "unit";
+    span.textContent = `(${unit})`;
+    label.append(" ", span);
+  }
+  let input;
+  if (field.type === "choice") {
+    input = document.createElement("select");
+    for (const c of field.choices) input.append(new Option(c.label, c.value, c.value === field.default, c.value === field.default));
+  } else {
+    input = document.createElement("input");
+    if (field.type === "number") {
+      input.type = "number";
+      input.inputMode = "decimal";
+      input.min = String(field.min);
+      if (field.max !== null && field.max !== undefined) input.max = String(field.max);
+      input.step = field.step === null || field.step === undefined ? "any" : String(field.step);
+    } else {
+      input.type = "text";
+      input.autocomplete = "off";
+      if (field.max_chars) input.maxLength = field.max_chars;
+    }
+    input.value = String(field.default);
+  }
+  input.id = id;
+  input.name = field.name;
+  input.setAttribute("aria-describedby", `err-${field.name}`);
+  const error = document.createElement("p");
+  error.id = `err-${field.name}`;
+  error.className = "field-error";
+  error.setAttribute("aria-live", "polite");
+  box.append(label, input, error);
+  return box;
+}
+
+/** What the defaults are, in words, from the scene the short form is laid over. */
+function defaultsHint(base) {
+  const fluid = `a fluid of ${base.density_kg_per_m3} kg/m³ and ${base.viscosity_pa_s} Pa·s`;
+  const flow = base.flow_rate_mm2_per_s === null ? "" : ` at q = ${base.flow_rate_mm2_per_s} mm²/s`;
+  return `Defaults are case ${base.scene.toUpperCase()}'s values: ${fluid}${flow} through a ${base.height_mm} mm ` +
+    `channel with a ${Number(base.throat_gap_mm.toPrecision(6))} mm throat.`;
+}
+
 // ---------------------------------------------------------------------------------------------------------------
 // The stream of one run
 
@@ -157,7 +217,7 @@ class App {
       centroid: $("big-centroid"), status: $("big-status"), probe: $("probe"), form: $("new-run"),
       formErrors: $("form-errors"), start: $("start"), runsBody: $("runs-body"), runsEmpty: $("runs-empty"),
       arrows: $("opt-arrows"), points: $("opt-points"), range: $("opt-range"), channel: $("channel"),
-      health: $("health"),
+      health: $("health"), formFields: $("form-fields"), formHint: $("form-hint"),
     };
     this.view = new ChannelView(this.el.channel, $("legend"));
     this.dpChart = new TimeChart($("dp-chart"), {
@@ -175,11 +235,13 @@ class App {
     this.current = null; // see watch()
     this.stream = null;
     this.pageErrors = [];
+    this.formFields = []; // the short form's fields, from GET /api/defaults
     this.bindControls();
     this.exposeForTests();
   }
 
   async start() {
+    await this.buildForm();
     const health = await request("GET", "/api/health");
     if (health.ok && health.data) {
       this.el.health.textContent = `capflow ${health.data.version} · ${health.data.cores} cores · up to ${health.data.max_concurrent_runs} runs at once`;
@@ -449,22 +511,35 @@ class App {
     }
   }
 
+  /** The new-run form, as the server describes its short form: fields, defaults, limits and choices. */
+  async buildForm() {
+    const r = await request("GET", "/api/defaults");
+    if (!r.ok || !r.data?.fields) {
+      this.showFormErrors([], `The form cannot be built (${r.status || "no answer"}): ${errorText(r.data, "no field list")}`);
+      return;
+    }
+    this.formFields = r.data.fields;
+    this.el.formFields.replaceChildren(...this.formFields.map(formField));
+    this.el.formHint.textContent = defaultsHint(r.data.base);
+    this.el.start.disabled = false;
+  }
+
   async submit() {
     const { el } = this;
     this.clearFormErrors();
     const data = new FormData(el.form);
     const body = {};
     const local = [];
-    for (const name of ["modulus_n_per_m", "diameter_mm", "end_time_s"]) {
-      const raw = String(data.get(name) ?? "").trim();
-      const value = Number(raw);
-      if (raw === "" || !Number.isFinite(value)) local.push({ path: name, value: raw, message: "enter a number" });
-      else body[name] = value;
+    for (const field of this.formFields) {
+      const raw = String(data.get(field.name) ?? "").trim();
+      if (field.type === "number") {
+        const value = Number(raw);
+        if (raw === "" || !Number.isFinite(value)) local.push({ path: field.name, value: raw, message: "enter a number" });
+        else body[field.name] = value;
+      } else if (field.type === "choice" || raw) {
+        body[field.name] = raw;
+      }
     }
-    body.ramp = data.get("ramp");
-    body.resolution = data.get("resolution");
-    const name = String(data.get("name") ?? "").trim();
-    if (name) body.name = name;
     if (local.length > 0) {
       this.showFormErrors(local);
       return;
@@ -491,7 +566,7 @@ class App {
   clearFormErrors() {
     this.el.formErrors.replaceChildren();
     this.el.formErrors.hidden = true;
-    for (const name of FORM_FIELDS) {
+    for (const { name } of this.formFields) {
       const input = this.el.form.elements[name];
       input?.removeAttribute("aria-invalid");
       const out = document.getElementById(`err-${name}`);
@@ -505,7 +580,7 @@ class App {
     if (topMessage) top.push(topMessage);
     let first = null;
     for (const e of errors) {
-      const input = FORM_FIELDS.includes(e.path) ? this.el.form.elements[e.path] : null;
+      const input = this.formFields.some((f) => f.name === e.path) ? this.el.form.elements[e.path] : null;
       const out = input && document.getElementById(`err-${e.path}`);
       if (out) {
         const value = e.value !== undefined && e.value !== "" ? ` (got ${e.value})` : "";

@@ -3,7 +3,8 @@
 //   node tests/browser/e2e.mjs URL OUTDIR [--allow-static-membrane]
 //
 // Against `capflow serve` (tests/browser.rs starts it) or the mock (mock-server.mjs). It opens the page, checks
-// that a bad modulus is answered beside its field, sets E and d, starts a short run, waits until the membrane has
+// that the form is the one GET /api/defaults describes (every field, its default, limits and choices), that a
+// modulus below the limit the answer gives is answered beside its field, sets E and d, starts a short run, waits until the membrane has
 // moved and the dp chart has at least 20 points, pauses (status paused, time frozen), resumes (time advances),
 // waits for the run to end, downloads log.csv through the page's link and checks its rows against what the
 // charts showed, reads p and |u| with the probe, and saves OUTDIR/page.png. A blank or broken page fails it:
@@ -160,9 +161,37 @@ async function main() {
     check((await page.title()).includes("capflow"), `unexpected page title ${await page.title()}`);
     const runsBefore = new Set(((await api("/api/runs")).json?.runs ?? []).map((r) => r.id));
 
+    // The form is built from the server's description of the short form: each field, its default and limits.
+    const defaults = (await api("/api/defaults")).json;
+    const spec = (name) => {
+      const f = defaults.fields.find((x) => x.name === name);
+      check(f, `GET /api/defaults has no field ${name}`);
+      return f;
+    };
+    await waitFor("the form to be built", () => page.getByRole("button", { name: "Start" }).isEnabled(), 10000);
+    for (const f of defaults.fields) {
+      const input = page.locator(`#new-run [name="${f.name}"]`);
+      check((await input.count()) === 1, `the form has no field ${f.name}`);
+      const value = await input.inputValue();
+      check(f.type === "number" ? Number(value) === f.default : value === String(f.default),
+        `the form's ${f.name} starts at ${JSON.stringify(value)}, the server's default is ${JSON.stringify(f.default)}`);
+      if (f.type === "number") {
+        check((await input.getAttribute("min")) === String(f.min), `${f.name}: min is not ${f.min}`);
+        check((await input.getAttribute("max")) === (f.max === null ? null : String(f.max)), `${f.name}: max is not ${f.max}`);
+      } else if (f.type === "choice") {
+        const options = await input.locator("option").evaluateAll((os) => os.map((o) => o.value));
+        check(JSON.stringify(options) === JSON.stringify(f.choices.map((c) => c.value)),
+          `${f.name}: the choices ${options} are not the server's ${f.choices.map((c) => c.value)}`);
+      }
+    }
+    const endTime = spec("end_time_s");
+    check(END_TIME_S > endTime.min && END_TIME_S <= endTime.max, `E2E_END_TIME_S = ${END_TIME_S} s is outside the server's limits`);
+    log(`the form has the ${defaults.fields.length} fields of GET /api/defaults, with their defaults and limits`);
+
     // The server's validation error appears beside the field it names.
     expectRejection = true;
-    await page.getByLabel(/membrane modulus E/).fill("-1");
+    const tooSoft = spec("modulus_n_per_m").min - 1;
+    await page.getByLabel(/membrane modulus E/).fill(String(tooSoft));
     await page.getByRole("button", { name: "Start" }).click();
     const fieldError = await waitFor(
       "the modulus error beside its field",
@@ -173,15 +202,15 @@ async function main() {
       (await page.getByLabel(/membrane modulus E/).getAttribute("aria-invalid")) === "true",
       "the rejected modulus field is not marked aria-invalid",
     );
-    log(`E = -1 is refused beside its field: "${fieldError}"`);
+    log(`E = ${tooSoft} is refused beside its field: "${fieldError}"`);
     await page.waitForTimeout(300);
     expectRejection = false;
 
     // Start a short run from the form.
     await page.getByLabel(/membrane modulus E/).fill(String(MODULUS));
     await page.getByLabel(/capsule diameter d/).fill(String(DIAMETER));
-    await page.getByLabel(/inflow ramp/).selectOption("parabolic");
-    await page.getByLabel(/mesh resolution/).selectOption("paper");
+    await page.getByLabel(/inflow ramp/).selectOption(spec("ramp").default);
+    await page.getByLabel(/mesh resolution/).selectOption(spec("resolution").default);
     await page.getByLabel(/end time/).fill(String(END_TIME_S));
     await page.getByRole("button", { name: "Start" }).click();
     check(!(await page.locator("#err-modulus_n_per_m").textContent())?.trim(), "the modulus error stayed after a valid start");

@@ -13,6 +13,7 @@
 
 import { createServer } from "node:http";
 import { createHash } from "node:crypto";
+import { readFileSync } from "node:fs";
 import { readFile } from "node:fs/promises";
 import { fileURLToPath } from "node:url";
 import path from "node:path";
@@ -285,10 +286,32 @@ const LOG_COLUMNS = [
   "capsule1_pressure_inside_pa", "capsule1_pressure_outside_pa", "capsule1_points",
 ];
 
-const SHORT_FORM_DEFAULTS = {
-  modulus_n_per_m: 0.01, diameter_mm: 0.7, ramp: "parabolic", resolution: "paper", end_time_s: 1.0,
-  coupling: "implicit",
+// GET /api/defaults as the real server answers it: the defaults are read from the repository's c4.json, the
+// limits stand in for the server's (its end-time limit, the diameter of a circle at C4's centre that reaches the
+// inlet, its mesh limit).
+const C4 = JSON.parse(readFileSync(path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../../assets/scenes/c4.json"), "utf8"));
+const positive = (defaultValue, max, maxExclusive, step = null) =>
+  ({ type: "number", default: defaultValue, min: 0, min_exclusive: true, max, max_exclusive: maxExclusive, step });
+const choice = (defaultValue, values) => ({ type: "choice", default: defaultValue, choices: values.map((v) => ({ value: v, label: v })) });
+const DEFAULTS = {
+  base: {
+    scene: C4.name, height_mm: C4.channel.height_mm, throat_gap_mm: C4.channel.constriction_ratio * C4.channel.height_mm,
+    flow_rate_mm2_per_s: C4.inflow.flow_rate_mm2_per_s ?? null, density_kg_per_m3: C4.fluid.density_kg_per_m3,
+    viscosity_pa_s: C4.fluid.viscosity_pa_s,
+  },
+  fields: [
+    { name: "modulus_n_per_m", label: "membrane modulus E", unit: "N/m", ...positive(C4.capsules[0].membrane.modulus_n_per_m, null, false) },
+    { name: "diameter_mm", label: "capsule diameter d", unit: "mm", ...positive(C4.capsules[0].shape.diameter_mm, 2 * C4.capsules[0].centre_mm[0], true) },
+    { name: "ramp", label: "inflow ramp", unit: null, ...choice(C4.inflow.ramp.kind, ["parabolic", "tanh", "none"]) },
+    { name: "resolution", label: "mesh resolution", unit: null, ...choice(C4.numerics.mesh.resolution, ["paper", "paper-x2", "paper-x4"]) },
+    { name: "end_time_s", label: "end time", unit: "s", ...positive(C4.numerics.end_time_s, 60, false, C4.numerics.time_step.dt_s ?? null) },
+    { name: "coupling", label: "membrane coupling", unit: null, ...choice(C4.numerics.coupling, ["explicit", "implicit"]) },
+    { name: "name", label: "name", unit: null, type: "text", default: "", max_chars: 200 },
+  ],
 };
+const SHORT_FORM_DEFAULTS = Object.fromEntries(
+  DEFAULTS.fields.filter((f) => f.type !== "text").map((f) => [f.name, f.default]),
+);
 
 const runs = new Map();
 let runCounter = 0;
@@ -441,32 +464,27 @@ function createRun(params, name) {
 
 function validateShortForm(body) {
   const errors = [];
-  const known = new Set([...Object.keys(SHORT_FORM_DEFAULTS), "name"]);
+  const fields = new Map(DEFAULTS.fields.map((f) => [f.name, f]));
   for (const key of Object.keys(body)) {
-    if (!known.has(key)) errors.push({ path: key, value: JSON.stringify(body[key]), message: "unknown field" });
+    if (!fields.has(key)) errors.push({ path: key, value: JSON.stringify(body[key]), message: "unknown field" });
   }
   const params = { ...SHORT_FORM_DEFAULTS, ...body };
-  const number = (key, lo, hi, what) => {
-    const v = params[key];
-    if (typeof v !== "number" || !Number.isFinite(v)) {
-      errors.push({ path: key, value: JSON.stringify(v), message: "must be a number" });
-    } else if (!(v > lo && v <= hi)) {
-      errors.push({ path: key, value: String(v), message: `must be > ${lo} and <= ${hi} ${what}` });
+  for (const f of fields.values()) {
+    const v = params[f.name];
+    if (f.type === "number") {
+      const below = f.min_exclusive ? v <= f.min : v < f.min;
+      const above = f.max !== null && (f.max_exclusive ? v >= f.max : v > f.max);
+      if (typeof v !== "number" || !Number.isFinite(v)) {
+        errors.push({ path: f.name, value: JSON.stringify(v), message: "must be a number" });
+      } else if (below || above) {
+        const limits = `${f.min_exclusive ? ">" : ">="} ${f.min}${f.max === null ? "" : ` and ${f.max_exclusive ? "<" : "<="} ${f.max}`}`;
+        errors.push({ path: f.name, value: String(v), message: `must be ${limits} ${f.unit}` });
+      }
+    } else if (f.type === "choice" && !f.choices.some((c) => c.value === v)) {
+      errors.push({ path: f.name, value: JSON.stringify(v), message: `must be one of ${f.choices.map((c) => c.value).join(", ")}` });
+    } else if (f.type === "text" && v !== undefined && (typeof v !== "string" || v.length > f.max_chars)) {
+      errors.push({ path: f.name, value: JSON.stringify(v), message: `must be a string of at most ${f.max_chars} characters` });
     }
-  };
-  number("modulus_n_per_m", 0, 10, "N/m");
-  number("diameter_mm", 0, 0.9, "mm (the capsule must fit in the channel, 1 mm high, centred at x = 0.45 mm)");
-  number("end_time_s", 0, 10, "s");
-  const choice = (key, options) => {
-    if (!options.includes(params[key])) {
-      errors.push({ path: key, value: JSON.stringify(params[key]), message: `must be one of ${options.join(", ")}` });
-    }
-  };
-  choice("ramp", ["parabolic", "tanh", "none"]);
-  choice("resolution", ["paper", "paper-x2", "paper-x4"]);
-  choice("coupling", ["implicit", "explicit"]);
-  if (body.name !== undefined && typeof body.name !== "string") {
-    errors.push({ path: "name", value: JSON.stringify(body.name), message: "must be a string" });
   }
   return { errors, params };
 }
@@ -474,12 +492,12 @@ function validateShortForm(body) {
 function paramsFromScene(scene) {
   const capsule = scene.capsules?.[0] ?? {};
   return {
-    modulus_n_per_m: capsule.membrane?.modulus_n_per_m ?? 0.01,
-    diameter_mm: capsule.shape?.diameter_mm ?? 0.7,
-    ramp: scene.inflow?.ramp?.kind ?? "parabolic",
-    resolution: scene.numerics?.mesh?.resolution ?? "paper",
-    end_time_s: scene.numerics?.end_time_s ?? 1.0,
-    coupling: "implicit",
+    modulus_n_per_m: capsule.membrane?.modulus_n_per_m ?? SHORT_FORM_DEFAULTS.modulus_n_per_m,
+    diameter_mm: capsule.shape?.diameter_mm ?? SHORT_FORM_DEFAULTS.diameter_mm,
+    ramp: scene.inflow?.ramp?.kind ?? SHORT_FORM_DEFAULTS.ramp,
+    resolution: scene.numerics?.mesh?.resolution ?? SHORT_FORM_DEFAULTS.resolution,
+    end_time_s: scene.numerics?.end_time_s ?? SHORT_FORM_DEFAULTS.end_time_s,
+    coupling: scene.numerics?.coupling ?? SHORT_FORM_DEFAULTS.coupling,
   };
 }
 
@@ -790,6 +808,10 @@ async function handle(req, res) {
     } catch {
       sendError(res, 404, "path", p, "not found");
     }
+    return;
+  }
+  if (method === "GET" && p === "/api/defaults") {
+    sendJson(res, 200, DEFAULTS);
     return;
   }
   if (method === "GET" && p === "/api/health") {
