@@ -480,3 +480,74 @@ async fn unknown_ids_are_404() {
         }
     }
 }
+
+/// `GET /api/defaults`: each short-form field's default is case C4's value as `assets/scenes/c4.json` has it, and
+/// each upper limit it gives is the one the server enforces: a short-form run at the limit (just under it when
+/// the limit itself is refused) is accepted, and one a little over it is refused, naming the field and quoting
+/// the limit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn defaults_are_c4s_values_and_their_upper_limits_are_enforced() {
+    let s = server("defaults", 1);
+    let a = s.get("/api/defaults").await;
+    assert_eq!((a.status, a.content_type.as_str()), (StatusCode::OK, "application/json"));
+    let d = a.json();
+    let c4 = scene("c4.json");
+    let fields = d["fields"].as_array().unwrap();
+    let field = |name: &str| fields.iter().find(|f| f["name"] == name).unwrap_or_else(|| panic!("no {name}: {d}"));
+    let from_file = [
+        ("modulus_n_per_m", &c4["capsules"][0]["membrane"]["modulus_n_per_m"]),
+        ("diameter_mm", &c4["capsules"][0]["shape"]["diameter_mm"]),
+        ("ramp", &c4["inflow"]["ramp"]["kind"]),
+        ("resolution", &c4["numerics"]["mesh"]["resolution"]),
+        ("end_time_s", &c4["numerics"]["end_time_s"]),
+        ("coupling", &c4["numerics"]["coupling"]),
+    ];
+    for (name, value) in from_file {
+        assert_eq!(&field(name)["default"], value, "{name}");
+    }
+    // The name is not C4's: an empty one names the run after its parameters.
+    assert_eq!(field("name")["default"], "");
+    assert_eq!(fields.len(), from_file.len() + 1, "{d}");
+    for f in fields.iter().filter(|f| f["type"] == "choice") {
+        assert!(f["choices"].as_array().unwrap().iter().any(|c| c["value"] == f["default"]), "{f}");
+    }
+    assert_eq!(d["base"]["scene"], c4["name"]);
+    assert_eq!(d["base"]["flow_rate_mm2_per_s"], c4["inflow"]["flow_rate_mm2_per_s"]);
+
+    let mut limited = Vec::new();
+    for f in fields {
+        let name = f["name"].as_str().unwrap();
+        let (at, over, limit) = match f["type"].as_str().unwrap() {
+            "number" => {
+                let Some(max) = f["max"].as_f64() else { continue };
+                let at = if f["max_exclusive"] == true { max * (1.0 - 1e-6) } else { max };
+                (json!(at), json!(max * 1.01), max.to_string())
+            }
+            "text" => {
+                let max = f["max_chars"].as_u64().unwrap() as usize;
+                (json!("x".repeat(max)), json!("x".repeat(max + 1)), max.to_string())
+            }
+            _ => continue,
+        };
+        // One step of C4 unless the end time is the field tried.
+        let body = |value: &Value| {
+            let mut b = json!({ "end_time_s": 0.005 });
+            b[name] = value.clone();
+            b.to_string()
+        };
+        let accepted = s.post("/api/runs", &body(&at)).await;
+        assert_eq!(accepted.status, StatusCode::CREATED, "{name} = {at}: {}", accepted.text());
+        let id = accepted.json()["id"].as_str().unwrap().to_string();
+        assert_eq!(s.call(Method::DELETE, &format!("/api/runs/{id}"), None).await.status, StatusCode::NO_CONTENT);
+        let refused = s.post("/api/runs", &body(&over)).await;
+        assert_eq!(refused.status, StatusCode::UNPROCESSABLE_ENTITY, "{name}: {}", refused.text());
+        let errors = refused.json()["errors"].as_array().unwrap().clone();
+        assert!(
+            errors.iter().any(|e| e["path"] == name && e["message"].as_str().unwrap().contains(&format!(" {limit} "))),
+            "{name} = {over}: no error naming {name} and quoting its limit {limit}: {errors:?}"
+        );
+        limited.push(name.to_string());
+    }
+    // The diameter (the capsule must fit in the channel), the end time and the name have upper limits.
+    assert_eq!(limited, ["diameter_mm", "end_time_s", "name"]);
+}
