@@ -279,6 +279,35 @@ mod tests {
     use super::*;
 
     #[test]
+    fn records_read_back_in_the_current_and_the_earlier_spelling() {
+        let dir = std::env::temp_dir().join(format!("capflow-record-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let scene = Scene::from_json_str(crate::assets::C4_SCENE).unwrap();
+        let record = RunRecord {
+            id: id_string(3),
+            name: "c4".into(),
+            created_unix_s: 1.5,
+            parameters: Parameters::of(&scene),
+            ended: None,
+        };
+        write_record(&dir, &record).unwrap();
+        assert_eq!(read_record(&dir).unwrap(), record);
+        assert_eq!(record.parameters.label(), "E = 0.01 N/m, d = 0.7 mm, parabolic ramp, paper mesh, 1 s");
+        // Before the parameters were a short form, a mesh given by its element counts was spelt `NXxNY`.
+        let earlier = r#"{"id": "r-000004", "name": "fine", "created_unix_s": 2.0,
+            "parameters": {"modulus_n_per_m": null, "diameter_mm": null, "ramp": "tanh", "resolution": "104x26",
+                           "end_time_s": 0.5, "capsules": 0}}"#;
+        std::fs::write(dir.join(RECORD_FILE), earlier).unwrap();
+        let p = read_record(&dir).unwrap().parameters;
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(
+            (p.elements, p.resolution(), p.ramp(), p.end_time_s()),
+            (Some([104, 26]), "104x26".into(), "tanh".into(), 0.5)
+        );
+        assert_eq!(p.label(), "no capsule, tanh ramp, 104x26 mesh, 0.5 s");
+    }
+
+    #[test]
     fn ids_are_never_paths() {
         assert_eq!(parse_id("r-000007"), Some(7));
         assert_eq!(parse_id(&id_string(1_234_567)), Some(1_234_567));
