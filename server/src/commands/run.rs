@@ -94,9 +94,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     }
     let name = if scene.name.is_empty() { "run".to_string() } else { scene.name.clone() };
     let out = args.out.unwrap_or_else(|| PathBuf::from("runs").join(&name));
-    let vtk = args.vtk || scene.output.vtk;
-    let frame = scene.output.frame_interval_s;
     let mut sim = Simulation::new(scene);
+    let vtk = args.vtk || sim.plan.vtk;
+    let frame = sim.plan.frame_interval_s;
     let p = sim.problem();
     eprintln!(
         "capflow run: {name}: {} x {} elements, {} unknowns, {} -> {}",

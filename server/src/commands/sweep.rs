@@ -118,8 +118,8 @@ fn run_all(sweep: &Sweep, out: &Path, jobs: usize) {
 /// Runs one case into its folder; returns the line that says how it ended.
 fn run_case(case: &Case, dir: &Path, bar: &ProgressBar) -> String {
     let scene = case.scene.clone();
-    let mut folder = RunFolder::new(dir, scene.output.vtk, scene.output.frame_interval_s);
     let mut sim = Simulation::new(scene);
+    let mut folder = RunFolder::new(dir, sim.plan.vtk, sim.plan.frame_interval_s);
     let mut progress = Progress(bar.clone());
     let o = sim.run(&mut [&mut folder, &mut progress], None);
     let status = match o.status {

@@ -616,9 +616,8 @@ impl Inner {
     /// bookkeeping, whatever happened (a panic of the solver is reported as a failure).
     fn simulate(self: Arc<Self>, run: Arc<Run>, scene: Scene) {
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let (vtk, interval) = (scene.output.vtk, scene.output.frame_interval_s);
             let mut sim = Simulation::new(scene);
-            let mut folder = RunFolder::new(&run.dir, vtk, interval);
+            let mut folder = RunFolder::new(&run.dir, sim.plan.vtk, sim.plan.frame_interval_s);
             let mut publisher = publisher::Publisher::new(&run);
             sim.run(&mut [&mut folder, &mut publisher], Some(&run.control.stop))
         }));
