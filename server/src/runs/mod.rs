@@ -18,6 +18,7 @@
 //! println!("{} is {:?}", run.id, run.status);
 //! ```
 
+pub mod limits;
 pub mod persist;
 mod publisher;
 pub mod request;

@@ -2,6 +2,7 @@
 //! over the embedded case C4. Both are validated by the scene's own rules, then against the server's tighter
 //! limits; every problem names its field (short-form fields under their short names), the value and the limit.
 
+use super::limits;
 use super::persist::Parameters;
 use crate::assets;
 use crate::error::{ApiError, FieldError};
@@ -9,16 +10,8 @@ use axum::http::StatusCode;
 use capflow_solver::scene::{CouplingKind, RampKind, Resolution, Scene, ShapeSpec};
 use serde::Deserialize;
 
-/// The longest simulated time a run of this server may ask for (s). The scene format allows far more
-/// (`scene::MAX_END_TIME_S`), for `capflow run`; a shared server keeps runs to minutes of wall time.
-pub const MAX_END_TIME_S: f64 = 60.0;
-
-/// The largest mesh a run of this server may use: the paper's mesh refined 4 times (208 x 52 elements),
-/// whose LU takes about 1.3 GiB. The scene format's own limit (`scene::MAX_ELEMENTS`) is for `capflow run`.
-pub const MAX_ELEMENTS: usize = 208 * 52;
-
-/// Longest run name (characters).
-pub const MAX_NAME_CHARS: usize = 200;
+// The limits live in `limits.rs`, one set for the short form and for whole scenes; named here too for callers.
+pub use super::limits::{MAX_ELEMENTS, MAX_END_TIME_S, MAX_NAME_CHARS};
 
 /// The short form of a run: E, d, ramp, resolution, end time; whatever is missing keeps case C4's value.
 #[derive(Debug, Default, Deserialize)]
@@ -75,13 +68,15 @@ pub fn parse_submission(body: &str) -> Result<Submission, ApiError> {
         )]));
     };
     let (scene, short) = if object.contains_key("version") {
-        let scene =
-            Scene::from_json_str(body).map_err(|e| invalid(e.errors().iter().map(FieldError::from).collect()))?;
-        (scene, false)
+        (limits::whole_scene(body).map_err(invalid)?, false)
     } else {
+        let nulls = limits::short_form_nulls(object);
+        if !nulls.is_empty() {
+            return Err(invalid(nulls));
+        }
         (short_form_scene(body)?, true)
     };
-    let mut errors = server_limits(&scene);
+    let mut errors = limits::check(&scene);
     if short {
         errors.iter_mut().for_each(|e| to_short_form(e, &scene));
     }
@@ -162,13 +157,7 @@ fn short_form_scene(body: &str) -> Result<Scene, ApiError> {
         "Case C4 of the paper with the short-form parameters of the server's form: {}",
         Parameters::of(&scene).label()
     );
-    let mut errors: Vec<FieldError> = match scene.validate() {
-        Ok(()) => Vec::new(),
-        Err(e) => e.errors().iter().map(FieldError::from).collect(),
-    };
-    if form.name.as_ref().is_some_and(|n| n.chars().count() > MAX_NAME_CHARS) {
-        errors.push(FieldError::new("name", "", format!("must have at most {MAX_NAME_CHARS} characters")));
-    }
+    let mut errors = limits::validate(&scene);
     if errors.is_empty() {
         Ok(scene)
     } else {
@@ -205,31 +194,6 @@ fn to_short_form(e: &mut FieldError, scene: &Scene) {
     if let Some(v) = value {
         e.value = v;
     }
-}
-
-/// The server's own limits, tighter than the scene format's.
-fn server_limits(scene: &Scene) -> Vec<FieldError> {
-    let mut errors = Vec::new();
-    let t = scene.numerics.end_time_s;
-    if t > MAX_END_TIME_S {
-        errors.push(FieldError::new(
-            "numerics.end_time_s",
-            t.to_string(),
-            format!("must be at most {MAX_END_TIME_S} s on this server (use `capflow run` for longer runs)"),
-        ));
-    }
-    let (nx, ny) = scene.numerics.mesh.elements();
-    if nx.saturating_mul(ny) > MAX_ELEMENTS {
-        errors.push(FieldError::new(
-            "numerics.mesh",
-            format!("{nx} x {ny} elements"),
-            format!(
-                "must have at most {MAX_ELEMENTS} elements on this server (paper-x4, 208 x 52); use `capflow run` \
-                 for finer meshes"
-            ),
-        ));
-    }
-    errors
 }
 
 #[cfg(test)]
