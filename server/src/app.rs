@@ -10,6 +10,7 @@ use crate::runs::{RunInfo, RunManager, RunState, RunsError};
 use crate::socket;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::WebSocketUpgrade;
 use axum::extract::{DefaultBodyLimit, Path, Query, State};
 use axum::http::{header, HeaderValue, StatusCode, Uri};
@@ -62,6 +63,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .layer(DefaultBodyLimit::disable())
         .layer(RequestBodyLimitLayer::new(MAX_BODY_BYTES))
         .layer(axum::middleware::map_response(json_payload_too_large))
+        .layer(axum::middleware::from_fn(crate::guard::guard))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -164,9 +166,11 @@ async fn stop_run(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Res
 async fn stream_run(
     State(s): State<Arc<AppState>>,
     Path(id): Path<String>,
-    ws: WebSocketUpgrade,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
+    // The id first: an unknown run is 404 whether or not the request is an upgrade.
     let run = s.runs.get(&id)?;
+    let ws = ws.map_err(|e| ApiError::one(e.status(), "Upgrade", "", e.body_text()))?;
     Ok(ws.on_upgrade(move |socket| socket::stream(socket, run)))
 }
 

@@ -67,9 +67,14 @@ pub struct ServeArgs {
     /// Simulations run at once; more are queued. Default: the number of cores.
     #[arg(long)]
     pub max_runs: Option<usize>,
-    /// Allow binding an address other than loopback: anyone who reaches it can start runs.
+    /// Allow binding an address other than loopback: anyone who reaches it can start runs. The server then
+    /// answers to any Host name unless --allowed-host lists them.
     #[arg(long)]
     pub allow_remote: bool,
+    /// With --allow-remote: a host name (or IP) the server answers to besides the loopback names and the bound
+    /// address, any port; repeatable. Requests for other names get 421 (a guard against DNS rebinding).
+    #[arg(long = "allowed-host", value_name = "NAME")]
+    pub allowed_hosts: Vec<String>,
     /// Do not start case C4 at start-up.
     #[arg(long)]
     pub no_default_run: bool,

@@ -5,6 +5,7 @@
 //! - [`stream`]: the websocket messages (mesh JSON, binary frames) and their decoder; [`socket`]: one connection.
 //! - [`assets`]: the embedded page, scenes and reference curves.
 //! - [`error`]: errors as the API answers them.
+//! - [`guard`]: same-origin only (Host, Origin, Content-Type), JSON errors, the header-read timeout.
 //!
 //! ```no_run
 //! # async fn serve() -> std::io::Result<()> {
@@ -18,6 +19,7 @@
 pub mod app;
 pub mod assets;
 pub mod error;
+pub mod guard;
 pub mod runs;
 pub mod socket;
 pub mod stream;

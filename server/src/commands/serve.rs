@@ -6,6 +6,7 @@ use crate::cli::ServeArgs;
 use anyhow::Context;
 use capflow_server::app::{self, AppState};
 use capflow_server::assets;
+use capflow_server::guard;
 use capflow_server::runs::request::parse_submission;
 use capflow_server::runs::RunManager;
 use std::process::ExitCode;
@@ -20,8 +21,19 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
         );
         return Ok(ExitCode::from(2));
     }
+    if !args.allowed_hosts.is_empty() && !args.allow_remote {
+        eprintln!("error: --allowed-host only applies with --allow-remote (on loopback the server answers to loopback names only)");
+        return Ok(ExitCode::from(2));
+    }
+    if let Some(bad) = args.allowed_hosts.iter().find(|h| !guard::Policy::is_host_name(h)) {
+        eprintln!("error: --allowed-host {bad:?}: give a host name or IP address without a scheme, path or port");
+        return Ok(ExitCode::from(2));
+    }
     if !args.addr.is_loopback() {
         tracing::warn!("binding {}: the API is open to every machine that reaches it (--allow-remote)", args.addr);
+    }
+    if args.allow_remote && args.allowed_hosts.is_empty() {
+        tracing::warn!("any Host name is answered (--allow-remote without --allowed-host): DNS rebinding is possible");
     }
     // Each run has a thread of its own, and runs share the cores: the LU must not start threads of its own.
     faer::set_global_parallelism(faer::Par::Seq);
@@ -36,6 +48,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
             .await
             .with_context(|| format!("cannot bind {}:{}", args.addr, args.port))?;
         let addr = listener.local_addr()?;
+        let policy = guard::Policy::new(addr, args.allow_remote, args.allowed_hosts.clone());
         println!("capflow serving on http://{addr}/");
         tracing::info!("data directory {}, at most {max_runs} runs at once", args.data_dir.display());
         if !args.no_default_run {
@@ -44,7 +57,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
             tracing::info!("started case C4 as {}", run.id);
         }
         tokio::select! {
-            served = axum::serve(listener, router) => served.context("the server stopped")?,
+            served = guard::serve(listener, router, policy) => served.context("the server stopped")?,
             () = shutdown_signal() => tracing::info!("shutting down: stopping the runs"),
         }
         tokio::task::spawn_blocking(move || manager.shutdown(Duration::from_secs(10))).await?;
