@@ -233,7 +233,7 @@ pub async fn guard(request: Request, next: Next) -> Response {
 }
 
 /// An error answer that is not JSON (axum's 405, an extractor's plain-text rejection) as the API's JSON error,
-/// with the same status and headers (`Allow` stays).
+/// with the same status and headers.
 async fn json_error(response: Response, method: &Method, path: &str) -> Response {
     let status = response.status();
     let is_json = response
@@ -247,8 +247,9 @@ async fn json_error(response: Response, method: &Method, path: &str) -> Response
     let text = axum::body::to_bytes(body, MAX_QUOTED_BODY).await.unwrap_or_default();
     let text = String::from_utf8_lossy(&text).trim().to_string();
     let error = if status == StatusCode::METHOD_NOT_ALLOWED {
-        let allowed = parts.headers.get(header::ALLOW).and_then(|v| v.to_str().ok()).unwrap_or("").to_string();
-        ApiError::one(status, "method", method.as_str(), format!("{path} does not take {method}; it takes {allowed}"))
+        // axum adds the `Allow` header outside this layer, after the rewrite.
+        let message = format!("{path} does not take {method}: the Allow header lists the methods it takes");
+        ApiError::one(status, "method", method.as_str(), message)
     } else {
         let message = if text.is_empty() { status.canonical_reason().unwrap_or("error").to_string() } else { text };
         ApiError::one(status, "", "", message)
