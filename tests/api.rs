@@ -53,9 +53,14 @@ impl Server {
         Answer { status, content_type, headers, body }
     }
 
+    /// A request as a client sends it: JSON when there is a body (the server refuses other content types).
     async fn call(&self, method: Method, uri: &str, body: Option<&str>) -> Answer {
+        let mut request = Request::builder().method(method).uri(uri);
+        if body.is_some_and(|b| !b.is_empty()) {
+            request = request.header(header::CONTENT_TYPE, "application/json");
+        }
         let body = body.map(|b| Body::from(b.to_string())).unwrap_or_else(Body::empty);
-        self.send(Request::builder().method(method).uri(uri).body(body).unwrap()).await
+        self.send(request.body(body).unwrap()).await
     }
 
     async fn get(&self, uri: &str) -> Answer {
@@ -213,7 +218,7 @@ async fn bad_inputs_are_refused_with_the_field_and_the_limit() {
             with(&|v| v["numerics"]["mesh"] = json!({"elements_along": 5000, "elements_across": 1000})),
             422,
             "numerics.mesh",
-            &["100000"],
+            &["10816"],
         ),
         ("end time beyond the server's limit", r#"{"end_time_s": 61}"#.into(), 422, "end_time_s", &["60 s"]),
         (
@@ -221,7 +226,7 @@ async fn bad_inputs_are_refused_with_the_field_and_the_limit() {
             with(&|v| v["numerics"]["end_time_s"] = json!(1e5)),
             422,
             "numerics.end_time_s",
-            &["10000"],
+            &["60 s"],
         ),
         ("end time 0", r#"{"end_time_s": 0}"#.into(), 422, "end_time_s", &["(0,"]),
         ("unknown ramp", r#"{"ramp": "linear"}"#.into(), 422, "ramp", &["unknown variant"]),
@@ -254,17 +259,19 @@ async fn bad_inputs_are_refused_with_the_field_and_the_limit() {
     let a = s.post("/api/runs", &with(&|v| v["fluid"]["colour"] = json!("blue"))).await;
     assert!(a.json()["errors"][0]["line"].as_u64().is_some());
     // Invalid UTF-8.
-    let request = Request::post("/api/runs").body(Body::from(vec![b'{', 0xff, b'}'])).unwrap();
+    let json = |r: axum::http::request::Builder| r.header(header::CONTENT_TYPE, "application/json");
+    let request = json(Request::post("/api/runs")).body(Body::from(vec![b'{', 0xff, b'}'])).unwrap();
     assert_eq!(s.send(request).await.status, StatusCode::BAD_REQUEST);
     // A body over 1 MiB: refused from its Content-Length, and when it arrives in chunks without one.
     let big = format!("{{\"name\": \"{}\"}}", "x".repeat(1 << 20));
-    let request = Request::post("/api/runs").header(header::CONTENT_LENGTH, big.len()).body(Body::from(big.clone()));
+    let request =
+        json(Request::post("/api/runs")).header(header::CONTENT_LENGTH, big.len()).body(Body::from(big.clone()));
     let a = s.send(request.unwrap()).await;
     assert_eq!(a.status, StatusCode::PAYLOAD_TOO_LARGE);
     assert!(a.json()["errors"][0]["message"].as_str().unwrap().contains("1 MiB"));
     let chunks: Vec<Result<Vec<u8>, std::io::Error>> =
         big.as_bytes().chunks(64 << 10).map(|c| Ok(c.to_vec())).collect();
-    let request = Request::post("/api/runs").body(Body::from_stream(futures_util::stream::iter(chunks))).unwrap();
+    let request = json(Request::post("/api/runs")).body(Body::from_stream(futures_util::stream::iter(chunks))).unwrap();
     let a = s.send(request).await;
     assert_eq!(a.status, StatusCode::PAYLOAD_TOO_LARGE);
     assert!(a.json()["errors"].is_array());

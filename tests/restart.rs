@@ -57,7 +57,8 @@ impl Server {
     }
 
     fn post(&self, path: &str, body: &str) -> (u16, Value) {
-        let mut r = self.agent.post(format!("{}{path}", self.url)).send(body).unwrap();
+        let request = self.agent.post(format!("{}{path}", self.url)).header("content-type", "application/json");
+        let mut r = request.send(body).unwrap();
         let text = r.body_mut().read_to_string().unwrap();
         (r.status().as_u16(), serde_json::from_str(&text).unwrap_or(Value::Null))
     }
