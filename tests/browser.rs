@@ -1,4 +1,4 @@
-//! The page end to end in real headless Chromium (issue 4, test 5): starts `capflow serve` on a free port with
+//! The page end to end in real headless Chromium: starts `capflow serve` on a free port with
 //! an empty data directory, runs `node tests/browser/e2e.mjs URL OUTDIR` against it and asserts that it passes.
 //!
 //! The script sets E and d in the page's form, starts a 0.5 s run on the paper mesh, waits until the membrane

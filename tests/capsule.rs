@@ -1,5 +1,5 @@
 //! The capsule coupled to the flow: Laplace's law, relaxation, symmetry, the paper's findings, area loss and
-//! stiff membranes (issue 3's tests 1-6).
+//! stiff membranes.
 
 mod common;
 
@@ -115,7 +115,7 @@ fn an_ellipse_relaxes_to_the_circle_of_its_area() {
             d.membrane.taylor_deformation
         );
         assert!(d0 > 0.25);
-        // Without the area correction; the bound is the issue's 0.5%.
+        // Without the area correction; the bound asked of the method is 0.5%.
         assert!(worst_area < 0.5, "area changed by {worst_area}%");
         if viscosity > 0.01 {
             assert!(d.membrane.taylor_deformation < 1e-2, "still deformed: {}", d.membrane.taylor_deformation);
@@ -205,14 +205,14 @@ fn the_papers_findings_hold() {
                 r.time_s
             );
         }
-        // Issue 3's test 5: the area change stays below 0.5% in every case. The capsule pressure holds the
+        // The area change stays below 0.5% in every case. The capsule pressure holds the
         // end-of-step area exactly (crate::coupling::area); what is left is refinement between steps (points
         // inserted on the smooth outline), made up at the next step: measured below 3e-4%.
         let worst =
             records.iter().flat_map(|r| r.capsules.first()).map(|d| d.area_change_pct.abs()).fold(0.0, f64::max);
         let made_up = records.iter().flat_map(|r| r.capsules.first()).map(|d| d.restored_area_pct).fold(0.0, f64::max);
         println!("{name}: largest |area change| {worst:.1e}%, area the exact constraint made up over the passage {made_up:.2}%");
-        assert!(worst < 1e-3, "{name}: area changed by {worst}% (the issue asks for below 0.5%)");
+        assert!(worst < 1e-3, "{name}: area changed by {worst}% (the bound asked of the method is 0.5%)");
         let (p, t) = peak(records);
         // The extra peak comes while the capsule is in the throat (which spans 1.0-2.0 mm), after the ramp.
         let at_peak = records.iter().find(|r| r.time_s == t).unwrap();
@@ -234,7 +234,7 @@ fn the_papers_findings_hold() {
     println!("C4 under the tanh ramp: peak {pt:.3} Pa vs {p4:.3} Pa parabolic");
     assert!((pt / p4 - 1.0).abs() < 0.1, "tanh peak {pt} vs parabolic {p4}");
     // Every capsule passes the throat and, carried on, leaves through the outlet; after the passage dp is the
-    // no-capsule value again. The issue asks for 2%; once the capsule is out the flow is the no-capsule flow, so
+    // no-capsule value again. The requirement is 2%; once the capsule is out the flow is the no-capsule flow, so
     // what is left is the decay of the disturbance (0.1% a few steps later), checked to 1e-4 at the end.
     // While a capsule travels the straight part after the throat dp is mostly above the no-capsule value: its
     // own resistance as a body 60-70% of the channel's height, a plateau that does not decay (printed; not

@@ -1,4 +1,4 @@
-// The page's end-to-end test in real headless Chromium (issue 4, test 5).
+// The page's end-to-end test in real headless Chromium.
 //
 //   node tests/browser/e2e.mjs URL OUTDIR [--allow-static-membrane]
 //

@@ -3,6 +3,7 @@
 //! limits; every problem names its field (short-form fields under their short names), the value and the limit.
 //! [`defaults`] describes the short form (`GET /api/defaults`) from the same scene and the same limits.
 
+use super::limits;
 use super::persist::Parameters;
 use crate::assets;
 use crate::error::{ApiError, FieldError};
@@ -11,16 +12,8 @@ use capflow_solver::scene::{CouplingKind, RampKind, Resolution, Scene, ShapeSpec
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-/// The longest simulated time a run of this server may ask for (s). The scene format allows far more
-/// (`scene::MAX_END_TIME_S`), for `capflow run`; a shared server keeps runs to minutes of wall time.
-pub const MAX_END_TIME_S: f64 = 60.0;
-
-/// The largest mesh a run of this server may use: the paper's mesh refined 4 times (208 x 52 elements),
-/// whose LU takes about 1.3 GiB. The scene format's own limit (`scene::MAX_ELEMENTS`) is for `capflow run`.
-pub const MAX_ELEMENTS: usize = 208 * 52;
-
-/// Longest run name (characters).
-pub const MAX_NAME_CHARS: usize = 200;
+// The limits live in `limits.rs`, one set for the short form and for whole scenes; named here too for callers.
+pub use super::limits::{MAX_ELEMENTS, MAX_END_TIME_S, MAX_NAME_CHARS};
 
 /// The short form of a run: E, d, ramp, resolution, end time, coupling and a name; whatever is missing keeps
 /// case C4's value. The one list of the short form's fields: `GET /api/defaults` ([`defaults`]) describes each
@@ -238,7 +231,7 @@ pub fn defaults() -> Result<Defaults, ApiError> {
         let mut scene = c4.clone();
         ShortForm { resolution: Some(r), ..ShortForm::default() }.apply(&mut scene).ok()?;
         let (nx, ny) = r.elements();
-        (scene.validate().is_ok() && server_limits(&scene).is_empty()).then(|| format!("{name} ({nx} × {ny} elements)"))
+        limits::validate(&scene).is_empty().then(|| format!("{name} ({nx} × {ny} elements)"))
     });
     let coupling_label = |kind: CouplingKind, name: &str| match kind {
         CouplingKind::Implicit => name.to_string(),
@@ -255,7 +248,7 @@ pub fn defaults() -> Result<Defaults, ApiError> {
             "N/m",
             modulus_n_per_m.ok_or_else(|| missing("capsule"))?,
         )
-        .with_max(None),
+        .with_max(Some((limits::MAX_MODULUS_N_PER_M, false))),
         FieldSpec::positive(
             "diameter_mm",
             "capsule diameter d",
@@ -387,13 +380,15 @@ pub fn parse_submission(body: &str) -> Result<Submission, ApiError> {
         )]));
     };
     let (scene, short) = if object.contains_key("version") {
-        let scene =
-            Scene::from_json_str(body).map_err(|e| invalid(e.errors().iter().map(FieldError::from).collect()))?;
-        (scene, false)
+        (limits::whole_scene(body).map_err(invalid)?, false)
     } else {
+        let nulls = limits::short_form_nulls(object);
+        if !nulls.is_empty() {
+            return Err(invalid(nulls));
+        }
         (short_form_scene(body)?, true)
     };
-    let mut errors = server_limits(&scene);
+    let mut errors = limits::check(&scene);
     if short {
         errors.iter_mut().for_each(|e| to_short_form(e, &scene));
     }
@@ -444,10 +439,7 @@ fn short_form_scene(body: &str) -> Result<Scene, ApiError> {
         "Case C4 of the paper with the short-form parameters of the server's form: {}",
         Parameters::of(&scene).label()
     );
-    let mut errors: Vec<FieldError> = match scene.validate() {
-        Ok(()) => Vec::new(),
-        Err(e) => e.errors().iter().map(FieldError::from).collect(),
-    };
+    let mut errors = limits::validate(&scene);
     if let Some(d) = form.diameter_mm.filter(|_| errors.iter().any(|e| e.path == "capsules[0].centre_mm")) {
         if let (Some(max), Some(c)) = (largest_diameter_mm(&scene), scene.capsules.first()) {
             errors.push(FieldError::new(
@@ -460,9 +452,6 @@ fn short_form_scene(body: &str) -> Result<Scene, ApiError> {
                 ),
             ));
         }
-    }
-    if form.name.as_ref().is_some_and(|n| n.chars().count() > MAX_NAME_CHARS) {
-        errors.push(FieldError::new("name", "", format!("must have at most {MAX_NAME_CHARS} characters")));
     }
     if errors.is_empty() {
         Ok(scene)
@@ -500,31 +489,6 @@ fn to_short_form(e: &mut FieldError, scene: &Scene) {
     if let Some(v) = value {
         e.value = v;
     }
-}
-
-/// The server's own limits, tighter than the scene format's.
-fn server_limits(scene: &Scene) -> Vec<FieldError> {
-    let mut errors = Vec::new();
-    let t = scene.numerics.end_time_s;
-    if t > MAX_END_TIME_S {
-        errors.push(FieldError::new(
-            "numerics.end_time_s",
-            t.to_string(),
-            format!("must be at most {MAX_END_TIME_S} s on this server (use `capflow run` for longer runs)"),
-        ));
-    }
-    let (nx, ny) = scene.numerics.mesh.elements();
-    if nx.saturating_mul(ny) > MAX_ELEMENTS {
-        errors.push(FieldError::new(
-            "numerics.mesh",
-            format!("{nx} x {ny} elements"),
-            format!(
-                "must have at most {MAX_ELEMENTS} elements on this server (paper-x4, 208 x 52); use `capflow run` \
-                 for finer meshes"
-            ),
-        ));
-    }
-    errors
 }
 
 /// The names serde reads the unit enum or struct `T` by (its variants or its fields, renamed as the scene file
