@@ -85,6 +85,20 @@ impl ChannelGeometry {
         }
     }
 
+    /// The upper wall's height and its first three derivatives at `x_m`: `[h (m), dh/dx (1), d2h/dx2 (1/m), d3h/dx3 (1/m^2)]`.
+    pub fn half_height_derivatives(&self, x_m: f64) -> [f64; 4] {
+        let h = 0.5 * self.height_m;
+        match (self.throat_shape, self.throat_phase(x_m)) {
+            (ThroatShape::Cosine, Some(phase)) => {
+                let a = h * 0.5 * (1.0 - self.constriction_ratio);
+                let k = 2.0 * std::f64::consts::PI / self.throat_length_m;
+                let (sin, cos) = phase.sin_cos();
+                [h - a * (1.0 + cos), a * k * sin, a * k * k * cos, -a * k * k * k * sin]
+            }
+            (_, None) => [h, 0.0, 0.0, 0.0],
+        }
+    }
+
     /// True when the point `(x_m, y_m)` lies inside the channel (walls included).
     pub fn contains(&self, x_m: f64, y_m: f64) -> bool {
         (0.0..=self.length_m).contains(&x_m) && y_m.abs() <= self.half_height_m(x_m)

@@ -33,46 +33,95 @@ pub struct WallContact {
     pub ny: usize,
 }
 
+/// What the repulsion of one membrane point holds over a step, taken where the step starts: the nearer wall,
+/// the range there and the point's share of the membrane length.
+///
+/// The force is the gradient of a potential of the distance to that wall, `F = f(d) grad d`, with the
+/// distance the vertical gap times the cosine of the wall's slope, `d = (h(x) - sigma y) / sqrt(1 + h'(x)^2)`
+/// (`grad d` is the wall's normal up to the gap's own slope). With the range and the length share held over the
+/// step the point's force depends on that point alone, and the 2x2 block `f'(d) grad d grad d^T + f(d) grad^2 d`
+/// is its whole derivative, and symmetric, as the condensed system needs: Newton's iterations of a step in
+/// contact converge quadratically. (The block `f'(d) n n^T` alone misses terms of the order of the range over the
+/// wall's radius of curvature: measured on C5 in the converging part of the throat, 16% of the force change,
+/// and the iterations converged linearly, by a factor of 0.5 per iteration; 40 of C4's 52 contact steps ended
+/// at the iteration cap. The distance frozen as its tangent line, or its Taylor quadratic, where the step
+/// starts converges too, but moves the peak dp of C2 at 5 ms steps by 11% and 4%: a point slides up to
+/// 0.05 mm along the wall in one step, more than the range.)
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactFrame {
+    /// The nearer wall where the step starts: 1 for the upper, -1 for the lower.
+    sigma: f64,
+    /// The range `delta` there (m).
+    delta: f64,
+    /// The point's share of the membrane length (m).
+    length: f64,
+}
+
+/// The distance of `x` to a wall (m), its gradient (dimensionless, into the fluid) and its Hessian (1/m).
+fn distance(geometry: &ChannelGeometry, sigma: f64, x: [f64; 2]) -> (f64, [f64; 2], [[f64; 2]; 2]) {
+    let [h, h1, h2, h3] = geometry.half_height_derivatives(x[0]);
+    // d = gap c(x), gap = h - sigma y, c = (1 + h'^2)^(-1/2).
+    let q = 1.0 + h1 * h1;
+    let c = q.powf(-0.5);
+    let c1 = -h1 * h2 * q.powf(-1.5);
+    let c2 = -(h2 * h2 + h1 * h3) * q.powf(-1.5) + 3.0 * h1 * h1 * h2 * h2 * q.powf(-2.5);
+    let gap = h - sigma * x[1];
+    let grad = [h1 * c + gap * c1, -sigma * c];
+    let hessian = [[h2 * c + 2.0 * h1 * c1 + gap * c2, -sigma * c1], [-sigma * c1, 0.0]];
+    (gap * c, grad, hessian)
+}
+
 impl WallContact {
-    /// Adds the repulsion on each point of `membrane` to `forces` (N/m) and, if given, its 2x2 Jacobian blocks
-    /// `dF_k / dX_k` (N/m^2) to `jacobian`; returns how many points are within range of a wall.
+    /// The frame of each point of `membrane` for a step that starts at its current positions.
+    pub fn frames(&self, membrane: &Membrane) -> Vec<ContactFrame> {
+        let p = membrane.points();
+        let n = p.len();
+        (0..n)
+            .map(|k| {
+                let x = p[k];
+                ContactFrame {
+                    sigma: if x[1] >= 0.0 { 1.0 } else { -1.0 },
+                    delta: self.range_elements * 2.0 * self.geometry.half_height_m(x[0]) / self.ny as f64,
+                    length: 0.5 * (dist(p[(k + n - 1) % n], x) + dist(x, p[(k + 1) % n])),
+                }
+            })
+            .collect()
+    }
+
+    /// Adds the repulsion on each point of `membrane` to `forces` (N/m, as the membrane's own) and, if given,
+    /// its 2x2 Jacobian blocks `dF_k / dX_k` (N/m^2) to `jacobian`; returns how many points are within range of
+    /// a wall. `frames` are the points' frames of this step ([`WallContact::frames`]).
     pub fn add(
         &self,
         membrane: &Membrane,
+        frames: &[ContactFrame],
         forces: &mut [[f64; 2]],
         mut jacobian: Option<&mut Vec<JacobianBlock>>,
     ) -> usize {
         let mut active = 0;
         let modulus = membrane.modulus_n_per_m();
-        let p = membrane.points();
-        let n = p.len();
-        for k in 0..n {
-            let x = p[k];
-            let h = self.geometry.half_height_m(x[0]);
-            let slope = self.geometry.half_height_slope(x[0]);
-            let delta = self.range_elements * 2.0 * h / self.ny as f64;
-            let root = (1.0 + slope * slope).sqrt();
-            // The nearer wall, its inward normal and the distance to it.
-            let (gap, normal) = if x[1] >= 0.0 {
-                (h - x[1], [slope / root, -1.0 / root])
-            } else {
-                (h + x[1], [slope / root, 1.0 / root])
-            };
-            let d = (gap / root).max(0.02 * delta);
-            if d >= delta {
+        for (k, (&x, fr)) in membrane.points().iter().zip(frames).enumerate() {
+            let (distance, grad, hessian) = distance(&self.geometry, fr.sigma, x);
+            if distance >= fr.delta {
                 continue;
             }
             active += 1;
-            let length = 0.5 * (dist(p[(k + n - 1) % n], x) + dist(x, p[(k + 1) % n]));
-            let f = modulus / delta * (delta / d - 1.0) * length;
-            forces[k][0] += f * normal[0];
-            forces[k][1] += f * normal[1];
+            // Closer than 2% of the range (or through the wall) the force's magnitude is held at its value
+            // there: a point past the wall is pushed back as hard as one at the floor, and the force stays
+            // bounded (the potential goes on linearly).
+            let floor = 0.02 * fr.delta;
+            let d = distance.max(floor);
+            let f = modulus / fr.delta * (fr.delta / d - 1.0) * fr.length;
+            forces[k][0] += f * grad[0];
+            forces[k][1] += f * grad[1];
             if let Some(j) = jacobian.as_deref_mut() {
-                let df = -modulus / (d * d) * length;
-                let block = [
-                    [df * normal[0] * normal[0], df * normal[0] * normal[1]],
-                    [df * normal[1] * normal[0], df * normal[1] * normal[1]],
-                ];
+                let df = if distance < floor { 0.0 } else { -modulus / (d * d) * fr.length };
+                let mut block = [[0.0; 2]; 2];
+                for r in 0..2 {
+                    for c in 0..2 {
+                        block[r][c] = df * grad[r] * grad[c] + f * hessian[r][c];
+                    }
+                }
                 j.push((k, k, block));
             }
         }
@@ -102,24 +151,87 @@ mod tests {
         let m = Membrane::with_law(pts, StretchLaw::Paper { modulus_n_per_m: 0.01 }, 0.0, 0.0);
         let mut f = vec![[0.0; 2]; 4];
         let mut j = Vec::new();
-        c.add(&m, &mut f, Some(&mut j));
+        let frames = c.frames(&m);
+        c.add(&m, &frames, &mut f, Some(&mut j));
         assert_eq!(f[0], [0.0, 0.0]);
         assert_eq!(f[1], [0.0, 0.0]);
         // f = E/delta (2 - 1) times the point's length share 0.2 mm: downwards, away from the wall.
         let expected = 0.01 / delta * 0.2e-3;
         assert!((f[2][1] + expected).abs() < 1e-12 * expected && f[2][0].abs() < 1e-18, "{:?}", f[2]);
         assert_eq!(j.len(), 2);
-        // The Jacobian block is the derivative along the normal: a small step towards the wall.
-        let eps = 1e-9;
-        let mut moved = m.points().to_vec();
-        moved[2][1] += eps;
-        let m2 = Membrane::with_law(moved, StretchLaw::Paper { modulus_n_per_m: 0.01 }, 0.0, 0.0);
-        let mut f2 = vec![[0.0; 2]; 4];
-        c.add(&m2, &mut f2, None);
-        let fd = (f2[2][1] - f[2][1]) / eps;
-        // The block leaves out the change of the point's length share (here d(length)/dy = 1/2, a 5% term
-        // for this coarse square, O(ds/delta) smaller on a refined membrane); with it the two agree.
-        let length_term = -(0.01 / delta) * (delta / (0.5 * delta) - 1.0) * 0.5;
-        assert!((fd - (j[0].2[1][1] + length_term)).abs() < 1e-4 * fd.abs(), "{fd} vs {}", j[0].2[1][1]);
+        // The Jacobian block is the derivative along the normal (central difference: error O(eps^2 / d^2)).
+        let fd = central_difference(&c, &m, &frames, 2, 1);
+        assert!((fd[1] - j[0].2[1][1]).abs() < 1e-8 * fd[1].abs(), "{fd:?} vs {:?}", j[0].2);
+        // Through the wall the force is the floor's, and it no longer changes.
+        let mut through = m.points().to_vec();
+        through[2][1] = h + 0.1 * delta;
+        let m3 = Membrane::with_law(through, StretchLaw::Paper { modulus_n_per_m: 0.01 }, 0.0, 0.0);
+        let (mut f3, mut j3) = (vec![[0.0; 2]; 4], Vec::new());
+        c.add(&m3, &frames, &mut f3, Some(&mut j3));
+        let floor = 0.01 / delta * (1.0 / 0.02 - 1.0) * 0.2e-3;
+        assert!((f3[2][1] + floor).abs() < 1e-12 * floor, "{:?}", f3[2]);
+        assert_eq!(j3.iter().find(|b| b.0 == 2).map(|b| b.2), Some([[0.0; 2]; 2]));
+    }
+
+    /// `d F_k / d X_k,c` of the points' forces by central differences, the frames held.
+    fn central_difference(c: &WallContact, m: &Membrane, frames: &[ContactFrame], k: usize, col: usize) -> [f64; 2] {
+        let eps = 1e-10;
+        let force = |sign: f64| {
+            let mut p = m.points().to_vec();
+            p[k][col] += sign * eps;
+            let moved = Membrane::with_law(p, StretchLaw::Paper { modulus_n_per_m: 0.01 }, 0.0, 0.0);
+            let mut f = vec![[0.0; 2]; m.len()];
+            c.add(&moved, frames, &mut f, None);
+            f[k]
+        };
+        let (plus, minus) = (force(1.0), force(-1.0));
+        [(plus[0] - minus[0]) / (2.0 * eps), (plus[1] - minus[1]) / (2.0 * eps)]
+    }
+
+    #[test]
+    fn in_the_throat_the_block_is_the_whole_derivative_of_the_force() {
+        // A point in the converging part of the throat, where the wall slopes and curves, a third of a range
+        // below the upper wall; a triangle of membrane around it.
+        let g = paper();
+        let c = WallContact { geometry: g, range_elements: 0.5, ny: 13 };
+        let x = 1.37e-3;
+        let (h, slope) = (g.half_height_m(x), g.half_height_slope(x));
+        let delta = 0.5 * 2.0 * h / 13.0;
+        let y = h - (delta / 3.0) * (1.0 + slope * slope).sqrt();
+        let pts = vec![[x, y], [x - 0.1e-3, y - 0.2e-3], [x + 0.1e-3, y - 0.2e-3]];
+        let m = Membrane::with_law(pts, StretchLaw::Paper { modulus_n_per_m: 0.01 }, 0.0, 0.0);
+        let frames = c.frames(&m);
+        assert_eq!(frames[0].sigma, 1.0);
+        // The distance is the gap times the cosine of the slope, wherever the point goes.
+        let moved = [x + 0.25 * delta, y + 0.1 * delta];
+        let (d, _, _) = distance(&g, 1.0, moved);
+        let true_gap = (g.half_height_m(moved[0]) - moved[1]) / (1.0 + g.half_height_slope(moved[0]).powi(2)).sqrt();
+        assert!((d - true_gap).abs() < 1e-15, "{d} {true_gap}");
+        // Its gradient is the distance's (central differences).
+        let (_, grad, _) = distance(&g, 1.0, moved);
+        for col in 0..2 {
+            let eps = 1e-9;
+            let (mut a, mut b) = (moved, moved);
+            a[col] += eps;
+            b[col] -= eps;
+            let fd = (distance(&g, 1.0, a).0 - distance(&g, 1.0, b).0) / (2.0 * eps);
+            assert!((fd - grad[col]).abs() < 1e-7, "{col}: {fd} vs {}", grad[col]);
+        }
+        // At a displaced iterate (a quarter range down the channel, a tenth towards the wall), the block is
+        // the derivative of the force in both directions, and symmetric.
+        let mut p = m.points().to_vec();
+        p[0] = [x + 0.25 * delta, y + 0.1 * delta];
+        let m = Membrane::with_law(p, StretchLaw::Paper { modulus_n_per_m: 0.01 }, 0.0, 0.0);
+        let (mut f, mut j) = (vec![[0.0; 2]; 3], Vec::new());
+        assert_eq!(c.add(&m, &frames, &mut f, Some(&mut j)), 1);
+        let block = j[0].2;
+        for col in 0..2 {
+            let fd = central_difference(&c, &m, &frames, 0, col);
+            for row in 0..2 {
+                let scale = block[1][1].abs();
+                assert!((fd[row] - block[row][col]).abs() < 1e-6 * scale, "[{row}][{col}]: {fd:?} vs {block:?}");
+            }
+        }
+        assert!((block[0][1] - block[1][0]).abs() <= 1e-15 * block[1][1].abs(), "{block:?}");
     }
 }

@@ -46,10 +46,14 @@
 //! (the paper's law without bending), or forces fixed by the explicit coupling, or a linearised scheme, one
 //! solve finishes the step; otherwise Newton iterates to the tolerance. A linearised step is exact for the
 //! paper's (linear) law but not for the wall repulsion, whose force grows like `1/d`: with points in contact
-//! the step is iterated with the same factorisation (chord iterations: one back-substitution each) until the
-//! update is [`CHORD_TOLERANCE`] of the velocity scale, for at most [`MAX_CHORD`] iterations, or until an
-//! update is no smaller than the one before. Linearised once, C4's peak at 5 ms was 23.33 Pa, iterated in full
-//! 21.75 Pa, against about 21.0 Pa at vanishing steps (`docs/capsule.md`).
+//! the step is iterated to convergence, an update below [`CHORD_TOLERANCE`] of the velocity scale. Iterations
+//! reuse the factorisation (chord iterations: one back-substitution each) while each update is less than half
+//! the one before, for at most [`MAX_CHORD`] in a row; otherwise the repulsion is linearised again at the
+//! iterate and refactorised (a Newton iteration, quadratic with the contact frames of
+//! [`crate::coupling::contact`]). A step that has not converged after `numerics.nonlinear.max_iterations` is
+//! refused ([`SolveError::NotConverged`]), and the run tries it again at half the size. Measured at 5 ms
+//! (`capflow run assets/scenes/c4.json` and C1, C2, C5), every contact step converges within 17 iterations,
+//! none is refused.
 //!
 //! *The linear systems.* Each iteration's system is one of two leaves, which depend on this module only:
 //! [`crate::coupling::bordered`], the fluid system bordered by the positions and the capsule pressures (an LU,
@@ -59,6 +63,7 @@
 use super::area::area_multipliers;
 use super::bordered::BorderedSystem;
 use super::condensed::CondensedSystem;
+use super::contact::ContactFrame;
 use super::{Stencil, WallContact};
 use crate::fem::element::Q2_NODES;
 use crate::fluid::{FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
@@ -66,7 +71,8 @@ use crate::membrane::{JacobianBlock, Membrane};
 use crate::scene::{CouplingKind, NonlinearScheme};
 use std::collections::BTreeMap;
 
-/// Most chord iterations of a linearised step with points in wall contact.
+/// Most chord iterations in a row of a linearised step with points in wall contact, before the repulsion is
+/// linearised again.
 pub const MAX_CHORD: u32 = 8;
 /// The chord iterations' stopping test: the largest update, relative to the velocity scale.
 pub const CHORD_TOLERANCE: f64 = 1e-6;
@@ -264,15 +270,23 @@ fn drive<S: CoupledSystem>(
     let mut pc = vec![0.0; n_c];
 
     let contact = step.contact;
+    // Each point's contact frame where the step starts (crate::coupling::contact).
+    let frames: Vec<Vec<ContactFrame>> =
+        step.membranes.iter().map(|m| contact.map_or_else(Vec::new, |c| c.frames(m))).collect();
     let explicit = step.is_explicit();
     // The explicit coupling's forces: at the given positions, once.
-    let fixed: Option<Vec<Vec<[f64; 2]>>> =
-        explicit.then(|| step.membranes.iter().map(|m| membrane_forces(m, contact.as_ref(), None).0).collect());
+    let fixed: Option<Vec<Vec<[f64; 2]>>> = explicit.then(|| {
+        step.membranes
+            .iter()
+            .zip(&frames)
+            .map(|(m, l)| membrane_forces(m, contact.as_ref().map(|c| (c, &l[..])), None).0)
+            .collect()
+    });
     let linear_law = step.membranes.iter().all(|m| m.law().is_linear() && m.bending_modulus_n_m() == 0.0);
     let one_solve = one_solve(settings, inertia, linear_law, explicit);
     // The blocks of K of the linearisation the factorisation holds: the chord iterations keep the first's.
     let mut blocks: Vec<Vec<JacobianBlock>> = vec![Vec::new(); step.membranes.len()];
-    let (mut chord, mut previous_update, mut in_contact) = (false, f64::INFINITY, 0);
+    let (mut chord, mut previous_update, mut in_contact, mut chord_run) = (false, f64::INFINITY, 0, 0u32);
     // The area-correction directions of the current factorisation (crate::coupling::area).
     let mut area_directions: Option<AreaDirections> = None;
     let mut report = SolveReport { area_made_up_m2: vec![0.0; n_c], ..Default::default() };
@@ -283,10 +297,16 @@ fn drive<S: CoupledSystem>(
         for (mi, membrane) in step.membranes.iter().enumerate() {
             forces.push(match &fixed {
                 Some(fixed) => fixed[mi].clone(),
-                None if chord => membrane_forces(membrane, contact.as_ref(), None).0,
+                None if chord => {
+                    let (forces, active) =
+                        membrane_forces(membrane, contact.as_ref().map(|c| (c, &frames[mi][..])), None);
+                    in_contact += active;
+                    forces
+                }
                 None => {
                     let mut jacobian = membrane.force_jacobian();
-                    let (forces, active) = membrane_forces(membrane, contact.as_ref(), Some(&mut jacobian));
+                    let (forces, active) =
+                        membrane_forces(membrane, contact.as_ref().map(|c| (c, &frames[mi][..])), Some(&mut jacobian));
                     in_contact += active;
                     blocks[mi] = jacobian;
                     forces
@@ -374,11 +394,21 @@ fn drive<S: CoupledSystem>(
         fluid.problem.counters.newton_iterations += 1;
         if one_solve {
             let scale = velocity_scale.max(fluid.problem.max_speed(&u));
-            if !another_chord_iteration(&step, in_contact, &report, previous_update, scale) {
-                return Ok((u, pc, report));
+            match contact_iteration(&step, in_contact, &report, previous_update, scale, chord_run) {
+                ContactIteration::Done => return Ok((u, pc, report)),
+                ContactIteration::Chord => {
+                    chord = true;
+                    chord_run += 1;
+                }
+                ContactIteration::Newton => {
+                    chord = false;
+                    chord_run = 0;
+                }
+            }
+            if report.iterations >= settings.max_iterations {
+                return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
             }
             previous_update = report.last_update;
-            chord = true;
         }
     }
 }
@@ -453,29 +483,47 @@ fn one_solve(settings: &NonlinearSettings, inertia: bool, linear_law: bool, expl
 /// given), and how many points feel the wall.
 fn membrane_forces(
     membrane: &Membrane,
-    contact: Option<&WallContact>,
+    contact: Option<(&WallContact, &[ContactFrame])>,
     jacobian: Option<&mut Vec<JacobianBlock>>,
 ) -> (Vec<[f64; 2]>, usize) {
     let mut f = membrane.forces();
-    let active = contact.map_or(0, |c| c.add(membrane, &mut f, jacobian));
+    let active = contact.map_or(0, |(c, frames)| c.add(membrane, frames, &mut f, jacobian));
     (f, active)
 }
 
-/// Whether a linearised step goes on with another chord iteration: points feel the wall repulsion (whose force
-/// the step linearised), the last update is still above [`CHORD_TOLERANCE`] of the velocity `scale` and smaller
-/// than the one before, and fewer than [`MAX_CHORD`] have been made.
-fn another_chord_iteration(
+/// What a linearised step does after an iteration.
+enum ContactIteration {
+    /// The step is finished: no point feels the wall repulsion (the step is linear), the coupling is
+    /// explicit, or the last update is below [`CHORD_TOLERANCE`] of the velocity scale.
+    Done,
+    /// Another chord iteration (the same factorisation, the forces at the new iterate): the updates contract.
+    Chord,
+    /// A Newton iteration (the wall repulsion re-linearised at the new iterate, a new factorisation): the
+    /// chord iterations stopped contracting by half, or [`MAX_CHORD`] of them were made in a row.
+    Newton,
+}
+
+/// Whether a linearised step with points in wall contact goes on, and how. The repulsion grows like `1/d`,
+/// so the linearisation at the step's start can be far off at its end: chord iterations with the first
+/// factorisation converge while a point stays near where it was linearised, and are re-linearised otherwise.
+/// (Measured on C4 at 5 ms when the chord iterations stopped at 8 or at the first update that did not shrink,
+/// and the step was accepted then: 40 of the 52 contact steps stopped at that cap, with updates up to 0.87 of
+/// the velocity scale.)
+fn contact_iteration(
     step: &MembraneStep,
     in_contact: usize,
     report: &SolveReport,
     previous_update: f64,
     scale: f64,
-) -> bool {
-    !step.is_explicit()
-        && in_contact > 0
-        && report.iterations <= MAX_CHORD
-        && report.last_update > CHORD_TOLERANCE * scale
-        && report.last_update < previous_update
+    chord_run: u32,
+) -> ContactIteration {
+    if step.is_explicit() || in_contact == 0 || report.last_update <= CHORD_TOLERANCE * scale {
+        ContactIteration::Done
+    } else if report.last_update < 0.5 * previous_update && chord_run < MAX_CHORD {
+        ContactIteration::Chord
+    } else {
+        ContactIteration::Newton
+    }
 }
 
 /// Meets the capsules' target areas ([`crate::coupling::area`]): given the update `x` of the step's unknowns,
