@@ -5,122 +5,18 @@
 //! starts: no subcommand is `serve` (environment variables read, case C4 started at once); a non-loopback
 //! address is refused without `--allow-remote`.
 
+#[path = "common/served.rs"]
+mod served;
+
 use capflow_solver::output::log::LogTable;
 use serde_json::Value;
-use std::io::{BufRead, BufReader};
+use served::{ids, Server};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-struct Server {
-    child: Child,
-    url: String,
-    agent: ureq::Agent,
-}
-
-impl Server {
-    /// Starts `capflow serve` on a free port and reads the URL it prints.
-    fn start(dir: &Path, log_name: &str) -> Server {
-        let mut command = Command::new(env!("CARGO_BIN_EXE_capflow"));
-        command.args(["serve", "--port", "0", "--no-default-run", "--max-runs", "2", "--data-dir"]).arg(dir);
-        Server::spawn(command, dir, log_name)
-    }
-
-    /// Starts the server as `command` says and reads the URL it prints.
-    fn spawn(mut command: Command, dir: &Path, log_name: &str) -> Server {
-        let log = std::fs::File::create(dir.with_extension(log_name)).unwrap();
-        let mut child = command.stdout(Stdio::piped()).stderr(Stdio::from(log)).spawn().unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        let url = line
-            .strip_prefix("capflow serving on ")
-            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-            .trim()
-            .to_string();
-        assert!(url.starts_with("http://127.0.0.1:") && url.ends_with('/'), "{url}");
-        let agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
-        Server { child, url, agent }
-    }
-
-    fn get(&self, path: &str) -> (u16, String) {
-        let mut r = self.agent.get(format!("{}{path}", self.url)).call().unwrap();
-        (r.status().as_u16(), r.body_mut().read_to_string().unwrap())
-    }
-
-    fn get_bytes(&self, path: &str) -> (u16, Vec<u8>) {
-        let mut r = self.agent.get(format!("{}{path}", self.url)).call().unwrap();
-        (r.status().as_u16(), r.body_mut().read_to_vec().unwrap())
-    }
-
-    fn json(&self, path: &str) -> Value {
-        let (status, body) = self.get(path);
-        assert_eq!(status, 200, "{path}: {body}");
-        serde_json::from_str(&body).unwrap()
-    }
-
-    fn post(&self, path: &str, body: &str) -> (u16, Value) {
-        let request = self.agent.post(format!("{}{path}", self.url)).header("content-type", "application/json");
-        let mut r = request.send(body).unwrap();
-        let text = r.body_mut().read_to_string().unwrap();
-        (r.status().as_u16(), serde_json::from_str(&text).unwrap_or(Value::Null))
-    }
-
-    fn create(&self, body: &str) -> String {
-        let (status, v) = self.post("api/runs", body);
-        assert_eq!(status, 201, "{v}");
-        v["id"].as_str().unwrap().to_string()
-    }
-
-    fn wait_for(&self, id: &str, done: impl Fn(&Value) -> bool) -> Value {
-        let start = Instant::now();
-        loop {
-            let v = self.json(&format!("api/runs/{id}"));
-            if done(&v) {
-                return v;
-            }
-            assert!(start.elapsed() < Duration::from_secs(120), "timed out: {v}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    /// SIGKILL: nothing is written after it.
-    fn kill(mut self) {
-        self.child.kill().unwrap();
-        self.child.wait().unwrap();
-    }
-
-    /// SIGTERM: the server stops its runs and exits.
-    fn terminate(mut self) {
-        let pid = self.child.id().to_string();
-        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
-        let start = Instant::now();
-        while self.child.try_wait().unwrap().is_none() {
-            assert!(start.elapsed() < Duration::from_secs(30), "the server did not exit after SIGTERM");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
 
 fn log_times(csv: &str) -> Vec<f64> {
     LogTable::parse(csv).unwrap().rows.iter().map(|r| r.time_s).collect()
-}
-
-fn ids(list: &Value) -> Vec<(String, String)> {
-    list["runs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| (r["id"].as_str().unwrap().to_string(), r["status"].as_str().unwrap().to_string()))
-        .collect()
 }
 
 #[test]
@@ -196,8 +92,8 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     let newest = second.create(r#"{"end_time_s": 0.001}"#);
     assert_eq!((going.as_str(), newest.as_str()), ("r-000003", "r-000004"));
     second.wait_for(&newest, |v| v["status"] == "completed");
-    let mut r = second.agent.delete(format!("{}api/runs/{newest}", second.url)).call().unwrap();
-    assert_eq!(r.status().as_u16(), 204, "{}", r.body_mut().read_to_string().unwrap());
+    let (status, body) = second.delete(&format!("api/runs/{newest}"));
+    assert_eq!(status, 204, "{body}");
     second.wait_for(&going, |v| v["steps"].as_u64().unwrap() >= 1);
     second.terminate();
 
