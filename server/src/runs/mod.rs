@@ -192,8 +192,11 @@ struct Live {
 /// Pause and stop requests, read by the solver thread.
 #[derive(Debug, Default)]
 struct Control {
-    /// Set to end the run after the current step (read by `Simulation::run`).
-    stop: AtomicBool,
+    /// Set to end the run: read by `Simulation::run` between two steps, and shared with the solver
+    /// (`Simulation::cancel_with`) so that its solves stop between two iterations, in the set-up and in a long
+    /// step alike; what is left is one factorisation (0.3 s on paper-x2, up to 8.4 s for the LU on paper-x4,
+    /// see docs/fluid.md).
+    stop: Arc<AtomicBool>,
     /// True while the run should wait.
     paused: Mutex<bool>,
     /// Notified on resume and stop.
@@ -618,9 +621,10 @@ impl Inner {
     fn simulate(self: Arc<Self>, run: Arc<Run>, scene: Scene) {
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             let mut sim = Simulation::new(scene);
+            sim.cancel_with(run.control.stop.clone());
             let mut folder = RunFolder::new(&run.dir, sim.plan.vtk, sim.plan.frame_interval_s);
             let mut publisher = publisher::Publisher::new(&run);
-            sim.run(&mut [&mut folder, &mut publisher], Some(&run.control.stop))
+            sim.run(&mut [&mut folder, &mut publisher], Some(&*run.control.stop))
         }));
         let (state, reason) = match result {
             Ok(outcome) => {
@@ -640,12 +644,24 @@ impl Inner {
                 (RunState::Failed, format!("the solver panicked: {what}"))
             }
         };
+        let mut reg = lock(&self.registry);
+        let reason = if state == RunState::Stopped && reg.shutting_down {
+            // The solver's summary says "stopped on request"; the request was the server's shutdown.
+            let reason = format!("the server shut down: {reason}");
+            if !run.deleted.load(Ordering::Relaxed) {
+                if let Err(e) = persist::rewrite_summary(&run.dir, state, &reason) {
+                    tracing::warn!("cannot record the shutdown in the summary of {}: {e}", run.id);
+                }
+            }
+            reason
+        } else {
+            reason
+        };
         tracing::info!("{} {}: {reason}", run.id, state.as_str());
         {
             let mut live = lock(&run.live);
             run.set_state(&mut live, state, Some(reason));
         }
-        let mut reg = lock(&self.registry);
         reg.active -= 1;
         if run.deleted.load(Ordering::Relaxed) {
             if let Err(e) = remove_folder(&run.dir) {

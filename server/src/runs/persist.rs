@@ -18,6 +18,8 @@ use std::path::{Path, PathBuf};
 
 /// The server's file in each run folder.
 pub const RECORD_FILE: &str = "run.json";
+/// The solver's summary in each run folder (`capflow_solver::output::RunFolder` writes it).
+pub const SUMMARY_FILE: &str = "summary.json";
 const LAST_ID_FILE: &str = "last-id";
 
 /// The headline parameters of a run, for the run list: the short form that describes its scene, and what the
@@ -145,6 +147,25 @@ pub fn write_last_id(data_dir: &Path, n: u64) -> io::Result<()> {
     write_atomic(&data_dir.join(LAST_ID_FILE), n.to_string().as_bytes())
 }
 
+/// Sets the `status` and `reason` of a run's `summary.json`, keeping the rest of it (the outcome so far, the
+/// scene, the plan); `Ok(false)` when the run has no summary.
+///
+/// # Errors
+/// When the summary cannot be read, is not JSON, or cannot be written.
+pub fn rewrite_summary(dir: &Path, status: RunState, reason: &str) -> io::Result<bool> {
+    let path = dir.join(SUMMARY_FILE);
+    let bytes = match std::fs::read(&path) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(false),
+        read => read?,
+    };
+    let mut summary: serde_json::Value = serde_json::from_slice(&bytes).map_err(io::Error::other)?;
+    let object = summary.as_object_mut().ok_or_else(|| io::Error::other("summary.json is not an object"))?;
+    object.insert("status".into(), status.as_str().into());
+    object.insert("reason".into(), reason.into());
+    write_atomic(&path, &serde_json::to_vec_pretty(&summary).map_err(io::Error::other)?)?;
+    Ok(true)
+}
+
 /// A run read back from its folder.
 #[derive(Debug)]
 pub struct StoredRun {
@@ -196,7 +217,7 @@ fn load_one(number: u64, dir: &Path) -> io::Result<StoredRun> {
     let scene = std::fs::read_to_string(dir.join("scene.json")).ok().and_then(|s| Scene::from_json_str(&s).ok());
     // The solver's summary: its outcome is at the top level (the scene, plan and sizes beside it are not needed).
     let summary: Option<RunOutcome> =
-        std::fs::read(dir.join("summary.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
+        std::fs::read(dir.join(SUMMARY_FILE)).ok().and_then(|b| serde_json::from_slice(&b).ok());
     let (state, progress, reason) = match (&summary, &record.ended) {
         (Some(s), _) => {
             let progress = Progress {
