@@ -105,3 +105,133 @@ fn a_shutdown_cuts_the_set_up_of_a_fine_mesh_short() {
     assert_eq!((run["status"].as_str(), run["reason"].as_str()), (Some("stopped"), Some(reason)), "{run}");
     again.kill();
 }
+
+fn completed(v: &Value) -> bool {
+    v["status"] == "completed"
+}
+
+#[test]
+fn a_run_deleted_while_it_runs_stays_deleted_after_a_kill() {
+    let dir = data_dir("delete");
+    let server = Server::start(&dir, "delete.log");
+    let kept = server.create(r#"{"name": "kept", "end_time_s": 0.01}"#);
+    server.wait_for(&kept, completed);
+    let id = server.create(&fine_c4());
+    wait_for_the_first_step(&dir, &id);
+    let (status, body) = server.delete(&format!("api/runs/{id}"));
+    assert_eq!(status, 204, "{body}");
+    // At once: the run's thread is still in its set-up (it needs one factorisation to see the stop), so its
+    // folder is still there; only the mark written before the answer says it is deleted.
+    server.kill();
+    let folder = dir.join(&id);
+    assert!(!folder.exists() || folder.join("deleted").exists(), "{:?}", served::entries(&folder));
+    let again = Server::start(&dir, "delete-again.log");
+    assert_eq!(served::ids(&again.json("api/runs")), [(kept.clone(), "completed".to_string())]);
+    assert_eq!(again.get(&format!("api/runs/{id}")).0, 404);
+    assert_eq!(served::entries(&dir), ["last-id".to_string(), kept], "the deleted folder is gone");
+    // Ids are not handed out twice.
+    assert_eq!(again.create(r#"{"end_time_s": 0.01}"#), "r-000003");
+    again.kill();
+}
+
+/// The answer to a zip download: 200 with an archive that holds the run's log, or 404 JSON naming the id.
+fn check_zip_answer(status: u16, body: &[u8], id: &str) {
+    match status {
+        200 => {
+            let mut archive = zip::ZipArchive::new(std::io::Cursor::new(body)).expect("a whole zip");
+            assert!(archive.by_name(&format!("{id}/log.csv")).is_ok());
+        }
+        404 => {
+            let v: Value = serde_json::from_slice(body).expect("a JSON 404");
+            assert_eq!(v["errors"][0]["path"], "id", "{v}");
+            assert_eq!(v["errors"][0]["value"], id, "{v}");
+        }
+        other => panic!("{other} for the zip of {id}: {}", String::from_utf8_lossy(body)),
+    }
+}
+
+#[test]
+fn the_zip_of_a_deleted_run_is_404_json_never_500() {
+    let dir = data_dir("zip-delete");
+    let server = Server::start(&dir, "zip-delete.log");
+    let runs: Vec<String> = (0..6).map(|_| server.create(r#"{"end_time_s": 0.05}"#)).collect();
+    for id in &runs {
+        server.wait_for(id, completed);
+    }
+    // After the delete.
+    assert_eq!(server.delete(&format!("api/runs/{}", runs[0])).0, 204);
+    let (status, body) = server.get_bytes(&format!("api/runs/{}/run.zip", runs[0]));
+    assert_eq!(status, 404);
+    check_zip_answer(status, &body, &runs[0]);
+    // A listed run whose folder has gone (as it goes during a delete).
+    std::fs::remove_dir_all(dir.join(&runs[1])).unwrap();
+    let (status, body) = server.get_bytes(&format!("api/runs/{}/run.zip", runs[1]));
+    assert_eq!(status, 404);
+    check_zip_answer(status, &body, &runs[1]);
+    let v: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(v["errors"][0]["message"], "the run's folder has been deleted");
+    // During the delete: downloads on another thread until the run is gone, the delete in between.
+    for id in &runs[2..] {
+        let answers = std::thread::scope(|scope| {
+            let downloads = scope.spawn(|| {
+                let mut answers = Vec::new();
+                loop {
+                    let (status, body) = server.get_bytes(&format!("api/runs/{id}/run.zip"));
+                    check_zip_answer(status, &body, id);
+                    answers.push(status);
+                    if status == 404 {
+                        return answers;
+                    }
+                }
+            });
+            std::thread::sleep(Duration::from_millis(30));
+            assert_eq!(server.delete(&format!("api/runs/{id}")).0, 204);
+            downloads.join().unwrap()
+        });
+        assert!(answers.len() >= 2 && answers[0] == 200, "{id}: {answers:?}");
+    }
+    server.kill();
+}
+
+#[test]
+fn the_zip_is_the_folder_as_downloaded_and_leaves_no_temporary_file() {
+    let dir = data_dir("zip");
+    let server = Server::start(&dir, "zip.log");
+    // With VTK frames, so the zip is larger than a socket's buffers (some 50 frames of 0.3 MB).
+    let mut scene = common::scene_json("c4.json");
+    common::set(&mut scene, "numerics.end_time_s", json!(0.25));
+    common::set(&mut scene, "output.frame_interval_s", json!(0.005));
+    common::set(&mut scene, "output.vtk", json!(true));
+    let id = server.create(&scene.to_string());
+    server.wait_for(&id, completed);
+    let url = format!("{}api/runs/{id}/run.zip", server.url);
+    let mut r = server.agent.get(&url).call().unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    let length: usize = r.headers()["content-length"].to_str().unwrap().parse().unwrap();
+    let zip = r.body_mut().with_config().limit(1 << 30).read_to_vec().unwrap();
+    assert_eq!(zip.len(), length);
+    assert!(length > 1 << 20, "{length} bytes");
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zip)).unwrap();
+    for file in ["log.csv", "summary.json", "scene.json"] {
+        let mut zipped = Vec::new();
+        std::io::Read::read_to_end(&mut archive.by_name(&format!("{id}/{file}")).unwrap(), &mut zipped).unwrap();
+        let (status, downloaded) = server.get_bytes(&format!("api/runs/{id}/{file}"));
+        assert_eq!(status, 200);
+        assert!(zipped == downloaded, "{file}: {} bytes zipped, {} downloaded", zipped.len(), downloaded.len());
+    }
+    let frames = archive.file_names().filter(|n| n.as_ref().unwrap().ends_with(".vtu")).count();
+    assert_eq!(frames, 50, "one per 5 ms step to 0.25 s");
+    assert_eq!(served::entries(&dir), ["last-id".to_string(), id.clone()], "the temporary zip is removed");
+    // A client that goes away after the first bytes: the temporary file goes with its stream.
+    let mut r = server.agent.get(&url).call().unwrap();
+    let mut first = [0u8; 2];
+    std::io::Read::read_exact(&mut r.body_mut().as_reader(), &mut first).unwrap();
+    assert_eq!(&first, b"PK");
+    drop(r);
+    let start = Instant::now();
+    while served::entries(&dir).len() > 2 {
+        assert!(start.elapsed() < Duration::from_secs(10), "{:?}", served::entries(&dir));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    server.kill();
+}

@@ -4,11 +4,11 @@
 
 use crate::assets;
 use crate::error::ApiError;
-use crate::runs::persist;
+use crate::runs::archive::Archive;
 use crate::runs::request::{self, parse_submission};
-use crate::runs::{RunInfo, RunManager, RunState, RunsError};
+use crate::runs::{Run, RunInfo, RunManager, RunState, RunsError};
 use crate::socket;
-use axum::body::Bytes;
+use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::WebSocketUpgrade;
@@ -180,10 +180,19 @@ async fn stream_run(
     Ok(ws.on_upgrade(move |socket| socket::stream(socket, run)))
 }
 
+/// 404 for a run deleted while its file was being read (the folder renamed away, or marked and going).
+fn deleted(run: &Run) -> ApiError {
+    ApiError::one(StatusCode::NOT_FOUND, "id", run.id.clone(), "the run's folder has been deleted")
+}
+
 /// A file of a run folder, read when asked so that a running run's log is as far as it has got.
 async fn run_file(s: &AppState, id: &str, name: &str, content_type: &'static str) -> Result<Response, ApiError> {
     let run = s.runs.get(id)?;
-    let bytes = tokio::fs::read(run.dir().join(name)).await.map_err(|e| {
+    let read = tokio::fs::read(run.dir().join(name)).await;
+    if run.is_deleted() {
+        return Err(deleted(&run));
+    }
+    let bytes = read.map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
             let why = if run.state() == RunState::Queued { "the run is queued" } else { "the run never started" };
             ApiError::one(StatusCode::NOT_FOUND, "file", name, format!("no {name} yet: {why}"))
@@ -191,10 +200,12 @@ async fn run_file(s: &AppState, id: &str, name: &str, content_type: &'static str
             ApiError::internal(&format!("cannot read {name}"), e)
         }
     })?;
-    Ok(download(bytes, content_type, &format!("{}-{name}", run.id)))
+    let len = bytes.len() as u64;
+    Ok(download(Body::from(bytes), len, content_type, &format!("{}-{name}", run.id)))
 }
 
-fn download(bytes: Vec<u8>, content_type: &'static str, file_name: &str) -> Response {
+/// An attachment of `len` bytes, never cached.
+fn download(body: Body, len: u64, content_type: &'static str, file_name: &str) -> Response {
     let disposition = HeaderValue::from_str(&format!("attachment; filename=\"{file_name}\""))
         .unwrap_or(HeaderValue::from_static("attachment"));
     (
@@ -202,8 +213,9 @@ fn download(bytes: Vec<u8>, content_type: &'static str, file_name: &str) -> Resp
             (header::CONTENT_TYPE, HeaderValue::from_static(content_type)),
             (header::CONTENT_DISPOSITION, disposition),
             (header::CACHE_CONTROL, HeaderValue::from_static("no-store")),
+            (header::CONTENT_LENGTH, HeaderValue::from(len)),
         ],
-        bytes,
+        body,
     )
         .into_response()
 }
@@ -220,15 +232,25 @@ async fn download_scene(State(s): State<Arc<AppState>>, Path(id): Path<String>) 
     run_file(&s, &id, "scene.json", "application/json").await
 }
 
-/// The whole run folder as a zip, built on a blocking thread.
+/// The whole run folder as a zip: written to a temporary file on a blocking thread, then streamed from it
+/// ([`archive`]). A run deleted before or while it is zipped is 404, never a half-read folder or a 500.
 async fn download_zip(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Response, ApiError> {
     let run = s.runs.get(&id)?;
     let (dir, prefix) = (run.dir().to_path_buf(), run.id.clone());
-    let bytes = tokio::task::spawn_blocking(move || persist::zip_folder(&dir, &prefix))
+    let written = tokio::task::spawn_blocking(move || Archive::write(&dir, &prefix))
         .await
-        .map_err(|e| ApiError::internal("the zip task", e))?
-        .map_err(|e| ApiError::internal("cannot zip the run folder", e))?;
-    Ok(download(bytes, "application/zip", &format!("{}.zip", run.id)))
+        .map_err(|e| ApiError::internal("the zip task", e))?;
+    if run.is_deleted() {
+        return Err(deleted(&run));
+    }
+    let archive = written.map_err(|e| match e.kind() {
+        // The folder of a run that is listed is gone: it was removed by hand.
+        std::io::ErrorKind::NotFound => deleted(&run),
+        _ => ApiError::internal("cannot zip the run folder", e),
+    })?;
+    let len = archive.len();
+    let stream = archive.into_stream().await.map_err(|e| ApiError::internal("cannot read the zip", e))?;
+    Ok(download(Body::from_stream(stream), len, "application/zip", &format!("{}.zip", run.id)))
 }
 
 #[derive(Deserialize)]

@@ -18,10 +18,12 @@
 //! println!("{} is {:?}", run.id, run.status);
 //! ```
 
+pub mod archive;
 pub mod limits;
 pub mod persist;
 mod publisher;
 pub mod request;
+pub mod trash;
 
 use bytes::Bytes;
 use capflow_solver::mesh::Mesh;
@@ -241,6 +243,11 @@ impl Run {
     /// The run's folder.
     pub fn dir(&self) -> &Path {
         &self.dir
+    }
+
+    /// True once the run has been deleted: its folder is going or gone, and nothing of it is served.
+    pub fn is_deleted(&self) -> bool {
+        self.deleted.load(Ordering::Relaxed)
     }
 
     /// The run as the API shows it.
@@ -524,26 +531,33 @@ impl RunManager {
         Ok(run.clone())
     }
 
-    /// Removes a run and its folder, stopping it first if it runs (its folder goes when its thread ends).
+    /// Removes a run and its folder, stopping it first if it runs (its folder goes when its thread ends). The
+    /// folder is marked as deleted on disk before anything else ([`trash`]), so a crash at any point cannot
+    /// bring the run back: the next start removes a marked folder.
     ///
     /// # Errors
-    /// [`RunsError::NotFound`]; [`RunsError::Io`] when the folder cannot be removed.
+    /// [`RunsError::NotFound`]; [`RunsError::Io`] when the folder can be neither marked nor removed.
     pub fn delete(&self, id: &str) -> Result<(), RunsError> {
         let run = self.get(id)?;
+        let io = |source| RunsError::Io { what: format!("cannot delete the folder of {}", run.id), source };
         let mut reg = lock(&self.inner.registry);
+        if !reg.runs.contains_key(&run.number) {
+            // Deleted by another request meanwhile.
+            return Err(RunsError::NotFound(run.id.clone()));
+        }
+        trash::mark(&run.dir).map_err(io)?;
+        run.deleted.store(true, Ordering::Relaxed);
         reg.runs.remove(&run.number);
         if reg.queue.contains(&run.number) {
             reg.queue.retain(|&n| n != run.number);
             self.inner.renumber_queue(&reg);
         }
         if matches!(run.state(), RunState::Running | RunState::Paused) {
-            run.deleted.store(true, Ordering::Relaxed);
             run.request_stop();
             return Ok(());
         }
         drop(reg);
-        remove_folder(&run.dir)
-            .map_err(|source| RunsError::Io { what: format!("cannot remove the folder of {}", run.id), source })
+        trash::remove(&run.dir).map_err(io)
     }
 
     /// Stops every run and waits up to `timeout` for their threads to end; queued runs stay queued on disk (they
@@ -560,13 +574,6 @@ impl RunManager {
         while lock(&self.inner.registry).active > 0 && Instant::now() < deadline {
             std::thread::sleep(Duration::from_millis(20));
         }
-    }
-}
-
-fn remove_folder(dir: &Path) -> std::io::Result<()> {
-    match std::fs::remove_dir_all(dir) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
-        _ => Ok(()),
     }
 }
 
@@ -664,7 +671,7 @@ impl Inner {
         }
         reg.active -= 1;
         if run.deleted.load(Ordering::Relaxed) {
-            if let Err(e) = remove_folder(&run.dir) {
+            if let Err(e) = trash::remove(&run.dir) {
                 tracing::warn!("cannot remove the folder of the deleted run {}: {e}", run.id);
             }
         }

@@ -8,7 +8,7 @@
 //! folder every [`SUMMARY_INTERVAL`] while the run went) tells how far it got.
 
 use super::request::{kebab, ShortForm};
-use super::{Progress, RunState};
+use super::{archive, trash, Progress, RunState};
 use capflow_solver::output::log::SUMMARY_INTERVAL;
 use capflow_solver::run::{RunOutcome, RunStatus};
 use capflow_solver::scene::Scene;
@@ -185,13 +185,15 @@ pub struct StoredRun {
     pub scene: Option<Scene>,
 }
 
-/// Reads every run folder under `data_dir` (created if missing), oldest first, and the last id handed out.
-/// Folders that are not run folders are left alone; unreadable ones are skipped with a warning.
+/// Reads every run folder under `data_dir` (created if missing), oldest first, and the last id handed out,
+/// after finishing the deletes and removing the temporary zips a crash left ([`trash::sweep`]). Folders that
+/// are not run folders are left alone; unreadable ones are skipped with a warning.
 ///
 /// # Errors
 /// When `data_dir` cannot be created or listed.
 pub fn load(data_dir: &Path) -> io::Result<(Vec<StoredRun>, u64)> {
     std::fs::create_dir_all(data_dir)?;
+    trash::sweep(data_dir, |name| parse_id(name).is_some(), archive::TEMP_PREFIX)?;
     let mut last_id = std::fs::read_to_string(data_dir.join(LAST_ID_FILE))
         .ok()
         .and_then(|s| s.trim().parse::<u64>().ok())
@@ -268,31 +270,6 @@ fn read_record(dir: &Path) -> io::Result<RunRecord> {
         }
     }
     serde_json::from_value(value).map_err(io::Error::other)
-}
-
-/// The whole run folder as a zip archive (deflate), its entries under `prefix/`.
-///
-/// # Errors
-/// When the folder cannot be read.
-pub fn zip_folder(dir: &Path, prefix: &str) -> io::Result<Vec<u8>> {
-    let mut zip = zip::ZipWriter::new(io::Cursor::new(Vec::new()));
-    let options = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
-    let mut pending = vec![(dir.to_path_buf(), prefix.to_string())];
-    while let Some((folder, name)) = pending.pop() {
-        let mut entries: Vec<_> = std::fs::read_dir(&folder)?.collect::<Result<_, _>>()?;
-        entries.sort_by_key(|e| e.file_name());
-        for entry in entries {
-            let file_name = entry.file_name().to_string_lossy().to_string();
-            let entry_name = format!("{name}/{file_name}");
-            if entry.file_type()?.is_dir() {
-                pending.push((entry.path(), entry_name));
-            } else if !file_name.ends_with(".tmp") {
-                zip.start_file(entry_name, options).map_err(io::Error::other)?;
-                zip.write_all(&std::fs::read(entry.path())?)?;
-            }
-        }
-    }
-    Ok(zip.finish().map_err(io::Error::other)?.into_inner())
 }
 
 #[cfg(test)]
