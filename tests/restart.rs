@@ -1,15 +1,16 @@
 //! The real server binary. Restarts on one data directory: a run that completed and one cut off by a kill are
-//! both listed after the restart (completed, interrupted: as far as its last running summary says) and their
-//! logs download; ids keep increasing even
-//! after the newest run is deleted; a run going when the server gets SIGTERM is stopped, and says so. And how it
-//! starts: no subcommand is `serve` (environment variables read, case C4 started at once); a non-loopback
-//! address is refused without `--allow-remote`.
+//! both listed after the restart (completed, interrupted: as far as its last running summary says, which is
+//! rewritten to say `interrupted`) and their logs download; ids keep increasing even after the newest run is
+//! deleted; a run going when the server gets SIGTERM is stopped, and says so. Queued runs are queued again and
+//! run, paused ones come back paused (after a kill or SIGTERM) and run again from t = 0 when resumed. And how it
+//! starts: no subcommand is `serve` (environment variables read, case C4 started when the data directory has no
+//! runs, and only then); a non-loopback address is refused without `--allow-remote`.
 
 #[path = "common/served.rs"]
 mod served;
 
 use capflow_solver::output::log::LogTable;
-use serde_json::Value;
+use serde_json::{json, Value};
 use served::{ids, Server};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -48,9 +49,19 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     let list = second.json("api/runs");
     assert_eq!(ids(&list), [(cut.clone(), "interrupted".into()), (done.clone(), "completed".into())]);
     let (c, d) = (&list["runs"][0], &list["runs"][1]);
+    let cut_listed = c.clone();
     assert_eq!(d, &done_info, "the completed run is listed as it was");
     assert_eq!(c["name"], "cut off");
     assert!(c["reason"].as_str().unwrap().contains("server stopped"), "{c}");
+    // On disk its summary now says so too, the rest of it (how far it got, the scene) as it was.
+    let rewritten = read_summary();
+    assert_eq!(
+        (rewritten["status"].as_str(), rewritten["reason"].as_str()),
+        (Some("interrupted"), c["reason"].as_str())
+    );
+    for key in ["steps", "time_s", "peak_pressure_drop_pa", "scene", "plan", "problem"] {
+        assert_eq!(rewritten[key], last_summary[key], "{key}");
+    }
     // Its log, as far as it got; the list says how far its last summary had got (at most 2 s before the kill),
     // and that is a row of the log: the step's time (to the log's 9 decimals) and the peak dp of the rows up to it.
     let (status, log) = second.get(&format!("api/runs/{cut}/log.csv"));
@@ -74,13 +85,13 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     let (status, log) = second.get(&format!("api/runs/{done}/log.csv"));
     assert_eq!(status, 200);
     assert_eq!(log_times(&log).len() as u64, d["steps"].as_u64().unwrap());
-    // The zip of the interrupted run holds what was written, the summary that still says running included.
+    // The zip of the interrupted run holds what was written, and the summary as rewritten.
     let (status, zip) = second.get_bytes(&format!("api/runs/{cut}/run.zip"));
     assert_eq!(status, 200);
     let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zip)).unwrap();
     let mut summary = String::new();
     std::io::Read::read_to_string(&mut archive.by_name(&format!("{cut}/summary.json")).unwrap(), &mut summary).unwrap();
-    assert_eq!(serde_json::from_str::<Value>(&summary).unwrap()["status"], "running");
+    assert_eq!(serde_json::from_str::<Value>(&summary).unwrap(), rewritten);
     assert!(archive.by_name(&format!("{cut}/log.csv")).is_ok() && archive.by_name(&format!("{cut}/run.json")).is_ok());
     // An interrupted run cannot be resumed.
     for action in ["pause", "resume", "stop"] {
@@ -105,6 +116,9 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     );
     let summary = third.json(&format!("api/runs/{going}/summary.json"));
     assert_eq!(summary["status"], "stopped", "SIGTERM stops the runs, and their summaries say so");
+    assert!(summary["reason"].as_str().unwrap().starts_with("the server shut down: stopped on request"), "{summary}");
+    // Read back a second time, the interrupted run is as the first restart left it.
+    assert_eq!(list["runs"][1], cut_listed);
     assert_eq!(third.create(r#"{"end_time_s": 0.001}"#), "r-000005");
     third.kill();
 }
@@ -133,6 +147,17 @@ fn no_subcommand_serves_case_c4_and_remote_addresses_need_a_flag() {
         assert!(page == written, "/{path} is not web/{file} ({} bytes against {})", page.len(), written.len());
     }
     server.kill();
+    // Case C4 is started on the first start only: started again on the same data directory, the server lists the
+    // same one run: cut off by the kill (interrupted), completed, or, killed before its first summary, queued
+    // again and running.
+    let mut command = Command::new(env!("CARGO_BIN_EXE_capflow"));
+    command.env("CAPFLOW_PORT", "0").env("CAPFLOW_DATA_DIR", &dir).env_remove("CAPFLOW_ADDR");
+    let again = Server::spawn(command, &dir, "default-again.log");
+    let list = again.json("api/runs");
+    let [(id, status)] = &ids(&list)[..] else { panic!("one run: {list}") };
+    assert_eq!(id, "r-000001");
+    assert!(matches!(status.as_str(), "interrupted" | "completed" | "running"), "{list}");
+    again.kill();
 
     for (args, env) in [(vec!["serve", "--addr", "0.0.0.0", "--port", "0"], None), (vec!["serve"], Some("0.0.0.0"))] {
         let mut command = Command::new(env!("CARGO_BIN_EXE_capflow"));
@@ -146,4 +171,100 @@ fn no_subcommand_serves_case_c4_and_remote_addresses_need_a_flag() {
         assert!(err.contains("--allow-remote") && err.contains("0.0.0.0"), "{err}");
         assert!(out.stdout.is_empty(), "nothing is served");
     }
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Pauses the run once it has taken `steps` steps; the run as the pause answered.
+fn pause_after(server: &Server, id: &str, steps: u64) -> Value {
+    server.wait_for(id, |v| v["steps"].as_u64().unwrap() >= steps);
+    let (status, run) = server.post(&format!("api/runs/{id}/pause"), "");
+    assert_eq!((status, run["status"].as_str()), (200, Some("paused")), "{run}");
+    run
+}
+
+/// Waits until the thread of a paused run has recorded where it waits (`run.json`), and returns that.
+fn recorded_pause(dir: &Path, id: &str) -> Value {
+    let start = Instant::now();
+    loop {
+        let paused = read_json(&dir.join(id).join("run.json"))["paused"].clone();
+        if paused.is_object() {
+            return paused;
+        }
+        assert!(start.elapsed() < Duration::from_secs(30), "the pause of {id} was never recorded");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn queued_runs_run_after_a_restart_and_paused_runs_come_back_paused() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("capflow-restart-queue-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let one_slot = ["--no-default-run", "--max-runs", "1"];
+    let completed = |v: &Value| v["status"] == "completed";
+    // C4 at 5 ms steps: 100 steps to 0.5 s (some 2.5 s of one core), 10 to 0.05 s.
+
+    // One slot: a is paused (and keeps its slot), b and c wait; then a kill.
+    let first = Server::start_with(&dir, "queue-first.log", &one_slot);
+    let a = first.create(r#"{"name": "paused, then killed", "end_time_s": 0.5}"#);
+    pause_after(&first, &a, 2);
+    let b = first.create(r#"{"end_time_s": 0.05}"#);
+    let c = first.create(r#"{"end_time_s": 0.05}"#);
+    let positions = |s: &Server| [&b, &c].map(|id| s.json(&format!("api/runs/{id}"))["queue_position"].clone());
+    assert_eq!(positions(&first), [1, 2]);
+    let at = recorded_pause(&dir, &a);
+    let listed = first.json(&format!("api/runs/{a}"));
+    assert_eq!((&at["steps"], &at["time_s"]), (&listed["steps"], &listed["time_s"]), "{at} {listed}");
+    first.kill();
+
+    // a is paused where it waited; b and c are queued again, and run (a has no thread to hold the slot).
+    let second = Server::start_with(&dir, "queue-second.log", &one_slot);
+    let run = second.json(&format!("api/runs/{a}"));
+    assert_eq!((&run["status"], &run["steps"], &run["time_s"]), (&json!("paused"), &at["steps"], &at["time_s"]));
+    let reason = run["reason"].as_str().unwrap();
+    let steps = at["steps"].as_u64().unwrap();
+    assert!(reason.contains(&format!("after {steps} steps")) && reason.contains("again from t = 0"), "{reason}");
+    assert_eq!(read_json(&dir.join(&a).join("summary.json"))["status"], "paused");
+    for id in [&b, &c] {
+        let run = second.wait_for(id, completed);
+        assert_eq!(run["steps"], 10, "{run}");
+    }
+    // d is paused and e waits behind it; a resumed waits too, for a slot, to run again from t = 0.
+    let d = second.create(r#"{"name": "paused, then SIGTERM", "end_time_s": 0.5}"#);
+    pause_after(&second, &d, 2);
+    let e = second.create(r#"{"end_time_s": 0.05}"#);
+    let (status, run) = second.post(&format!("api/runs/{a}/resume"), "");
+    assert_eq!(
+        (status, &run["status"], &run["steps"], &run["queue_position"]),
+        (200, &json!("queued"), &json!(0), &json!(2))
+    );
+    assert!(run["reason"].as_str().unwrap().contains("runs again from t = 0"), "{run}");
+    assert!(!dir.join(&a).join("log.csv").exists(), "its old log is gone");
+    let at = recorded_pause(&dir, &d);
+    second.terminate();
+
+    // After SIGTERM: d paused where it waited, a and e queued again; both run to their end.
+    let third = Server::start_with(&dir, "queue-third.log", &one_slot);
+    let run = third.json(&format!("api/runs/{d}"));
+    assert_eq!((&run["status"], &run["steps"], &run["time_s"]), (&json!("paused"), &at["steps"], &at["time_s"]));
+    let run = third.wait_for(&a, completed);
+    assert_eq!(run["steps"], 100, "a ran all of its steps again: {run}");
+    let (status, log) = third.get(&format!("api/runs/{a}/log.csv"));
+    assert_eq!(status, 200);
+    let times = log_times(&log);
+    assert_eq!((times.len(), times[0], times[99]), (100, 0.005, 0.5), "one log, from the first step on");
+    third.wait_for(&e, completed);
+    // A paused run read back can be stopped: it ends where it waited.
+    let (status, run) = third.post(&format!("api/runs/{d}/stop"), "");
+    assert_eq!((status, &run["status"], &run["steps"]), (200, &json!("stopped"), &at["steps"]), "{run}");
+    assert_eq!(read_json(&dir.join(&d).join("summary.json"))["status"], "stopped");
+    third.kill();
+    let fourth = Server::start_with(&dir, "queue-fourth.log", &one_slot);
+    assert_eq!(
+        ids(&fourth.json("api/runs")),
+        [&e, &d, &c, &b, &a].map(|id| (id.clone(), if id == &d { "stopped" } else { "completed" }.to_string()))
+    );
+    fourth.kill();
 }

@@ -75,7 +75,7 @@ pub struct ServeArgs {
     /// address, any port; repeatable. Requests for other names get 421 (a guard against DNS rebinding).
     #[arg(long = "allowed-host", value_name = "NAME")]
     pub allowed_hosts: Vec<String>,
-    /// Do not start case C4 at start-up.
+    /// Do not start case C4 at start-up (it is started only when the data directory has no runs).
     #[arg(long)]
     pub no_default_run: bool,
 }

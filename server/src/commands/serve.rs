@@ -1,6 +1,7 @@
-//! `capflow serve`: the page and the API. In order: the state (the run manager over the data directory), the
-//! router, the bind, the URL on stdout, case C4 started, then serving until Ctrl-C or SIGTERM, when the runs
-//! are stopped (their summaries say so) before the process ends.
+//! `capflow serve`: the page and the API. In order: the state (the run manager over the data directory, which
+//! queues again the runs that were waiting), the router, the bind, the URL on stdout, case C4 started when the
+//! data directory has no runs yet, then serving until Ctrl-C or SIGTERM, when the runs are stopped (their
+//! summaries say so) before the process ends.
 
 use crate::cli::ServeArgs;
 use anyhow::Context;
@@ -51,7 +52,8 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
         let policy = guard::Policy::new(addr, args.allow_remote, args.allowed_hosts.clone());
         outln!("capflow serving on http://{addr}/");
         tracing::info!("data directory {}, at most {max_runs} runs at once", args.data_dir.display());
-        if !args.no_default_run {
+        // On the first start only: a data folder that has runs keeps them as they are.
+        if !args.no_default_run && manager.list().is_empty() {
             let c4 = parse_submission(assets::C4_SCENE).map_err(|e| anyhow::anyhow!("the C4 scene: {:?}", e.errors))?;
             let run = manager.submit(c4)?;
             tracing::info!("started case C4 as {}", run.id);

@@ -23,6 +23,7 @@ pub mod limits;
 pub mod persist;
 mod publisher;
 pub mod request;
+pub mod restore;
 pub mod trash;
 
 use bytes::Bytes;
@@ -35,7 +36,7 @@ use request::Submission;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, OnceLock, PoisonError};
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
@@ -81,7 +82,7 @@ impl RunState {
 }
 
 /// How far a run has got.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Progress {
     /// Simulated time reached (s).
     pub time_s: f64,
@@ -189,6 +190,14 @@ struct Live {
     queue_position: Option<usize>,
     progress: Progress,
     reason: Option<String>,
+    /// True while a solver thread runs it (paused included); a run read back paused after a restart has none.
+    thread: bool,
+}
+
+impl Live {
+    fn new(state: RunState, progress: Progress, reason: Option<String>) -> Self {
+        Live { state, queue_position: None, progress, reason, thread: false }
+    }
 }
 
 /// Pause and stop requests, read by the solver thread.
@@ -212,7 +221,7 @@ pub struct Run {
     /// Its id.
     pub id: String,
     dir: PathBuf,
-    record: RunRecord,
+    record: Mutex<RunRecord>,
     scene: Option<Scene>,
     live: Mutex<Live>,
     control: Control,
@@ -229,7 +238,7 @@ impl Run {
             number,
             id: record.id.clone(),
             dir,
-            record,
+            record: Mutex::new(record),
             scene,
             live: Mutex::new(live),
             control: Control::default(),
@@ -253,13 +262,14 @@ impl Run {
     /// The run as the API shows it.
     pub fn info(&self) -> RunInfo {
         let live = lock(&self.live);
-        let p = &self.record.parameters;
+        let record = lock(&self.record);
+        let p = &record.parameters;
         RunInfo {
             id: self.id.clone(),
-            name: self.record.name.clone(),
+            name: record.name.clone(),
             status: live.state,
             queue_position: live.queue_position,
-            created_unix_s: self.record.created_unix_s,
+            created_unix_s: record.created_unix_s,
             time_s: live.progress.time_s,
             end_time_s: p.end_time_s(),
             steps: live.progress.steps,
@@ -319,6 +329,19 @@ impl Run {
         self.status.send_if_modified(|k| std::mem::replace(k, key) != key);
     }
 
+    /// Changes `run.json` as `change` says and writes it. A failure is logged, not returned: the run goes on
+    /// as asked, and only what a restart would find differs.
+    fn update_record(&self, change: impl FnOnce(&mut RunRecord)) {
+        let mut record = lock(&self.record);
+        change(&mut record);
+        if self.is_deleted() {
+            return;
+        }
+        if let Err(e) = persist::write_record(&self.dir, &record) {
+            tracing::warn!("cannot write run.json of {}: {e}", self.id);
+        }
+    }
+
     /// Called by the publisher after every accepted step.
     fn record_progress(&self, progress: Progress) {
         lock(&self.live).progress = progress;
@@ -329,9 +352,13 @@ impl Run {
         self.frames.send_replace(Some(frame));
     }
 
-    /// Blocks the solver thread while the run is paused (and not stopped).
-    fn wait_while_paused(&self) {
+    /// Blocks the solver thread while the run is paused (and not stopped), after recording in `run.json` where
+    /// it waits (`at`, the step just accepted), for a restart to say.
+    fn wait_while_paused(&self, at: Progress) {
         let mut paused = lock(&self.control.paused);
+        if *paused && !self.control.stop.load(Ordering::Relaxed) {
+            self.update_record(|r| r.paused = Some(at));
+        }
         while *paused && !self.control.stop.load(Ordering::Relaxed) {
             paused = self.control.wake.wait(paused).unwrap_or_else(PoisonError::into_inner);
         }
@@ -365,7 +392,8 @@ pub struct RunManager {
 struct Inner {
     data_dir: PathBuf,
     max_active: usize,
-    max_queued: usize,
+    /// The most runs waiting at once.
+    max_queued: AtomicUsize,
     registry: Mutex<Registry>,
 }
 
@@ -387,33 +415,43 @@ fn unix_now() -> f64 {
 
 impl RunManager {
     /// The manager of `data_dir` (created if missing), with the runs found there, running at most `max_active`
-    /// simulations at once (at least 1).
+    /// simulations at once (at least 1). Runs that were waiting when the server stopped are queued again, oldest
+    /// first, and start at once when slots are free; see [`restore`] for what each folder becomes.
     ///
     /// # Errors
     /// When the data directory cannot be created or read.
     pub fn open(data_dir: &Path, max_active: usize) -> std::io::Result<Self> {
-        let (stored, last_id) = persist::load(data_dir)?;
+        let (stored, last_id) = restore::load(data_dir)?;
         let mut registry = Registry { last_id, ..Registry::default() };
         for s in stored {
-            let live = Live { state: s.state, queue_position: None, progress: s.progress, reason: s.reason };
+            let mut live = Live::new(s.state, s.progress, s.reason);
+            if s.scene.is_none() && matches!(s.state, RunState::Queued | RunState::Paused) {
+                live = Live::new(RunState::Failed, s.progress, Some("its scene.json cannot be read".into()));
+            }
+            if live.state == RunState::Queued {
+                registry.queue.push_back(s.number);
+            }
             registry.runs.insert(s.number, Arc::new(Run::new(s.number, s.dir, s.record, s.scene, live)));
         }
-        tracing::info!("{} runs found in {}", registry.runs.len(), data_dir.display());
-        Ok(RunManager {
-            inner: Arc::new(Inner {
-                data_dir: data_dir.to_path_buf(),
-                max_active: max_active.max(1),
-                max_queued: MAX_QUEUED,
-                registry: Mutex::new(registry),
-            }),
-        })
+        tracing::info!(
+            "{} runs found in {}, {} of them queued again",
+            registry.runs.len(),
+            data_dir.display(),
+            registry.queue.len()
+        );
+        let inner = Arc::new(Inner {
+            data_dir: data_dir.to_path_buf(),
+            max_active: max_active.max(1),
+            max_queued: AtomicUsize::new(MAX_QUEUED),
+            registry: Mutex::new(registry),
+        });
+        inner.start_queued(&mut lock(&inner.registry));
+        Ok(RunManager { inner })
     }
 
-    /// The same manager with at most `max_queued` runs waiting (before any run is submitted).
-    pub fn with_max_queued(mut self, max_queued: usize) -> Self {
-        if let Some(inner) = Arc::get_mut(&mut self.inner) {
-            inner.max_queued = max_queued;
-        }
+    /// The same manager with at most `max_queued` runs waiting.
+    pub fn with_max_queued(self, max_queued: usize) -> Self {
+        self.inner.max_queued.store(max_queued, Ordering::Relaxed);
         self
     }
 
@@ -435,7 +473,7 @@ impl RunManager {
     pub fn submit(&self, submission: Submission) -> Result<RunInfo, RunsError> {
         let Submission { scene, name, parameters } = submission;
         let mut reg = lock(&self.inner.registry);
-        if reg.active >= self.inner.max_active && reg.queue.len() >= self.inner.max_queued {
+        if reg.active >= self.inner.max_active && reg.queue.len() >= self.inner.max_queued.load(Ordering::Relaxed) {
             return Err(RunsError::QueueFull(reg.queue.len()));
         }
         let number = reg.last_id + 1;
@@ -448,10 +486,11 @@ impl RunManager {
         persist::write_last_id(&self.inner.data_dir, number).map_err(io("cannot record the last id"))?;
         reg.last_id = number;
         std::fs::create_dir_all(&dir).map_err(io("cannot create the run folder"))?;
-        let record = RunRecord { id: id.clone(), name, created_unix_s: unix_now(), parameters, ended: None };
+        let record =
+            RunRecord { id: id.clone(), name, created_unix_s: unix_now(), parameters, ended: None, paused: None };
         persist::write_record(&dir, &record).map_err(io("cannot write run.json"))?;
         std::fs::write(dir.join("scene.json"), scene.to_json_pretty()).map_err(io("cannot write scene.json"))?;
-        let live = Live { state: RunState::Queued, queue_position: None, progress: Progress::default(), reason: None };
+        let live = Live::new(RunState::Queued, Progress::default(), None);
         let run = Arc::new(Run::new(number, dir, record, Some(scene), live));
         reg.runs.insert(number, run.clone());
         reg.queue.push_back(number);
@@ -486,32 +525,55 @@ impl RunManager {
             if live.state != RunState::Running {
                 return Err(RunsError::Conflict { id: run.id.clone(), state: live.state, action: "pause" });
             }
-            *lock(&run.control.paused) = true;
+            // Recorded under the lock the thread takes to record where it waits (`wait_while_paused`), which it
+            // can do only after this, so this one never overwrites that.
+            let mut paused = lock(&run.control.paused);
+            *paused = true;
+            run.update_record(|r| r.paused = Some(live.progress));
+            drop(paused);
             run.set_state(&mut live, RunState::Paused, None);
         }
         Ok(run.info())
     }
 
-    /// Resumes a paused run.
+    /// Resumes a paused run: on its thread, where it was; a run read back paused after a restart has no solver
+    /// state, so it is queued to run again from t = 0 (its log and summary so far removed).
     ///
     /// # Errors
-    /// [`RunsError::Conflict`] unless it is paused.
+    /// [`RunsError::Conflict`] unless it is paused; [`RunsError::Io`] when the output of a run read back paused
+    /// cannot be removed.
     pub fn resume(&self, id: &str) -> Result<RunInfo, RunsError> {
         let run = self.get(id)?;
-        {
-            let mut live = lock(&run.live);
-            if live.state != RunState::Paused {
-                return Err(RunsError::Conflict { id: run.id.clone(), state: live.state, action: "resume" });
-            }
-            *lock(&run.control.paused) = false;
+        let mut reg = lock(&self.inner.registry);
+        let mut live = lock(&run.live);
+        if live.state != RunState::Paused {
+            return Err(RunsError::Conflict { id: run.id.clone(), state: live.state, action: "resume" });
+        }
+        if live.thread {
+            let mut paused = lock(&run.control.paused);
+            *paused = false;
+            run.update_record(|r| r.paused = None);
+            drop(paused);
             run.control.wake.notify_all();
             run.set_state(&mut live, RunState::Running, None);
+            drop((live, reg));
+            return Ok(run.info());
         }
+        persist::clear_output(&run.dir)
+            .map_err(|source| RunsError::Io { what: format!("cannot clear the output of {}", run.id), source })?;
+        run.update_record(|r| r.paused = None);
+        live.progress = Progress::default();
+        let reason = "resumed after a restart of the server: it runs again from t = 0".to_string();
+        run.set_state(&mut live, RunState::Queued, Some(reason));
+        drop(live);
+        reg.queue.push_back(run.number);
+        self.inner.start_queued(&mut reg);
+        drop(reg);
         Ok(run.info())
     }
 
-    /// Stops a run: a queued one at once, a running or paused one after its current step (wait for it with
-    /// [`Run::wait_until_final`]).
+    /// Stops a run: a queued one (or one read back paused after a restart) at once, one on its thread at the
+    /// solver's next check, between two iterations (wait for it with [`Run::wait_until_final`]).
     ///
     /// # Errors
     /// [`RunsError::Conflict`] when it has already ended.
@@ -525,7 +587,23 @@ impl RunManager {
                 self.inner.renumber_queue(&reg);
                 self.inner.end_unstarted(&run, RunState::Stopped, "stopped before it started".into());
             }
-            RunState::Running | RunState::Paused => run.request_stop(),
+            RunState::Running | RunState::Paused if lock(&run.live).thread => {
+                if state == RunState::Paused {
+                    run.update_record(|r| r.paused = None);
+                }
+                run.request_stop();
+            }
+            RunState::Paused => {
+                let at = lock(&run.live).progress;
+                let reason = format!(
+                    "stopped while paused after a restart of the server, at t = {:.6} s after {} steps",
+                    at.time_s, at.steps
+                );
+                if let Err(e) = persist::rewrite_summary(&run.dir, RunState::Stopped, &reason) {
+                    tracing::warn!("cannot rewrite the summary of {}: {e}", run.id);
+                }
+                self.inner.end_unstarted(&run, RunState::Stopped, reason);
+            }
             _ => return Err(RunsError::Conflict { id: run.id.clone(), state, action: "stop" }),
         }
         Ok(run.clone())
@@ -552,7 +630,7 @@ impl RunManager {
             reg.queue.retain(|&n| n != run.number);
             self.inner.renumber_queue(&reg);
         }
-        if matches!(run.state(), RunState::Running | RunState::Paused) {
+        if lock(&run.live).thread {
             run.request_stop();
             return Ok(());
         }
@@ -560,14 +638,14 @@ impl RunManager {
         trash::remove(&run.dir).map_err(io)
     }
 
-    /// Stops every run and waits up to `timeout` for their threads to end; queued runs stay queued on disk (they
-    /// are listed as interrupted after a restart).
+    /// Stops every run on a thread and waits up to `timeout` for their threads to end; queued runs stay queued
+    /// on disk and paused ones paused (`run.json`), and so they are after a restart ([`restore`]).
     pub fn shutdown(&self, timeout: Duration) {
         let active: Vec<Arc<Run>> = {
             let mut reg = lock(&self.inner.registry);
             reg.shutting_down = true;
             reg.queue.clear();
-            reg.runs.values().filter(|r| matches!(r.state(), RunState::Running | RunState::Paused)).cloned().collect()
+            reg.runs.values().filter(|r| lock(&r.live).thread).cloned().collect()
         };
         active.iter().for_each(|r| r.request_stop());
         let deadline = Instant::now() + timeout;
@@ -587,6 +665,7 @@ impl Inner {
             reg.active += 1;
             {
                 let mut live = lock(&run.live);
+                live.thread = true;
                 run.set_state(&mut live, RunState::Running, None);
             }
             let inner = self.clone();
@@ -598,6 +677,7 @@ impl Inner {
             if let Err(e) = spawned {
                 reg.active -= 1;
                 let mut live = lock(&run.live);
+                live.thread = false;
                 run.set_state(&mut live, RunState::Failed, Some(format!("could not start its thread: {e}")));
             }
         }
@@ -612,13 +692,12 @@ impl Inner {
         }
     }
 
-    /// Records the end of a run that never reached the solver.
+    /// Records the end of a run that is on no thread (queued, or read back paused after a restart).
     fn end_unstarted(&self, run: &Run, state: RunState, reason: String) {
-        let mut record = run.record.clone();
-        record.ended = Some(Ended { status: state, reason: reason.clone() });
-        if let Err(e) = persist::write_record(&run.dir, &record) {
-            tracing::warn!("cannot record the end of {}: {e}", run.id);
-        }
+        run.update_record(|r| {
+            r.ended = Some(Ended { status: state, reason: reason.clone() });
+            r.paused = None;
+        });
         let mut live = lock(&run.live);
         run.set_state(&mut live, state, Some(reason));
     }
@@ -664,9 +743,16 @@ impl Inner {
         } else {
             reason
         };
+        // A run paused when the shutdown stopped it stays paused for the next start; one that ended otherwise
+        // (a pause asked for just after its last step) is no longer paused.
+        let stays_paused = reg.shutting_down && state == RunState::Stopped;
+        if !stays_paused && lock(&run.record).paused.is_some() {
+            run.update_record(|r| r.paused = None);
+        }
         tracing::info!("{} {}: {reason}", run.id, state.as_str());
         {
             let mut live = lock(&run.live);
+            live.thread = false;
             run.set_state(&mut live, state, Some(reason));
         }
         reg.active -= 1;

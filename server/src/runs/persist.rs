@@ -1,26 +1,22 @@
 //! The run folders on disk: `DATA_DIR/<id>/` holds the solver's `scene.json`, `log.csv` and `summary.json`
 //! (written by `capflow_solver::output::RunFolder` as the run goes) and the server's own `run.json` (id, name,
-//! creation time, headline parameters, and how it ended if it never reached the solver). `DATA_DIR/last-id`
-//! holds the last id handed out, so ids keep increasing across restarts even when runs are deleted.
-//!
-//! After a restart every folder is read back: the summary says how a run ended, and one that still says
-//! `running` was cut off by the stop of the server: it is `interrupted`, and its summary (rewritten by the run
-//! folder every [`SUMMARY_INTERVAL`] while the run went) tells how far it got.
+//! creation time, headline parameters, whether it is paused, and how it ended when the solver's summary does
+//! not say). `DATA_DIR/last-id` holds the last id handed out, so ids keep increasing across restarts even when
+//! runs are deleted. How the folders are read back after a restart is [`super::restore`]'s.
 
 use super::request::{kebab, ShortForm};
-use super::{archive, trash, Progress, RunState};
-use capflow_solver::output::log::SUMMARY_INTERVAL;
-use capflow_solver::run::{RunOutcome, RunStatus};
+use super::{Progress, RunState};
 use capflow_solver::scene::Scene;
 use serde::{Deserialize, Serialize};
 use std::io::{self, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The server's file in each run folder.
 pub const RECORD_FILE: &str = "run.json";
 /// The solver's summary in each run folder (`capflow_solver::output::RunFolder` writes it).
 pub const SUMMARY_FILE: &str = "summary.json";
-const LAST_ID_FILE: &str = "last-id";
+/// The last id handed out, in the data folder.
+pub const LAST_ID_FILE: &str = "last-id";
 
 /// The headline parameters of a run, for the run list: the short form that describes its scene, and what the
 /// short form cannot say (how many capsules, a mesh that is not a named resolution).
@@ -104,9 +100,14 @@ pub struct RunRecord {
     pub created_unix_s: f64,
     /// Headline parameters.
     pub parameters: Parameters,
-    /// Set when the run ended before the solver started it.
+    /// Set when the run ended without the solver's summary saying so: stopped while queued, or while paused
+    /// after a restart.
     #[serde(default)]
     pub ended: Option<Ended>,
+    /// While the run is paused, how far it had got, so that a restart finds it paused and says where (its solver
+    /// state is not kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paused: Option<Progress>,
 }
 
 /// The folder name of run number `n`.
@@ -147,6 +148,21 @@ pub fn write_last_id(data_dir: &Path, n: u64) -> io::Result<()> {
     write_atomic(&data_dir.join(LAST_ID_FILE), n.to_string().as_bytes())
 }
 
+/// Removes what the solver wrote into a run folder (`log.csv`, `summary.json`, `vtk/`), before the run is
+/// run again from t = 0; `run.json` and `scene.json` stay.
+///
+/// # Errors
+/// When a file is there but cannot be removed.
+pub fn clear_output(dir: &Path) -> io::Result<()> {
+    let gone = |r: io::Result<()>| match r {
+        Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    };
+    gone(std::fs::remove_file(dir.join("log.csv")))?;
+    gone(std::fs::remove_file(dir.join(SUMMARY_FILE)))?;
+    gone(std::fs::remove_dir_all(dir.join("vtk")))
+}
+
 /// Sets the `status` and `reason` of a run's `summary.json`, keeping the rest of it (the outcome so far, the
 /// scene, the plan); `Ok(false)` when the run has no summary.
 ///
@@ -166,97 +182,9 @@ pub fn rewrite_summary(dir: &Path, status: RunState, reason: &str) -> io::Result
     Ok(true)
 }
 
-/// A run read back from its folder.
-#[derive(Debug)]
-pub struct StoredRun {
-    /// Run number.
-    pub number: u64,
-    /// Its folder.
-    pub dir: PathBuf,
-    /// `run.json`.
-    pub record: RunRecord,
-    /// The status it had (`interrupted` when its summary still says `running`).
-    pub state: RunState,
-    /// How far it got.
-    pub progress: Progress,
-    /// Why it ended.
-    pub reason: Option<String>,
-    /// Its scene, if `scene.json` is readable.
-    pub scene: Option<Scene>,
-}
-
-/// Reads every run folder under `data_dir` (created if missing), oldest first, and the last id handed out,
-/// after finishing the deletes and removing the temporary zips a crash left ([`trash::sweep`]). Folders that
-/// are not run folders are left alone; unreadable ones are skipped with a warning.
-///
-/// # Errors
-/// When `data_dir` cannot be created or listed.
-pub fn load(data_dir: &Path) -> io::Result<(Vec<StoredRun>, u64)> {
-    std::fs::create_dir_all(data_dir)?;
-    trash::sweep(data_dir, |name| parse_id(name).is_some(), archive::TEMP_PREFIX)?;
-    let mut last_id = std::fs::read_to_string(data_dir.join(LAST_ID_FILE))
-        .ok()
-        .and_then(|s| s.trim().parse::<u64>().ok())
-        .unwrap_or(0);
-    let mut runs = Vec::new();
-    for entry in std::fs::read_dir(data_dir)? {
-        let entry = entry?;
-        let name = entry.file_name();
-        let Some(number) = name.to_str().and_then(parse_id) else { continue };
-        let dir = entry.path();
-        last_id = last_id.max(number);
-        match load_one(number, &dir) {
-            Ok(run) => runs.push(run),
-            Err(e) => tracing::warn!("skipping the run folder {}: {e}", dir.display()),
-        }
-    }
-    runs.sort_by_key(|r| r.number);
-    Ok((runs, last_id))
-}
-
-fn load_one(number: u64, dir: &Path) -> io::Result<StoredRun> {
-    let record = read_record(dir)?;
-    let scene = std::fs::read_to_string(dir.join("scene.json")).ok().and_then(|s| Scene::from_json_str(&s).ok());
-    // The solver's summary: its outcome is at the top level (the scene, plan and sizes beside it are not needed).
-    let summary: Option<RunOutcome> =
-        std::fs::read(dir.join(SUMMARY_FILE)).ok().and_then(|b| serde_json::from_slice(&b).ok());
-    let (state, progress, reason) = match (&summary, &record.ended) {
-        (Some(s), _) => {
-            let progress = Progress {
-                time_s: s.time_s,
-                steps: s.steps,
-                peak_pressure_drop_pa: s.peak_pressure_drop_pa,
-                peak_time_s: s.peak_time_s,
-            };
-            let (state, reason) = match s.status {
-                RunStatus::Completed => (RunState::Completed, s.reason.clone()),
-                RunStatus::Stopped => (RunState::Stopped, s.reason.clone()),
-                RunStatus::Failed => (RunState::Failed, s.reason.clone()),
-                // The run folder rewrites a running summary every few seconds: this is how far it had got then.
-                RunStatus::Running => (
-                    RunState::Interrupted,
-                    format!(
-                        "the server stopped while this run was going; its summary, rewritten every {} s, last said \
-                         t = {:.6} s after {} steps; its log so far is kept",
-                        SUMMARY_INTERVAL.as_secs_f64(),
-                        s.time_s,
-                        s.steps
-                    ),
-                ),
-            };
-            (state, progress, Some(reason))
-        }
-        (None, Some(ended)) => (ended.status, Progress::default(), Some(ended.reason.clone())),
-        (None, None) => {
-            (RunState::Interrupted, Progress::default(), Some("the server stopped before this run started".into()))
-        }
-    };
-    Ok(StoredRun { number, dir: dir.to_path_buf(), record, state, progress, reason, scene })
-}
-
 /// Reads `run.json`. Records written before the parameters were a short form spelt a mesh that is not a named
 /// resolution `NXxNY` under `resolution`; such a record is read with the counts under `elements`.
-fn read_record(dir: &Path) -> io::Result<RunRecord> {
+pub fn read_record(dir: &Path) -> io::Result<RunRecord> {
     let mut value: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join(RECORD_FILE))?).map_err(io::Error::other)?;
     if let Some(p) = value.get_mut("parameters").and_then(serde_json::Value::as_object_mut) {
@@ -287,6 +215,7 @@ mod tests {
             created_unix_s: 1.5,
             parameters: Parameters::of(&scene),
             ended: None,
+            paused: Some(Progress { time_s: 0.25, steps: 50, peak_pressure_drop_pa: 0.5, peak_time_s: 0.125 }),
         };
         write_record(&dir, &record).unwrap();
         assert_eq!(read_record(&dir).unwrap(), record);

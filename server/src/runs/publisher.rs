@@ -19,12 +19,21 @@ pub struct Publisher<'a> {
     framed_step: Option<u64>,
     step: u64,
     pressure_drop_pa: f64,
+    progress: Progress,
 }
 
 impl<'a> Publisher<'a> {
     /// The publisher of `run`.
     pub fn new(run: &'a Run) -> Self {
-        Publisher { run, seq: 0, last_frame: None, framed_step: None, step: 0, pressure_drop_pa: 0.0 }
+        Publisher {
+            run,
+            seq: 0,
+            last_frame: None,
+            framed_step: None,
+            step: 0,
+            pressure_drop_pa: 0.0,
+            progress: Progress::default(),
+        }
     }
 
     fn publish(&mut self, sim: &Simulation, status: &str) {
@@ -47,7 +56,8 @@ impl Observer for Publisher<'_> {
         self.pressure_drop_pa = r.pressure_drop_pa;
         // The solver's own record of the peak, the one the log's summary has too.
         let (peak_pressure_drop_pa, peak_time_s) = sim.peak_pressure_drop().unwrap_or((0.0, 0.0));
-        self.run.record_progress(Progress { time_s: r.time_s, steps: r.step, peak_pressure_drop_pa, peak_time_s });
+        self.progress = Progress { time_s: r.time_s, steps: r.step, peak_pressure_drop_pa, peak_time_s };
+        self.run.record_progress(self.progress);
         let interval = Duration::from_secs_f64(1.0 / FRAMES_PER_S);
         // The last step's frame is left to `finished`, which gives it the final status.
         if !sim.is_finished() && self.last_frame.is_none_or(|t| t.elapsed() >= interval) {
@@ -58,7 +68,7 @@ impl Observer for Publisher<'_> {
             if self.framed_step != Some(self.step) {
                 self.publish(sim, "paused");
             }
-            self.run.wait_while_paused();
+            self.run.wait_while_paused(self.progress);
         }
         Ok(())
     }
