@@ -235,3 +235,69 @@ fn the_zip_is_the_folder_as_downloaded_and_leaves_no_temporary_file() {
     }
     server.kill();
 }
+
+/// The bytes of the files under `dir`, as the server counts them.
+fn folder_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            if e.file_type().unwrap().is_dir() {
+                folder_bytes(&e.path())
+            } else {
+                e.metadata().unwrap().len()
+            }
+        })
+        .sum()
+}
+
+#[test]
+fn a_full_data_folder_refuses_new_runs_with_507() {
+    let dir = data_dir("full");
+    // 1 kB: the first run's folder alone (its scene.json is 2 kB) holds more.
+    let server = Server::start_with(&dir, "full.log", &["--no-default-run", "--max-data-gb", "0.000001"]);
+    let first = server.create(r#"{"end_time_s": 0.01}"#);
+    server.wait_for(&first, completed);
+    let used = folder_bytes(&dir);
+    assert!(used > 2000, "{used} bytes");
+    let (status, v) = server.post("api/runs", r#"{"end_time_s": 0.01}"#);
+    assert_eq!(status, 507, "{v}");
+    let message = format!(
+        "the data folder holds {:.1} kB, more than this server's limit of 1.0 kB (--max-data-gb 0.000001); \
+         delete runs to make room",
+        used as f64 / 1e3
+    );
+    assert_eq!(v["errors"][0]["message"], message.as_str(), "{v}");
+    assert_eq!(served::ids(&server.json("api/runs")).len(), 1, "nothing was created");
+    assert_eq!(served::entries(&dir), ["last-id".to_string(), first.clone()]);
+    // Deleting makes room again.
+    assert_eq!(server.delete(&format!("api/runs/{first}")).0, 204);
+    server.create(r#"{"end_time_s": 0.01}"#);
+    server.kill();
+
+    // 10 MB, and an empty folder: a run whose VTK frames would take more is refused, the same run without them
+    // is not. C4 to 1 s every 10 ms: 100 frames of 105 x 27 nodes at 101 bytes a node, 28.6 MB.
+    let dir = data_dir("full-vtk");
+    let server = Server::start_with(&dir, "full-vtk.log", &["--no-default-run", "--max-data-gb", "0.01"]);
+    let mut scene = common::scene_json("c4.json");
+    common::set(&mut scene, "output.vtk", json!(true));
+    let (status, v) = server.post("api/runs", &scene.to_string());
+    assert_eq!(status, 507, "{v}");
+    assert_eq!(
+        v["errors"][0]["message"],
+        "the data folder holds 0 bytes of this server's limit of 10.0 MB (--max-data-gb 0.01), and this run's VTK \
+         output would add about 28.6 MB; delete runs to make room, or ask for fewer VTK frames"
+    );
+    common::set(&mut scene, "output.vtk", json!(false));
+    let (status, v) = server.post("api/runs", &scene.to_string());
+    assert_eq!(status, 201, "{v}");
+    server.kill();
+    // A limit that is no size is refused at start.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_capflow"))
+        .args(["serve", "--port", "0", "--max-data-gb", "0", "--data-dir"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-data-gb 0"));
+}

@@ -77,6 +77,7 @@ impl From<RunsError> for ApiError {
                 ApiError::one(StatusCode::CONFLICT, "status", state.as_str(), e.to_string())
             }
             RunsError::QueueFull(_) => ApiError::one(StatusCode::TOO_MANY_REQUESTS, "", "", e.to_string()),
+            RunsError::DataFull(_) => ApiError::one(StatusCode::INSUFFICIENT_STORAGE, "", "", e.to_string()),
             RunsError::Io { .. } => ApiError::internal("the data directory", &e),
         }
     }

@@ -75,6 +75,10 @@ pub struct ServeArgs {
     /// address, any port; repeatable. Requests for other names get 421 (a guard against DNS rebinding).
     #[arg(long = "allowed-host", value_name = "NAME")]
     pub allowed_hosts: Vec<String>,
+    /// The most the data directory may hold (GB, 10^9 bytes): new runs are refused (507) while it holds more,
+    /// counting the VTK output a new run would write.
+    #[arg(long, env = "CAPFLOW_MAX_DATA_GB", default_value_t = capflow_server::runs::disk::DEFAULT_MAX_DATA_GB)]
+    pub max_data_gb: f64,
     /// Do not start case C4 at start-up (it is started only when the data directory has no runs).
     #[arg(long)]
     pub no_default_run: bool,

@@ -30,6 +30,10 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
         eprintln!("error: --allowed-host {bad:?}: give a host name or IP address without a scheme, path or port");
         return Ok(ExitCode::from(2));
     }
+    if !(args.max_data_gb.is_finite() && args.max_data_gb > 0.0) {
+        eprintln!("error: --max-data-gb {}: give a size in GB greater than 0", args.max_data_gb);
+        return Ok(ExitCode::from(2));
+    }
     if !args.addr.is_loopback() {
         tracing::warn!("binding {}: the API is open to every machine that reaches it (--allow-remote)", args.addr);
     }
@@ -43,7 +47,8 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async move {
         let manager = RunManager::open(&args.data_dir, max_runs)
-            .with_context(|| format!("cannot open the data directory {}", args.data_dir.display()))?;
+            .with_context(|| format!("cannot open the data directory {}", args.data_dir.display()))?
+            .with_max_data_gb(args.max_data_gb);
         let router = app::router(AppState::new(manager.clone()));
         let listener = tokio::net::TcpListener::bind((args.addr, args.port))
             .await
@@ -51,12 +56,18 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
         let addr = listener.local_addr()?;
         let policy = guard::Policy::new(addr, args.allow_remote, args.allowed_hosts.clone());
         outln!("capflow serving on http://{addr}/");
-        tracing::info!("data directory {}, at most {max_runs} runs at once", args.data_dir.display());
+        tracing::info!(
+            "data directory {} (at most {} GB), at most {max_runs} runs at once",
+            args.data_dir.display(),
+            args.max_data_gb
+        );
         // On the first start only: a data folder that has runs keeps them as they are.
         if !args.no_default_run && manager.list().is_empty() {
             let c4 = parse_submission(assets::C4_SCENE).map_err(|e| anyhow::anyhow!("the C4 scene: {:?}", e.errors))?;
-            let run = manager.submit(c4)?;
-            tracing::info!("started case C4 as {}", run.id);
+            match manager.submit(c4) {
+                Ok(run) => tracing::info!("started case C4 as {}", run.id),
+                Err(e) => tracing::warn!("case C4 not started: {e}"),
+            }
         }
         tokio::select! {
             served = guard::serve(listener, router, policy) => served.context("the server stopped")?,

@@ -181,10 +181,10 @@ fn frames(scene: &Scene, end: f64, (nx, ny): (usize, usize), errors: &mut Vec<Fi
     } else if scene.output.vtk && frames > MAX_VTK_FRAMES {
         errors.push(FieldError::new(path, num(interval), limit("VTK frames", MAX_VTK_FRAMES)));
     } else if scene.output.vtk {
-        let nodes = (2.0 * nx as f64 + 1.0) * (2.0 * ny as f64 + 1.0);
-        let bytes = frames.ceil() * nodes * VTK_BYTES_PER_NODE;
+        let frame = vtk_frame_bytes((nx, ny));
+        let bytes = frames.ceil() * frame;
         if bytes > MAX_VTK_BYTES {
-            let most = (MAX_VTK_BYTES / (nodes * VTK_BYTES_PER_NODE)).floor();
+            let most = (MAX_VTK_BYTES / frame).floor();
             errors.push(FieldError::new(
                 path,
                 num(interval),
@@ -200,6 +200,24 @@ fn frames(scene: &Scene, end: f64, (nx, ny): (usize, usize), errors: &mut Vec<Fi
             ));
         }
     }
+}
+
+/// Bytes of one VTK frame of a mesh of `nx` x `ny` biquadratic elements (estimated: [`VTK_BYTES_PER_NODE`] per
+/// node).
+fn vtk_frame_bytes((nx, ny): (usize, usize)) -> f64 {
+    (2.0 * nx as f64 + 1.0) * (2.0 * ny as f64 + 1.0) * VTK_BYTES_PER_NODE
+}
+
+/// The VTK output a run of `scene` will write (bytes, estimated as for [`MAX_VTK_BYTES`]): its frames (end time
+/// / frame interval, one for a steady plan) times one frame's bytes; 0 when its plan writes no VTK. The data
+/// folder's limit counts it before a run is accepted (`RunManager::submit`).
+pub fn vtk_bytes(scene: &Scene) -> f64 {
+    let plan = Plan::from_scene(scene);
+    if !plan.vtk {
+        return 0.0;
+    }
+    let frames = if plan.is_steady() { 1.0 } else { (plan.end_time_s / plan.frame_interval_s).ceil().max(1.0) };
+    frames * vtk_frame_bytes(scene.numerics.mesh.elements())
 }
 
 /// The scene format's errors and the server's, as one list. Where the server reports a field with the same
@@ -366,11 +384,15 @@ mod tests {
         // 1,000 frames of the paper mesh: 290 MB.
         s.output.frame_interval_s = 0.01;
         assert_eq!(check(&s), []);
+        assert_eq!(vtk_bytes(&s), 1000.0 * 105.0 * 27.0 * VTK_BYTES_PER_NODE);
         // The same on paper-x4 (417 x 105 nodes): 4.4 GB.
         s.numerics.mesh.resolution = Some(capflow_solver::scene::Resolution::PaperX4);
         let e = check(&s);
         assert_eq!(paths(&e), ["output.frame_interval_s"]);
         assert!(e[0].message.contains("1074 MB") && e[0].message.contains("4422 MB"), "{e:?}");
+        assert_eq!(vtk_bytes(&s), 1000.0 * 417.0 * 105.0 * VTK_BYTES_PER_NODE);
+        s.output.vtk = false;
+        assert_eq!(vtk_bytes(&s), 0.0);
     }
 
     #[test]

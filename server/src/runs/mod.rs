@@ -19,6 +19,7 @@
 //! ```
 
 pub mod archive;
+pub mod disk;
 pub mod limits;
 pub mod persist;
 mod publisher;
@@ -168,6 +169,9 @@ pub enum RunsError {
     /// Too many runs are waiting already.
     #[error("{0} runs are waiting for a free slot already, the most this server queues; stop or delete one, or wait")]
     QueueFull(usize),
+    /// The data folder holds too much already.
+    #[error(transparent)]
+    DataFull(#[from] disk::DataFull),
     /// The data directory could not be written.
     #[error("{what}: {source}")]
     Io {
@@ -394,6 +398,8 @@ struct Inner {
     max_active: usize,
     /// The most runs waiting at once.
     max_queued: AtomicUsize,
+    /// The most the data folder may hold before new runs are refused (GB); `None`: no limit.
+    max_data_gb: Mutex<Option<f64>>,
     registry: Mutex<Registry>,
 }
 
@@ -443,6 +449,7 @@ impl RunManager {
             data_dir: data_dir.to_path_buf(),
             max_active: max_active.max(1),
             max_queued: AtomicUsize::new(MAX_QUEUED),
+            max_data_gb: Mutex::new(None),
             registry: Mutex::new(registry),
         });
         inner.start_queued(&mut lock(&inner.registry));
@@ -452,6 +459,13 @@ impl RunManager {
     /// The same manager with at most `max_queued` runs waiting.
     pub fn with_max_queued(self, max_queued: usize) -> Self {
         self.inner.max_queued.store(max_queued, Ordering::Relaxed);
+        self
+    }
+
+    /// The same manager refusing new runs while the data folder holds more than `gb` GB (10^9 bytes), the VTK
+    /// output of the new run included ([`disk`]); without it there is no limit.
+    pub fn with_max_data_gb(self, gb: f64) -> Self {
+        *lock(&self.inner.max_data_gb) = Some(gb);
         self
     }
 
@@ -468,10 +482,16 @@ impl RunManager {
     /// Creates the run's folder and queues it; it starts at once when a slot is free.
     ///
     /// # Errors
-    /// [`RunsError::QueueFull`] when no slot is free and the queue is full; [`RunsError::Io`] when the folder
-    /// cannot be written.
+    /// [`RunsError::QueueFull`] when no slot is free and the queue is full; [`RunsError::DataFull`] when the
+    /// data folder holds too much; [`RunsError::Io`] when the folder cannot be written.
     pub fn submit(&self, submission: Submission) -> Result<RunInfo, RunsError> {
         let Submission { scene, name, parameters } = submission;
+        let max_data_gb = *lock(&self.inner.max_data_gb);
+        if let Some(gb) = max_data_gb {
+            let used = disk::usage(&self.inner.data_dir)
+                .map_err(|source| RunsError::Io { what: "cannot measure the data folder".into(), source })?;
+            disk::check(used, limits::vtk_bytes(&scene), gb)?;
+        }
         let mut reg = lock(&self.inner.registry);
         if reg.active >= self.inner.max_active && reg.queue.len() >= self.inner.max_queued.load(Ordering::Relaxed) {
             return Err(RunsError::QueueFull(reg.queue.len()));
