@@ -1,16 +1,21 @@
 //! The real server binary under faults: stops and shutdowns that land in a long set-up, deletes cut short by a
-//! kill, downloads of runs that are being deleted, a full data folder, and streams open when the server stops.
+//! kill, downloads of runs that are being deleted (and zips streamed from a temporary file), a full data
+//! folder, and streams open when the server stops.
 
 #[path = "common/mod.rs"]
 mod common;
 #[path = "common/served.rs"]
 mod served;
 
+use futures_util::StreamExt;
 use serde_json::{json, Value};
 use served::Server;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
+use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+use tokio_tungstenite::tungstenite::protocol::CloseFrame;
+use tokio_tungstenite::tungstenite::Message;
 
 /// A fresh data folder for one test.
 fn data_dir(name: &str) -> PathBuf {
@@ -300,4 +305,54 @@ fn a_full_data_folder_refuses_new_runs_with_507() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--max-data-gb 0"));
+}
+
+/// What a stream client saw until its connection ended: the last status message, and the Close frame.
+async fn read_to_the_close(url: String) -> (Value, Option<CloseFrame>) {
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+    let mut last_status = Value::Null;
+    let mut frames = 0;
+    let read = async {
+        while let Some(message) = ws.next().await {
+            match message {
+                Ok(Message::Text(t)) => {
+                    let v: Value = serde_json::from_str(&t).unwrap();
+                    if v["type"] == "status" {
+                        last_status = v;
+                    }
+                }
+                Ok(Message::Binary(_)) => frames += 1,
+                Ok(Message::Close(frame)) => return frame,
+                Ok(_) => {}
+                Err(e) => panic!("the stream failed before a Close frame: {e}"),
+            }
+        }
+        None
+    };
+    let close = tokio::time::timeout(Duration::from_secs(60), read).await.expect("the stream ends");
+    assert!(frames >= 1, "{frames} frames");
+    (last_status, close)
+}
+
+#[test]
+fn open_streams_get_a_close_frame_when_the_server_shuts_down() {
+    let dir = data_dir("close");
+    let server = Server::start(&dir, "close.log");
+    let id = server.create(r#"{"end_time_s": 30}"#);
+    server.wait_for(&id, |v| v["steps"].as_u64().unwrap() >= 1);
+    let url = format!("ws://{}/api/runs/{id}/stream", server.authority());
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let clients: Vec<_> = (0..2).map(|_| runtime.spawn(read_to_the_close(url.clone()))).collect();
+    // Both connected and reading: the run's frames reach them.
+    std::thread::sleep(Duration::from_millis(300));
+    let took = server.terminate();
+    assert!(took < Duration::from_secs(5), "the shutdown took {took:?}");
+    for client in clients {
+        let (status, close) = runtime.block_on(client).unwrap();
+        let close = close.expect("a Close frame with a code");
+        assert_eq!((close.code, close.reason.as_str()), (CloseCode::Away, "the server is shutting down"));
+        // Before it, the run's final status.
+        assert_eq!(status["status"], "stopped", "{status}");
+        assert!(status["reason"].as_str().unwrap().starts_with("the server shut down: "), "{status}");
+    }
 }

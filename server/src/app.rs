@@ -20,6 +20,7 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use std::time::Duration;
+use tokio::sync::watch;
 use tower_http::limit::RequestBodyLimitLayer;
 use tower_http::trace::TraceLayer;
 
@@ -34,12 +35,24 @@ const STOP_WAIT: Duration = Duration::from_secs(10);
 pub struct AppState {
     /// The runs.
     pub runs: RunManager,
+    /// Set once the server shuts down: every open stream then sends a Close frame and ends. Each stream holds
+    /// a receiver, so the count of receivers is the count of open streams.
+    closing: watch::Sender<bool>,
 }
 
 impl AppState {
     /// The state over a run manager, behind an `Arc` as the router wants it.
     pub fn new(runs: RunManager) -> Arc<Self> {
-        Arc::new(AppState { runs })
+        Arc::new(AppState { runs, closing: watch::Sender::new(false) })
+    }
+
+    /// Tells every open stream to close (code 1001, going away), and waits until they have sent their Close
+    /// frame and ended, or `timeout` has passed (a client that does not read can hold its stream's send); the
+    /// number of streams still open then.
+    pub async fn close_streams(&self, timeout: Duration) -> usize {
+        self.closing.send_replace(true);
+        let _ = tokio::time::timeout(timeout, self.closing.closed()).await;
+        self.closing.receiver_count()
     }
 }
 
@@ -178,7 +191,8 @@ async fn stream_run(
     // The id first: an unknown run is 404 whether or not the request is an upgrade.
     let run = s.runs.get(&id)?;
     let ws = ws.map_err(|e| ApiError::one(e.status(), "Upgrade", "", e.body_text()))?;
-    Ok(ws.on_upgrade(move |socket| socket::stream(socket, run)))
+    let closing = s.closing.subscribe();
+    Ok(ws.on_upgrade(move |socket| socket::stream(socket, run, closing)))
 }
 
 /// 404 for a run deleted while its file was being read (the folder renamed away, or marked and going).

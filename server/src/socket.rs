@@ -3,13 +3,19 @@
 //!
 //! The socket is split into a send task and a receive task; when one ends (the client closed, or a send
 //! failed) the other is aborted. The send task reads the run's latest-value channels, so a client that reads
-//! slowly skips frames and one that never reads only blocks its own task: the solver never waits for it.
+//! slowly skips frames and one that never reads only blocks its own task: the solver never waits for it. When
+//! the server shuts down, the send task sends what is pending (the runs' last frames and final status first),
+//! then a Close frame, code 1001 (going away), and the connection ends.
 
 use crate::runs::{Run, RunInfo};
-use axum::extract::ws::{Message, Utf8Bytes, WebSocket};
+use axum::extract::ws::{close_code, CloseFrame, Message, Utf8Bytes, WebSocket};
 use futures_util::{SinkExt, StreamExt};
 use serde::Serialize;
 use std::sync::Arc;
+use tokio::sync::watch;
+
+/// The reason of the Close frame sent when the server shuts down.
+pub const SHUTDOWN_REASON: &str = "the server is shutting down";
 
 /// A status message: `{"type": "status", "run": id, ...RunInfo}`.
 #[derive(Serialize)]
@@ -27,8 +33,8 @@ fn status_message(run: &Run) -> Option<Message> {
     Some(Message::Text(text.into()))
 }
 
-/// Serves one client until it closes the connection.
-pub async fn stream(socket: WebSocket, run: Arc<Run>) {
+/// Serves one client until it closes the connection, or `closing` turns true (the server shuts down).
+pub async fn stream(socket: WebSocket, run: Arc<Run>, mut closing: watch::Receiver<bool>) {
     let (mut tx, mut rx) = socket.split();
     let mut send = tokio::spawn(async move {
         let mesh_run = run.clone();
@@ -74,6 +80,12 @@ pub async fn stream(socket: WebSocket, run: Arc<Run>) {
                     }
                     status.borrow_and_update();
                     status_message(&run)
+                }
+                // (The borrow `wait_for` returns is not `Send`: dropped at once.)
+                () = async { drop(closing.wait_for(|&c| c).await) } => {
+                    let frame = CloseFrame { code: close_code::AWAY, reason: SHUTDOWN_REASON.into() };
+                    let _ = tx.send(Message::Close(Some(frame))).await;
+                    break;
                 }
             };
             if let Some(m) = message {

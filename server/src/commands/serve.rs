@@ -1,7 +1,7 @@
 //! `capflow serve`: the page and the API. In order: the state (the run manager over the data directory, which
 //! queues again the runs that were waiting), the router, the bind, the URL on stdout, case C4 started when the
 //! data directory has no runs yet, then serving until Ctrl-C or SIGTERM, when the runs are stopped (their
-//! summaries say so) before the process ends.
+//! summaries say so) and the open streams closed (code 1001) before the process ends.
 
 use crate::cli::ServeArgs;
 use anyhow::Context;
@@ -12,6 +12,10 @@ use capflow_server::runs::request::parse_submission;
 use capflow_server::runs::RunManager;
 use std::process::ExitCode;
 use std::time::Duration;
+
+/// How long the shutdown waits for the open streams to send their Close frame; only a client that does not read
+/// takes longer than a few ms.
+const STREAMS_CLOSE_WAIT: Duration = Duration::from_secs(2);
 
 pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
     if !args.addr.is_loopback() && !args.allow_remote {
@@ -49,7 +53,8 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
         let manager = RunManager::open(&args.data_dir, max_runs)
             .with_context(|| format!("cannot open the data directory {}", args.data_dir.display()))?
             .with_max_data_gb(args.max_data_gb);
-        let router = app::router(AppState::new(manager.clone()));
+        let state = AppState::new(manager.clone());
+        let router = app::router(state.clone());
         let listener = tokio::net::TcpListener::bind((args.addr, args.port))
             .await
             .with_context(|| format!("cannot bind {}:{}", args.addr, args.port))?;
@@ -74,6 +79,11 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
             () = shutdown_signal() => tracing::info!("shutting down: stopping the runs"),
         }
         tokio::task::spawn_blocking(move || manager.shutdown(Duration::from_secs(10))).await?;
+        // The streams have sent the runs' final status; now their Close frames.
+        let open = state.close_streams(STREAMS_CLOSE_WAIT).await;
+        if open > 0 {
+            tracing::warn!("{open} streams did not close within {STREAMS_CLOSE_WAIT:?}");
+        }
         Ok(ExitCode::SUCCESS)
     })
 }
