@@ -314,9 +314,12 @@ mod tests {
         assert_eq!(check(&c4), []);
     }
 
+    /// An edit of C4 that breaks one limit, the field it names, its value and the limit quoted.
+    type Case = (fn(&mut Scene), &'static str, &'static str, &'static str);
+
     #[test]
     fn each_limit_names_its_field_and_the_servers_number() {
-        let cases: Vec<(fn(&mut Scene), &str, &str, &str)> = vec![
+        let cases: Vec<Case> = vec![
             (|s| s.numerics.end_time_s = 61.0, "numerics.end_time_s", "61", "60 s"),
             (
                 |s| s.numerics.time_step = TimeStepSpec::Fixed { dt_s: 1e-9 },
