@@ -1,7 +1,8 @@
 //! The capflow web server: run simulations on their own threads, stream them to the browser, keep their folders.
 //!
 //! - [`app`]: the axum router (the API's table of contents) and its handlers.
-//! - [`runs`]: the run manager (threads, pause/resume/stop, queue, persistence) and what a run request may be.
+//! - [`runs`]: the run manager (threads, pause/resume/stop, queue, persistence across restarts and crashes, the
+//!   data folder's size limit) and what a run request may be.
 //! - [`stream`]: the websocket messages (mesh JSON, binary frames) and their decoder; [`socket`]: one connection.
 //! - [`assets`]: the embedded page, scenes and reference curves.
 //! - [`error`]: errors as the API answers them.

@@ -9,7 +9,12 @@
 //!
 //! Pausing is done on the solver thread itself: after an accepted step, the frame publisher (an observer of the
 //! simulation) blocks on a condition variable while the run is paused, so the solver's state stays exactly as
-//! it was and resuming is a notification.
+//! it was and resuming is a notification. `run.json` records the pause, so a restart finds the run paused;
+//! without the solver's state it then runs again from t = 0 when resumed ([`restore`]). A stop is a flag the
+//! solver reads between two steps and between two iterations of its solves.
+//!
+//! On disk ([`persist`]): deletes are marked before anything is removed ([`trash`]), zips are streamed from a
+//! temporary file ([`archive`]), and new runs are refused while the data folder is over its limit ([`disk`]).
 //!
 //! ```no_run
 //! use capflow_server::runs::{request, RunManager};
