@@ -53,7 +53,8 @@ fn read_json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-/// Held by the tests that time a stop, so that their fine-mesh runs do not share the cores with each other.
+/// Held by the tests that run the fine mesh, so that the ones that time a stop do not share the cores with
+/// another fine-mesh run.
 static TIMED: Mutex<()> = Mutex::new(());
 
 fn timed() -> MutexGuard<'static, ()> {
@@ -117,6 +118,7 @@ fn completed(v: &Value) -> bool {
 
 #[test]
 fn a_run_deleted_while_it_runs_stays_deleted_after_a_kill() {
+    let _timed = timed();
     let dir = data_dir("delete");
     let server = Server::start(&dir, "delete.log");
     let kept = server.create(r#"{"name": "kept", "end_time_s": 0.01}"#);
