@@ -1,6 +1,7 @@
-//! `capflow serve`: the page and the API. In order: the state (the run manager over the data directory), the
-//! router, the bind, the URL on stdout, case C4 started, then serving until Ctrl-C or SIGTERM, when the runs
-//! are stopped (their summaries say so) before the process ends.
+//! `capflow serve`: the page and the API. In order: the state (the run manager over the data directory, which
+//! queues again the runs that were waiting), the router, the bind, the URL on stdout, case C4 started when the
+//! data directory has no runs yet, then serving until Ctrl-C or SIGTERM, when the runs are stopped (their
+//! summaries say so) and the open streams closed (code 1001) before the process ends.
 
 use crate::cli::ServeArgs;
 use anyhow::Context;
@@ -11,6 +12,10 @@ use capflow_server::runs::request::parse_submission;
 use capflow_server::runs::RunManager;
 use std::process::ExitCode;
 use std::time::Duration;
+
+/// How long the shutdown waits for the open streams to send their Close frame; only a client that does not read
+/// takes longer than a few ms.
+const STREAMS_CLOSE_WAIT: Duration = Duration::from_secs(2);
 
 pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
     if !args.addr.is_loopback() && !args.allow_remote {
@@ -29,6 +34,10 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
         eprintln!("error: --allowed-host {bad:?}: give a host name or IP address without a scheme, path or port");
         return Ok(ExitCode::from(2));
     }
+    if !(args.max_data_gb.is_finite() && args.max_data_gb > 0.0) {
+        eprintln!("error: --max-data-gb {}: give a size in GB greater than 0", args.max_data_gb);
+        return Ok(ExitCode::from(2));
+    }
     if !args.addr.is_loopback() {
         tracing::warn!("binding {}: the API is open to every machine that reaches it (--allow-remote)", args.addr);
     }
@@ -42,25 +51,39 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<ExitCode> {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async move {
         let manager = RunManager::open(&args.data_dir, max_runs)
-            .with_context(|| format!("cannot open the data directory {}", args.data_dir.display()))?;
-        let router = app::router(AppState::new(manager.clone()));
+            .with_context(|| format!("cannot open the data directory {}", args.data_dir.display()))?
+            .with_max_data_gb(args.max_data_gb);
+        let state = AppState::new(manager.clone());
+        let router = app::router(state.clone());
         let listener = tokio::net::TcpListener::bind((args.addr, args.port))
             .await
             .with_context(|| format!("cannot bind {}:{}", args.addr, args.port))?;
         let addr = listener.local_addr()?;
         let policy = guard::Policy::new(addr, args.allow_remote, args.allowed_hosts.clone());
         outln!("capflow serving on http://{addr}/");
-        tracing::info!("data directory {}, at most {max_runs} runs at once", args.data_dir.display());
-        if !args.no_default_run {
+        tracing::info!(
+            "data directory {} (at most {} GB), at most {max_runs} runs at once",
+            args.data_dir.display(),
+            args.max_data_gb
+        );
+        // On the first start only: a data folder that has runs keeps them as they are.
+        if !args.no_default_run && manager.list().is_empty() {
             let c4 = parse_submission(assets::C4_SCENE).map_err(|e| anyhow::anyhow!("the C4 scene: {:?}", e.errors))?;
-            let run = manager.submit(c4)?;
-            tracing::info!("started case C4 as {}", run.id);
+            match manager.submit(c4) {
+                Ok(run) => tracing::info!("started case C4 as {}", run.id),
+                Err(e) => tracing::warn!("case C4 not started: {e}"),
+            }
         }
         tokio::select! {
             served = guard::serve(listener, router, policy) => served.context("the server stopped")?,
             () = shutdown_signal() => tracing::info!("shutting down: stopping the runs"),
         }
         tokio::task::spawn_blocking(move || manager.shutdown(Duration::from_secs(10))).await?;
+        // The streams have sent the runs' final status; now their Close frames.
+        let open = state.close_streams(STREAMS_CLOSE_WAIT).await;
+        if open > 0 {
+            tracing::warn!("{open} streams did not close within {STREAMS_CLOSE_WAIT:?}");
+        }
         Ok(ExitCode::SUCCESS)
     })
 }
