@@ -149,7 +149,7 @@ fn a_failed_run_keeps_its_log_and_says_why() {
     let dir = temp_dir("failed");
     let mut s = scene();
     // A fixed step with Newton allowed a single iteration at a tolerance it cannot meet in one: the first
-    // steps converge (the flow is tiny), a later one does not, and a fixed step cannot be shortened.
+    // steps converge (the flow is tiny), a later one does not, nor do its halves.
     s["numerics"]["time_step"] = json!({"kind": "fixed", "dt_s": 0.02});
     s["numerics"]["nonlinear"] = json!({"scheme": "newton", "tolerance": 1e-12, "max_iterations": 1});
     let out = dir.join("run");

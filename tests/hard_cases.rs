@@ -112,3 +112,35 @@ fn a_stop_interrupts_the_set_up_solve_without_waiting_for_it() {
     assert!(outcome.reason.contains("stopped on request"), "{}", outcome.reason);
     assert_eq!(outcome.steps, 0, "the stop waited for a step");
 }
+
+#[test]
+fn a_stiff_capsule_at_the_throat_stops_honestly_where_it_cannot_go_on() {
+    // E = 1 N/m, a hundred times C4's: the capsule is nearly rigid for this flow and must be squeezed through a
+    // throat 0.61 of its diameter. The method does not take it through yet: at the throat's entrance (about
+    // 0.37 s) no step converges, down to 5 ms / 2^6. What is asserted is that the run says so: it fails there,
+    // naming the step and the setting, with every logged step finite, converged and physical, and the
+    // capsule not counted as through the outlet. The accepted steps' dp stays below 3 times the capillary
+    // entry pressure of such a membrane, 2 E (1/w - 1/H) = 2651 Pa (w = 0.43 mm, H = 1 mm): the flow rate is
+    // imposed, so dp rises as far as the membrane's tension needs, but not without bound.
+    let mut v = scene_json("c4.json");
+    v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(1.0);
+    set(&mut v, "numerics.end_time_s", json!(0.45));
+    let (outcome, records) = run(&v);
+    println!(
+        "{:?}: {}; peak {} Pa at {} s",
+        outcome.status, outcome.reason, outcome.peak_pressure_drop_pa, outcome.peak_time_s
+    );
+    assert_eq!(outcome.status, RunStatus::Failed);
+    assert!(
+        outcome.reason.contains("numerics.time_step.dt_s") && outcome.reason.contains("7.813e-5 s"),
+        "{}",
+        outcome.reason
+    );
+    assert!(outcome.time_s > 0.3 && outcome.time_s < 0.45, "failed at {} s", outcome.time_s);
+    assert!(outcome.capsules[0].left_through_outlet_s.is_none());
+    assert!(all_finite(&records));
+    assert!(records.iter().all(|r| r.newton_iterations <= 20));
+    let entry_pa = 2.0 * 1.0 * (1.0 / 0.43e-3 - 1.0 / 1e-3);
+    assert!(outcome.peak_pressure_drop_pa < 3.0 * entry_pa, "peak {} Pa", outcome.peak_pressure_drop_pa);
+    assert!(records.iter().all(|r| r.capsules[0].area_change_pct.abs() < 1e-3), "the area is held exactly");
+}

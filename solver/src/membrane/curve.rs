@@ -168,9 +168,61 @@ pub fn polygons_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> Option<[f64; 2]> {
     None
 }
 
+/// A point where the closed polygon crosses itself (the midpoint of one of two crossing edges), or `None`
+/// when it is simple (m). Edges that share a vertex are not compared; the test is over all other pairs, with
+/// the pairs whose extents along x do not overlap skipped, in `O(n log n + n k)` for `k` edges per x interval.
+pub fn self_crossing(points: &[[f64; 2]]) -> Option<[f64; 2]> {
+    let n = points.len();
+    if n < 4 {
+        return None;
+    }
+    // Edges by their smallest x, so each is compared only with those that start before it ends.
+    let mut order: Vec<usize> = (0..n).collect();
+    let lo = |i: usize| points[i][0].min(points[(i + 1) % n][0]);
+    let hi = |i: usize| points[i][0].max(points[(i + 1) % n][0]);
+    order.sort_by(|&a, &b| lo(a).total_cmp(&lo(b)));
+    for (k, &i) in order.iter().enumerate() {
+        let (a0, a1) = (points[i], points[(i + 1) % n]);
+        for &j in &order[k + 1..] {
+            if lo(j) > hi(i) {
+                break;
+            }
+            let adjacent = j == (i + 1) % n || i == (j + 1) % n;
+            if !adjacent && segments_cross(a0, a1, points[j], points[(j + 1) % n]) {
+                return Some(scale(0.5, add(a0, a1)));
+            }
+        }
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_figure_eight_crosses_itself_and_a_circle_does_not() {
+        let circle: Vec<[f64; 2]> = (0..64)
+            .map(|k| {
+                let t = 2.0 * std::f64::consts::PI * k as f64 / 64.0;
+                [t.cos(), t.sin()]
+            })
+            .collect();
+        assert_eq!(self_crossing(&circle), None);
+        // The lemniscate x = sin t, y = sin t cos t crosses itself at the origin.
+        let eight: Vec<[f64; 2]> = (0..64)
+            .map(|k| {
+                let t = 2.0 * std::f64::consts::PI * (k as f64 + 0.5) / 64.0;
+                [t.sin(), t.sin() * t.cos()]
+            })
+            .collect();
+        let at = self_crossing(&eight).expect("the figure eight crosses itself");
+        assert!(at[0].abs() < 0.1 && at[1].abs() < 0.1, "{at:?}");
+        // A fold: one point of the circle pushed through the opposite side.
+        let mut folded = circle.clone();
+        folded[0] = [-1.5, 0.0];
+        assert!(self_crossing(&folded).is_some());
+    }
 
     #[test]
     fn unit_square() {

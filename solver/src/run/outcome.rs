@@ -21,14 +21,16 @@ pub enum RunError {
         /// The last failure.
         cause: String,
     },
-    /// A fixed step failed; a fixed step is never shortened.
-    #[error("the fixed step dt = {dt_s:.3e} s failed at t = {t_s:.6} s: {cause} (use a smaller numerics.time_step.dt_s, or an adaptive step)")]
+    /// A fixed step failed at every size tried: halved [`crate::run::step::FIXED_STEP_HALVINGS`] times.
+    #[error("the fixed step dt = {dt_s:.3e} s failed at t = {t_s:.6} s, and so did every half of it down to {smallest_s:.3e} s; the last try: {cause} (use a numerics.time_step.dt_s below {smallest_s:.1e} s, or an adaptive step)")]
     FixedStepFailed {
         /// Time reached (s).
         t_s: f64,
         /// The fixed step (s).
         dt_s: f64,
-        /// What failed.
+        /// The smallest step tried (s).
+        smallest_s: f64,
+        /// Why the last try failed.
         cause: String,
     },
     /// A stop was asked for while a step was being solved ([`Simulation::cancel_with`]).

@@ -26,6 +26,11 @@ pub const FIXED_STEP_HALVINGS: u32 = 6;
 /// by about 1000 per step when the explicit convection of C4 at ten times its flow rate blows up at 5 ms).
 pub const SPEED_GROWTH_LIMIT: f64 = 100.0;
 
+/// The most a capsule's area may change in one step, as a fraction of its initial area. With the exact
+/// end-of-step area (the default) it changes by round-off; the plain constraint `dA/dt = 0` loses 3-5% over
+/// the second of a Table 1 case at 5 ms steps, about 0.02% per step (`docs/capsule.md`), fifty times below this.
+pub const MAX_AREA_CHANGE_PER_STEP: f64 = 0.01;
+
 /// A step being tried: its size, BDF coefficients and system data.
 struct Trial {
     /// Time at the start (s).
@@ -213,7 +218,7 @@ impl Simulation {
                 Err(RunError::StepTooSmall { t_s: trial.t, dt_s: next, min_dt_s: ctrl.min_step_s, cause })
             }
             (None, TimeStepSpec::Fixed { dt_s }) if next < dt_s / f64::from(1u32 << FIXED_STEP_HALVINGS) => {
-                Err(RunError::FixedStepFailed { t_s: trial.t, dt_s, cause })
+                Err(RunError::FixedStepFailed { t_s: trial.t, dt_s, smallest_s: trial.h, cause })
             }
             _ => {
                 self.dt_s = next;
@@ -273,8 +278,9 @@ impl Simulation {
     /// Stage 4d: the physical checks of a solution, beyond its solve's convergence: every value finite; the
     /// largest speed at most [`SPEED_GROWTH_LIMIT`] times the larger of the scene's velocity scale and the
     /// last accepted step's largest speed (or, with capsules, the speed that crosses one element per step: a
-    /// membrane relaxing in still fluid starts from rest); no membrane point moved by more than one element
-    /// length along the channel. Returns why the solution is refused.
+    /// membrane relaxing in still fluid starts from rest); every membrane point inside the walls; no membrane
+    /// folded onto itself; no capsule's area changed by more than [`MAX_AREA_CHANGE_PER_STEP`]; no membrane
+    /// point moved by more than one element length along the channel. Returns why the solution is refused.
     fn check_physical(&self, trial: &Trial, solution: &Solution) -> Result<(), String> {
         let problem = &self.fluid.problem;
         if solution.u.iter().any(|v| !v.is_finite()) {
@@ -295,8 +301,38 @@ impl Simulation {
                 trial.h
             ));
         }
+        let geometry = &problem.mesh.geometry;
         let in_channel = self.capsules.iter().enumerate().filter(|(_, c)| c.in_channel());
         for ((i, capsule), new) in in_channel.zip(&solution.positions) {
+            if let Some(p) =
+                new.iter().find(|p| p[0] >= 0.0 && p[0] <= geometry.length_m && !geometry.contains(p[0], p[1]))
+            {
+                return Err(format!(
+                    "a point of capsule {} went through the wall, to ({:.4}, {:.4}) mm",
+                    i + 1,
+                    p[0] * 1e3,
+                    p[1] * 1e3
+                ));
+            }
+            if let Some(p) = crate::membrane::curve::self_crossing(new) {
+                return Err(format!(
+                    "the membrane of capsule {} folded onto itself near ({:.4}, {:.4}) mm",
+                    i + 1,
+                    p[0] * 1e3,
+                    p[1] * 1e3
+                ));
+            }
+            let (before, after) =
+                (capsule.membrane.diagnostics().area_m2, crate::membrane::curve::signed_area(new).abs());
+            if (after - before).abs() > MAX_AREA_CHANGE_PER_STEP * capsule.initial_area_m2() {
+                return Err(format!(
+                    "capsule {}'s area changed by {:.2}% of its initial area in one step of {:.3e} s (at most {}%)",
+                    i + 1,
+                    100.0 * (after - before) / capsule.initial_area_m2(),
+                    trial.h,
+                    100.0 * MAX_AREA_CHANGE_PER_STEP
+                ));
+            }
             let moved = capsule
                 .membrane
                 .points()
