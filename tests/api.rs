@@ -556,3 +556,23 @@ async fn defaults_are_c4s_values_and_their_upper_limits_are_enforced() {
     // time and the name have upper limits.
     assert_eq!(limited, ["modulus_n_per_m", "diameter_mm", "end_time_s", "name"]);
 }
+
+#[tokio::test]
+async fn a_stop_shows_stopping_until_the_solver_reaches_its_next_check() {
+    // C4 on the paper mesh x2: its set-up (the reference solve's LU factorisations, about 0.3 s each) cannot be
+    // cut inside a factorisation, so a stop asked at its start is `stopping` until the next check, then
+    // `stopped`. The manager is called directly, as the handler does, without the handler's one-second wait.
+    let dir = std::env::temp_dir().join(format!("capflow-api-stopping-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let manager = RunManager::open(&dir, 1).unwrap();
+    let body = r#"{"resolution": "paper-x2", "end_time_s": 0.5, "name": "stopping"}"#;
+    let info = manager.submit(capflow_server::runs::request::parse_submission(body).unwrap()).unwrap();
+    assert_eq!(info.status, capflow_server::runs::RunState::Running);
+    let run = manager.stop(&info.id).unwrap();
+    assert_eq!(run.info().status, capflow_server::runs::RunState::Stopping, "{:?}", run.info());
+    // Stopping is not an end: no second stop, pause or resume.
+    assert!(manager.stop(&info.id).is_err() && manager.pause(&info.id).is_err() && manager.resume(&info.id).is_err());
+    assert_eq!(run.wait_until_final(Duration::from_secs(30)).await, capflow_server::runs::RunState::Stopped);
+    assert_eq!(run.info().steps, 0, "{:?}", run.info());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -77,8 +77,14 @@ fn a_stop_cuts_the_set_up_of_a_fine_mesh_short() {
     wait_for_the_first_step(&dir, &id);
     let asked = Instant::now();
     let (status, run) = server.post(&format!("api/runs/{id}/stop"), "");
-    let took = asked.elapsed();
     assert_eq!(status, 200, "{run}");
+    // The answer comes after at most a second: `stopped`, or `stopping` when the machine is slow enough that the
+    // solver has not reached its next check yet; then it ends soon after.
+    let run = match run["status"].as_str() {
+        Some("stopping") => server.wait_for(&id, |v| v["status"] != "stopping"),
+        _ => run,
+    };
+    let took = asked.elapsed();
     assert_eq!(run["status"], "stopped", "{run}");
     assert!(took < STOP_BOUND, "the stop took {took:?}: {run}");
     assert_eq!(run["steps"], 0, "{run}");

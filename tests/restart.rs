@@ -188,10 +188,23 @@ fn pause_after(server: &Server, id: &str, steps: u64) -> Value {
 /// Waits until the thread of a paused run has recorded where it waits (`run.json`), and returns that.
 fn recorded_pause(dir: &Path, id: &str) -> Value {
     let start = Instant::now();
+    let read = || read_json(&dir.join(id).join("run.json"))["paused"].clone();
     loop {
-        let paused = read_json(&dir.join(id).join("run.json"))["paused"].clone();
+        let paused = read();
         if paused.is_object() {
-            return paused;
+            // The pause request records where the run was; the thread then ends the step it is in (a few ms
+            // here) and records where it waits, which may be one step on: the record is settled once it has not
+            // changed for 300 ms.
+            let mut settled = paused;
+            let mut since = Instant::now();
+            while since.elapsed() < Duration::from_millis(300) {
+                std::thread::sleep(Duration::from_millis(20));
+                let now = read();
+                if now != settled {
+                    (settled, since) = (now, Instant::now());
+                }
+            }
+            return settled;
         }
         assert!(start.elapsed() < Duration::from_secs(30), "the pause of {id} was never recorded");
         std::thread::sleep(Duration::from_millis(10));

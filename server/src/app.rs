@@ -27,8 +27,10 @@ use tower_http::trace::TraceLayer;
 /// The largest request body accepted (bytes): a scene is a few kB.
 pub const MAX_BODY_BYTES: usize = 1 << 20;
 
-/// How long `POST .../stop` waits for the run's current step to end before answering.
-const STOP_WAIT: Duration = Duration::from_secs(10);
+/// How long `POST .../stop` waits for the run to end before answering `stopping`: the solver checks for a stop
+/// between two iterations (0.6 s measured on paper-x2 during its set-up), so a second covers all but a running
+/// factorisation of the finest meshes.
+const STOP_WAIT: Duration = Duration::from_secs(1);
 
 /// What every handler shares.
 #[derive(Debug)]
@@ -175,7 +177,8 @@ async fn resume_run(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> R
     Ok(Json(s.runs.resume(&id)?))
 }
 
-/// Stops the run and answers once its current step has ended (or after [`STOP_WAIT`], still `running`).
+/// Stops the run and answers once it has ended, or after [`STOP_WAIT`] with `stopping` (a factorisation that
+/// cannot be interrupted is finishing).
 async fn stop_run(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Json<RunInfo>, ApiError> {
     let run = s.runs.stop(&id)?;
     run.wait_until_final(STOP_WAIT).await;

@@ -57,6 +57,10 @@ pub enum RunState {
     Running,
     /// On its thread, waiting to be resumed.
     Paused,
+    /// Asked to stop, on its thread until the solver's next check: between two iterations, so at once unless
+    /// a factorisation is running (the reference solve's LU of a paper-x4 mesh takes about 8 s, and the
+    /// sparse LU cannot be interrupted).
+    Stopping,
     /// Reached its end time.
     Completed,
     /// Stopped on request.
@@ -70,7 +74,7 @@ pub enum RunState {
 impl RunState {
     /// True once the run can no longer change.
     pub fn is_final(self) -> bool {
-        !matches!(self, RunState::Queued | RunState::Running | RunState::Paused)
+        !matches!(self, RunState::Queued | RunState::Running | RunState::Paused | RunState::Stopping)
     }
 
     /// The name used in the API (`queued`, `running`, ...).
@@ -79,6 +83,7 @@ impl RunState {
             RunState::Queued => "queued",
             RunState::Running => "running",
             RunState::Paused => "paused",
+            RunState::Stopping => "stopping",
             RunState::Completed => "completed",
             RunState::Stopped => "stopped",
             RunState::Failed => "failed",
@@ -617,6 +622,11 @@ impl RunManager {
                     run.update_record(|r| r.paused = None);
                 }
                 run.request_stop();
+                let mut live = lock(&run.live);
+                // The thread may have ended the run already, between the request and here.
+                if !live.state.is_final() {
+                    run.set_state(&mut live, RunState::Stopping, None);
+                }
             }
             RunState::Paused => {
                 let at = lock(&run.live).progress;
