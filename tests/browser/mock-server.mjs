@@ -2,8 +2,10 @@
 // section) with synthetic data, so the page can be developed and tested without the solver.
 //
 //   node tests/browser/mock-server.mjs [--port 8090] [--host 127.0.0.1] [--no-default-run] [--speed 1] [--web-dir DIR]
+//                                      [--no-guard]
 //
-// It serves web/ at /, the HTTP API under /api and the websocket stream, and prints
+// It serves web/ at /, the HTTP API under /api and the websocket stream (refusing requests from other origins and
+// bodies that are not JSON as the server does, unless --no-guard), and prints
 // `capflow serving on http://ADDR:PORT/` like the real binary, so e2e.mjs runs against either. Node built-ins
 // only (the websocket server is the few lines of RFC 6455 a send-mostly server needs).
 //
@@ -18,6 +20,7 @@ import { readFile } from "node:fs/promises";
 import { fileURLToPath } from "node:url";
 import path from "node:path";
 
+let guard = true; // the server's request rules (refusal below); --no-guard turns them off
 let webDir = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../../web");
 const MAX_CONCURRENT_RUNS = 2;
 const MAX_BODY_BYTES = 1 << 20;
@@ -628,6 +631,11 @@ function meshMessage(run) {
 }
 
 function upgrade(req, socket) {
+  const refused = guard ? refusal(req) : null;
+  if (refused) {
+    socket.end(`HTTP/1.1 ${refused[0]} Forbidden\r\nContent-Length: 0\r\nConnection: close\r\n\r\n`);
+    return;
+  }
   const match = /^\/api\/runs\/([^/]+)\/stream$/.exec(new URL(req.url, "http://x").pathname);
   const run = match && runs.get(match[1]);
   const key = req.headers["sec-websocket-key"];
@@ -795,10 +803,42 @@ function referenceSeries(kind) {
   return { time_s, pressure_drop_pa };
 }
 
+/**
+ * The request rules of server/src/guard.rs but the Host check: a state-changing request or a websocket upgrade
+ * with a `Sec-Fetch-Site` other than same-origin/none, or an `Origin` other than http:// + its Host, is 403; a
+ * body that is not application/json is 415. Returns [status, path, value, message], or null to go on.
+ * `--no-guard` turns it off, to check that e2e.mjs's attacker page fails on a server that lets it in.
+ */
+function refusal(req) {
+  const upgrade = /\bwebsocket\b/i.test(req.headers.upgrade ?? "");
+  if (!["GET", "HEAD", "OPTIONS"].includes(req.method) || upgrade) {
+    const site = req.headers["sec-fetch-site"];
+    if (site !== undefined && !["same-origin", "none"].includes(site.toLowerCase())) {
+      return [403, "Sec-Fetch-Site", site, "the browser says this request comes from another site"];
+    }
+    const origin = req.headers.origin;
+    if (origin !== undefined && origin.toLowerCase() !== `http://${req.headers.host ?? ""}`.toLowerCase()) {
+      return [403, "Origin", origin, "only this server's own page may change state or open the stream"];
+    }
+  }
+  const length = req.headers["content-length"];
+  const hasBody = length !== undefined ? Number(length) > 0 : req.headers["transfer-encoding"] !== undefined;
+  const type = req.headers["content-type"] ?? "";
+  if (hasBody && type.split(";")[0].trim().toLowerCase() !== "application/json") {
+    return [415, "Content-Type", type, "a request with a body must have Content-Type: application/json"];
+  }
+  return null;
+}
+
 async function handle(req, res) {
   const url = new URL(req.url, "http://localhost");
   const p = url.pathname;
   const method = req.method;
+  const refused = guard ? refusal(req) : null;
+  if (refused) {
+    sendError(res, ...refused);
+    return;
+  }
   if (method === "GET" && STATIC_FILES[p]) {
     const [file, type] = STATIC_FILES[p];
     try {
@@ -904,7 +944,7 @@ async function handle(req, res) {
 // ---------------------------------------------------------------------------------------------------------------
 
 function parseArgs(argv) {
-  const opts = { port: 8090, host: "127.0.0.1", defaultRun: true, speed: 1 };
+  const opts = { port: 8090, host: "127.0.0.1", defaultRun: true, speed: 1, guard: true };
   for (let k = 0; k < argv.length; k++) {
     const a = argv[k];
     if (a === "serve") continue;
@@ -913,6 +953,7 @@ function parseArgs(argv) {
     else if (a === "--no-default-run") opts.defaultRun = false;
     else if (a === "--speed") opts.speed = Math.max(1, Math.round(Number(argv[++k])));
     else if (a === "--web-dir") opts.webDir = argv[++k]; // another page (e.g. a broken copy, to test the test)
+    else if (a === "--no-guard") opts.guard = false; // let other origins in, to check that the e2e fails then
     else if (a === "--data-dir") k++; // accepted for the real binary's command line; the mock keeps runs in memory
     else {
       console.error(`mock-server: unknown argument ${a}`);
@@ -924,6 +965,7 @@ function parseArgs(argv) {
 
 const opts = parseArgs(process.argv.slice(2));
 speed = opts.speed;
+guard = opts.guard;
 if (opts.webDir) webDir = path.resolve(opts.webDir);
 const server = createServer((req, res) => {
   handle(req, res).catch((err) => {
