@@ -2,7 +2,10 @@
 //! an empty data directory, runs `node tests/browser/e2e.mjs URL OUTDIR` against it and asserts that it passes.
 //!
 //! The script sets E and d in the page's form, starts a 0.5 s run on the paper mesh, waits until the membrane
-//! has moved and the dp chart has 20 points, pauses and resumes, downloads log.csv through the page and checks
+//! has moved and the dp chart has 20 points, pauses, opens a page of another origin in the same browser that
+//! tries to create, stop, resume and delete runs, open the stream and read the run list (`tests/browser/attacker.mjs`:
+//! the server must refuse every change with 403 or the browser must not send it, and nothing may reach that page;
+//! the run list and the paused run must be unchanged), resumes, downloads log.csv through the page and checks
 //! it against the charts, and saves `OUTDIR/page.png` (printed below: look at it).
 //!
 //! Needs Node 20, Debian's Chromium at /usr/bin/chromium (or `CHROMIUM`) and playwright-core in

@@ -5,7 +5,9 @@
 // Against `capflow serve` (tests/browser.rs starts it) or the mock (mock-server.mjs). It opens the page, checks
 // that the form is the one GET /api/defaults describes (every field, its default, limits and choices), that a
 // modulus below the limit the answer gives is answered beside its field, sets E and d, starts a short run, waits until the membrane has
-// moved and the dp chart has at least 20 points, pauses (status paused, time frozen), resumes (time advances),
+// moved and the dp chart has at least 20 points, pauses (status paused, time frozen), lets a page of another origin
+// try to create, stop, resume and delete runs, open the stream and read the run list (attacker.mjs: the server
+// must refuse all of it and the browser must keep every answer from that page), resumes (time advances),
 // waits for the run to end, downloads log.csv through the page's link and checks its rows against what the
 // charts showed, reads p and |u| with the probe, and saves OUTDIR/page.png. A blank or broken page fails it:
 // the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and there
@@ -19,6 +21,7 @@ import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from "node:f
 import { tmpdir } from "node:os";
 import path from "node:path";
 import { chromium } from "playwright-core";
+import { attackerProbes } from "./attacker.mjs";
 
 const args = process.argv.slice(2);
 const allowStaticMembrane = args.includes("--allow-static-membrane");
@@ -275,6 +278,11 @@ async function main() {
     check(t2 === t1, `time advanced while paused: ${t1} -> ${t2} s`);
     check(serverT2 === serverT1, `the server's time advanced while paused: ${serverT1} -> ${serverT2} s`);
     log(`paused at t = ${t1} s; 1.5 s later still ${t2} s`);
+
+    // A page of another origin in the same browser tries to create, stop, resume and delete runs, open the
+    // stream and read the run list; none of it may work (attacker.mjs says what it proves).
+    await attackerProbes({ context, baseUrl, runId, api, check, log });
+    check((await api(`/api/runs/${runId}`)).json.status === "paused", "the run is no longer paused after the attacker page");
 
     // Resume: time moves on.
     await resume.click();
