@@ -344,3 +344,36 @@ fn check_lists_every_problem_of_a_scene() {
     assert_eq!(lines[2], "capsules[0].membrane.modulus_n_per_m = -0.1: must be > 0 (N/m)");
     assert!(o.stdout.is_empty(), "no plan for an invalid scene");
 }
+
+#[test]
+fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
+    let dir = temp_dir("numbers");
+    let c4: Value =
+        serde_json::from_str(&std::fs::read_to_string(root().join("assets/scenes/c4.json")).unwrap()).unwrap();
+    let check = |v: &Value| {
+        let o = capflow(&["check", &write(&dir, v)]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    // C4: Re = rho q / mu = 1000 * 2.0845e-6 / 1e-3; the throat's centreline speed 1.5 q / w with w = 0.43 mm;
+    // dt U^2 / nu = 0.005 * (7.2715e-3)^2 / 1e-6 = 0.264; mu h / E = 1e-3 * (0.43 mm / 13) / 0.01.
+    let out = check(&c4);
+    for expected in ["Reynolds rho q / mu = 2.08", "U = 7.2715 mm/s", "dt U^2 / nu = 0.264", "mu h / E = 3.3e-6 s"] {
+        assert!(out.contains(expected), "no {expected:?} in {out}");
+    }
+    assert!(!out.contains("warning"), "{out}");
+    // Ten times the flow rate: Re 20.8, dt U^2 / nu a hundred times C4's, beyond the semi-implicit scheme's
+    // limit (it diverges at 0.14 s, docs/capsule.md); the warning names the setting and the step that would do.
+    let mut fast = c4.clone();
+    fast["inflow"]["flow_rate_mm2_per_s"] = json!(20.845);
+    let out = check(&fast);
+    assert!(out.contains("Reynolds rho q / mu = 20.8") && out.contains("dt U^2 / nu = 26.4"), "{out}");
+    assert!(out.contains("warning: the semi-implicit scheme") && out.contains("numerics.nonlinear.scheme"), "{out}");
+    assert!(out.contains("below 3.8e-4 s"), "{out}");
+    // The paper's explicit coupling at C4's 5 ms step, 1500 times its limit.
+    let mut explicit = c4.clone();
+    explicit["numerics"]["coupling"] = json!("explicit");
+    let out = check(&explicit);
+    assert!(out.contains("warning: the explicit coupling's step limit is about mu h / E = 3.3e-6 s"), "{out}");
+    assert!(out.contains("numerics.coupling = \"implicit\""), "{out}");
+}

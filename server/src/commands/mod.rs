@@ -61,5 +61,37 @@ fn check(path: &Path) -> anyhow::Result<ExitCode> {
     };
     let plan = capflow_solver::plan::Plan::from_scene(&scene);
     outln!("{} is valid. Plan:\n{}", path.display(), serde_json::to_string_pretty(&plan)?);
+    let scales = capflow_solver::plan::Scales::of(&scene);
+    outln!("{}", describe_scales(&scales));
+    for w in scales.warnings(&plan) {
+        outln!("warning: {w}");
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The scene's numbers, in the units users see (mm, s).
+pub fn describe_scales(s: &capflow_solver::plan::Scales) -> String {
+    let mut lines = vec![
+        "Numbers (at full inflow, in the throat):".to_string(),
+        format!(
+            "  largest speed U = {:.4} mm/s, smallest element h = {:.4} mm",
+            s.velocity_m_per_s * 1e3,
+            s.element_m * 1e3
+        ),
+        format!("  Reynolds rho q / mu = {:.3}", s.reynolds),
+    ];
+    for (i, (ca, t)) in s.capillary.iter().zip(&s.relaxation_s).enumerate() {
+        lines.push(format!("  capsule {}: capillary mu U / E = {ca:.3e}, relaxation mu R / E = {t:.3e} s", i + 1));
+    }
+    if let Some(dt) = s.dt_s {
+        let mut line = format!("  step dt = {dt:.3e} s: Courant U dt / h = {:.3}", s.courant.unwrap_or_default());
+        if let Some(c) = s.convection {
+            line.push_str(&format!(", dt U^2 / nu = {c:.3}"));
+        }
+        if let Some(l) = s.explicit_coupling_limit_s {
+            line.push_str(&format!(", explicit coupling limit mu h / E = {l:.1e} s"));
+        }
+        lines.push(line);
+    }
+    lines.join("\n")
 }

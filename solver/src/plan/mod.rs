@@ -7,6 +7,10 @@
 //! rather than the scene, so a test can check both the choice and, through [`WorkCounters`], its cost. The plan
 //! is written into every run's `summary.json`.
 
+pub mod scales;
+
+pub use scales::Scales;
+
 use crate::coupling::LinearSystem;
 use crate::fluid::NonlinearSettings;
 use crate::scene::{CouplingKind, FlowModel, Scene, TimeStepSpec};

@@ -1,0 +1,107 @@
+//! The scene's dimensionless numbers and the stability limits of its time step, for `capflow check` and the
+//! start of a run: what the scene is (Reynolds, capillary numbers) and whether the numerics it asks for are
+//! within the limits they are known to need.
+//!
+//! Velocities are taken at full inflow in the throat: the Poiseuille profile's centreline speed there is
+//! `1.5 q / w` (`q` the flow rate per unit depth, `w` the throat's gap), and a moving wall's own speed if larger;
+//! lengths are the smallest element's sides (across the throat, along the channel).
+//!
+//! The limits, each measured on this code:
+//! - The semi-implicit scheme takes convection explicitly (extrapolated): its step needs `dt U^2 / nu` of order
+//!   one or less (an advection-diffusion bound; `nu = mu / rho`). C4 has 0.27 at 5 ms and runs; C4 at ten times
+//!   its flow rate has 26 and fails at 0.14 s (`tests/hard_cases.rs` runs it with the linearly implicit scheme).
+//! - The paper's explicit coupling needs `dt` below about `mu h / E` (the membrane's force taken at `X_n`).
+
+use crate::plan::Plan;
+use crate::scene::{CouplingKind, NonlinearScheme, Scene, ShapeSpec, TimeStepSpec};
+use serde::Serialize;
+
+/// The largest `dt U^2 / nu` accepted without a warning for the semi-implicit scheme.
+pub const SEMI_IMPLICIT_LIMIT: f64 = 2.0;
+
+/// A scene's dimensionless numbers and step limits, SI units.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Scales {
+    /// The largest speed expected (m/s): the centreline speed in the throat at full inflow, or a wall's.
+    pub velocity_m_per_s: f64,
+    /// The smallest element side (m).
+    pub element_m: f64,
+    /// Reynolds number `rho q / mu` of the channel (its mean velocity times its height over `nu`).
+    pub reynolds: f64,
+    /// Each capsule's capillary number `mu U / E`.
+    pub capillary: Vec<f64>,
+    /// Each capsule's relaxation time `mu R / E` (s), `R` its equivalent radius.
+    pub relaxation_s: Vec<f64>,
+    /// The step (s): the fixed step, or the adaptive step's largest.
+    pub dt_s: Option<f64>,
+    /// Courant number `U dt / h`.
+    pub courant: Option<f64>,
+    /// `dt U^2 / nu`, the explicit convection's number (with inertia).
+    pub convection: Option<f64>,
+    /// The explicit coupling's step limit `mu h / E` (s) for the stiffest membrane.
+    pub explicit_coupling_limit_s: Option<f64>,
+}
+
+impl Scales {
+    /// The numbers of `scene`.
+    pub fn of(scene: &Scene) -> Self {
+        let geometry = scene.channel.geometry();
+        let (nx, ny) = scene.numerics.mesh.elements();
+        let height_m = geometry.height_m;
+        let gap_m = 2.0 * geometry.half_height_m(geometry.throat_centre_m);
+        let q = scene.inflow.mean_velocity_m_per_s(height_m) * height_m;
+        let walls = scene.walls.top_velocity_m_per_s().abs().max(scene.walls.bottom_velocity_m_per_s().abs());
+        let velocity = (1.5 * q / gap_m).max(walls);
+        let element = (gap_m / ny as f64).min(geometry.length_m / nx as f64);
+        let (mu, rho) = (scene.fluid.viscosity_pa_s, scene.fluid.density_kg_per_m3);
+        let moduli: Vec<f64> = scene.capsules.iter().map(|c| c.membrane.modulus_n_per_m).collect();
+        let radius = |shape: &ShapeSpec| match *shape {
+            ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => 0.5e-3 * diameter_mm,
+            ShapeSpec::Ellipse { major_axis_mm, minor_axis_mm, .. } => 0.5e-3 * (major_axis_mm * minor_axis_mm).sqrt(),
+        };
+        let dt = match scene.numerics.time_step {
+            TimeStepSpec::Fixed { dt_s } => Some(dt_s),
+            TimeStepSpec::Adaptive { max_dt_s, .. } => Some(max_dt_s),
+        }
+        .filter(|_| !Plan::from_scene(scene).is_steady());
+        let inertia = Plan::from_scene(scene).inertia;
+        let stiffest = moduli.iter().copied().fold(0.0, f64::max);
+        Scales {
+            velocity_m_per_s: velocity,
+            element_m: element,
+            reynolds: rho * q / mu,
+            capillary: moduli.iter().map(|e| mu * velocity / e).collect(),
+            relaxation_s: scene.capsules.iter().zip(&moduli).map(|(c, e)| mu * radius(&c.shape) / e).collect(),
+            dt_s: dt,
+            courant: dt.map(|dt| velocity * dt / element),
+            convection: dt.filter(|_| inertia).map(|dt| dt * velocity * velocity * rho / mu),
+            explicit_coupling_limit_s: (stiffest > 0.0).then(|| mu * element / stiffest),
+        }
+    }
+
+    /// What the scene forces outside a known stability limit, each naming the numbers and the setting.
+    pub fn warnings(&self, plan: &Plan) -> Vec<String> {
+        let mut w = Vec::new();
+        if let (Some(c), Some(dt)) = (self.convection, self.dt_s) {
+            if plan.inertia && plan.nonlinear.scheme == NonlinearScheme::SemiImplicit && c > SEMI_IMPLICIT_LIMIT {
+                w.push(format!(
+                    "the semi-implicit scheme takes convection explicitly, and dt U^2 / nu = {c:.3} here (U = {:.3} \
+                     mm/s, dt = {dt:.3e} s) is above {SEMI_IMPLICIT_LIMIT}: expect it to diverge; use \
+                     numerics.nonlinear.scheme = \"linearly-implicit\", or a numerics.time_step.dt_s below {:.1e} s",
+                    self.velocity_m_per_s * 1e3,
+                    dt * SEMI_IMPLICIT_LIMIT / c
+                ));
+            }
+        }
+        if let (Some(limit), Some(dt)) = (self.explicit_coupling_limit_s, self.dt_s) {
+            if plan.capsules > 0 && plan.coupling == CouplingKind::Explicit && dt > limit {
+                w.push(format!(
+                    "the explicit coupling's step limit is about mu h / E = {limit:.1e} s here, below dt = {dt:.3e} s: \
+                     expect the membrane to blow up; use numerics.coupling = \"implicit\", or a \
+                     numerics.time_step.dt_s below {limit:.1e} s"
+                ));
+            }
+        }
+        w
+    }
+}
