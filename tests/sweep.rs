@@ -86,6 +86,7 @@ fn a_small_sweep_writes_its_table_and_figures() {
         "max_abs_area_change_pct",
         "final_dp_vs_no_capsule_pct",
         "steps",
+        "rejected_steps",
         "mean_step_wall_ms",
         "numeric_factorisations",
         "wall_time_s",
@@ -128,6 +129,8 @@ fn a_small_sweep_writes_its_table_and_figures() {
     // The capsule: 10 steps of 5 ms, each with its own factorisation (the membrane moves, so the coupled matrix
     // changes every step).
     assert_eq!(number(&header, capsule, "steps"), 10.0);
+    // The straight channel's capsule needs no step refused (its summary's counter).
+    assert_eq!(number(&header, capsule, "rejected_steps"), 0.0);
     assert_eq!(number(&header, capsule, "numeric_factorisations"), 10.0);
     assert_eq!(number(&header, capsule, "end_time_s"), 0.05);
     // Its baseline is the steady Poiseuille run, constant in time, so the extra dp against that run is the peak
@@ -253,4 +256,54 @@ fn the_cost_figure_puts_each_run_at_its_wall_time_and_error() {
     }
     assert!(!lines.contains(&"dt2.5"), "the reference has no error to mark");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopped() {
+    // `capflow study stability --quick`: the hard cases of assets/sweeps/stability.json to 0.5 s, past C4's
+    // peak at the throat. Each completes or fails with a reason that names what to change; none leaves a
+    // non-finite number in the table.
+    let dir = temp_dir("study");
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_capflow"))
+        .current_dir(root())
+        .args(["study", "stability", "--quick", "--jobs", "2", "--out", out.to_str().unwrap()])
+        .output()
+        .expect("run capflow");
+    assert!(o.status.success(), "exit {:?}\n{}", o.status.code(), String::from_utf8_lossy(&o.stderr));
+    let (header, rows) = read_csv(&out.join("results.csv"));
+    let sweep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root().join("assets/sweeps/stability.json")).unwrap()).unwrap();
+    let names: Vec<&str> = sweep["cases"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(rows.iter().map(|r| cell(&header, r, "case")).collect::<Vec<_>>(), names);
+    let report = std::fs::read_to_string(out.join("results.md")).unwrap();
+    let status = |case: &str| cell(&header, rows.iter().find(|r| cell(&header, r, "case") == case).unwrap(), "status");
+    for row in &rows {
+        let (case, status) = (cell(&header, row, "case"), cell(&header, row, "status"));
+        assert!(status == "completed" || status == "failed", "{case}: {status}");
+        for column in ["peak_dp_pa", "max_abs_area_change_pct", "steps", "rejected_steps", "wall_time_s"] {
+            let v = number(&header, row, column);
+            assert!(v.is_finite(), "{case}: {column} = {v}");
+        }
+        if status == "completed" {
+            assert_eq!(number(&header, row, "end_time_s"), 0.5, "{case}");
+        } else {
+            // The reasons are listed under the table, each naming a setting of the scene to change.
+            let line = report.lines().find(|l| l.starts_with(&format!("- {case} (failed)"))).expect("a reason");
+            assert!(line.contains("numerics."), "{line}");
+        }
+    }
+    // What must hold: the Table 1 case and the stiff E = 0.1 one complete with their area held; the paper's
+    // explicit coupling at 5 ms fails naming its limit; ten times the flow rate with the semi-implicit scheme
+    // fails naming the scheme to use, and completes with it.
+    for case in ["C4", "E0.1", "Re20-linearly-implicit"] {
+        assert_eq!(status(case), "completed", "{case}");
+    }
+    let c4 = rows.iter().find(|r| cell(&header, r, "case") == "C4").unwrap();
+    assert!(number(&header, c4, "max_abs_area_change_pct") < 1e-3);
+    assert!((number(&header, c4, "peak_dp_pa") - 21.64).abs() < 0.01, "C4's peak as in the Table 1 sweep");
+    assert_eq!(status("explicit-coupling"), "failed");
+    assert!(report.lines().any(|l| l.starts_with("- explicit-coupling (failed)") && l.contains("mu h / E")));
+    assert_eq!(status("Re20"), "failed");
+    assert!(report.lines().any(|l| l.starts_with("- Re20 (failed)") && l.contains("\"linearly-implicit\"")));
 }

@@ -25,11 +25,35 @@ pub enum Command {
         /// The scene file (JSON).
         scene: PathBuf,
     },
+    /// Run a study: a sweep of the repository's (`study stability`: the hard cases, assets/sweeps/stability.json).
+    Study {
+        /// Which study.
+        #[command(subcommand)]
+        what: StudyCommand,
+    },
     /// Measure what things cost (`bench fluid`: the solver per mesh; `bench serve`: the server's stream).
     Bench {
         /// What to measure.
         #[command(subcommand)]
         what: BenchCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum StudyCommand {
+    /// The hard cases around C4 (stiff membranes, large capsules, fast flows, a large step, the explicit
+    /// coupling, two capsules, a wall, a moving wall, an ellipse in still water): each case's status, reason,
+    /// steps, refused steps, area change, peak dp and wall time, in results.md and results.csv, and dp.svg.
+    Stability {
+        /// Each case to 0.5 s instead of 1 s: past C4's peak at the throat (0.365 s), for a quick look or a test.
+        #[arg(long)]
+        quick: bool,
+        /// The folder of the run folders and the report; default `runs/study-stability`.
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+        /// Cases run at once, each on one core. Default: the number of cores.
+        #[arg(long, short)]
+        jobs: Option<usize>,
     },
 }
 

@@ -6,7 +6,7 @@ mod run;
 mod serve;
 mod sweep;
 
-use crate::cli::{BenchCommand, Cli, Command};
+use crate::cli::{BenchCommand, Cli, Command, StudyCommand, SweepArgs};
 use anyhow::Context;
 use capflow_solver::scene::Scene;
 use std::path::Path;
@@ -19,6 +19,16 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Run(args)) => run::run(args),
         Some(Command::Sweep(args)) => sweep::sweep(args),
         Some(Command::Check { scene }) => check(&scene),
+        Some(Command::Study { what: StudyCommand::Stability { quick, out, jobs } }) => {
+            let sweep = find_asset(Path::new("assets/sweeps/stability.json"))?;
+            let out = out.or_else(|| Some(Path::new("runs").join("study-stability")));
+            // The quick study stops every case at 0.5 s, past C4's peak at the throat (0.365 s).
+            let end_time_s = quick.then_some(0.5);
+            // A study reports the cases that fail (that is what it is for): exit code 3, a case that did not
+            // complete, is success here; a bad sweep file or an I/O error is not.
+            let code = sweep::sweep(SweepArgs { sweep, out, jobs, end_time_s, report_only: false })?;
+            Ok(if code == ExitCode::from(3) { ExitCode::SUCCESS } else { code })
+        }
         Some(Command::Bench { what: BenchCommand::Fluid { max_refinement, max_run_refinement } }) => {
             bench::fluid(max_refinement, max_run_refinement)
         }
@@ -94,4 +104,13 @@ pub fn describe_scales(s: &capflow_solver::plan::Scales) -> String {
         lines.push(line);
     }
     lines.join("\n")
+}
+
+/// A file of the repository (`assets/...`), looked for from the working directory up: a study reads its sweep
+/// and scenes from the checkout it is run in.
+fn find_asset(relative: &Path) -> anyhow::Result<std::path::PathBuf> {
+    let here = std::env::current_dir()?;
+    here.ancestors().map(|d| d.join(relative)).find(|p| p.is_file()).with_context(|| {
+        format!("no {} in {} or a folder above it: run from the repository", relative.display(), here.display())
+    })
 }

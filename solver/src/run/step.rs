@@ -211,7 +211,7 @@ impl Simulation {
     /// below that the run fails, naming the cause and what to change.
     fn retry_smaller(&mut self, trial: &Trial, cause: String) -> Result<(), RunError> {
         self.fluid.problem.counters.steps_rejected += 1;
-        let cause = format!("{cause}{}{}", self.compression_hint(), self.explicit_limit_hint());
+        let cause = format!("{cause}{}{}", self.compression_hint(), self.limit_hints());
         let next = 0.5 * trial.h;
         match (self.controller, self.plan.time_step.clone()) {
             (Some(ctrl), _) if next < ctrl.min_step_s => {
@@ -452,21 +452,10 @@ impl Simulation {
         )
     }
 
-    /// A note for a failed step of the paper's explicit coupling: its stability limit, about `mu h / E` with
-    /// `h` the smallest element height and `E` the stiffest membrane's modulus.
-    fn explicit_limit_hint(&self) -> String {
-        if self.plan.coupling != CouplingKind::Explicit || self.capsules.is_empty() {
-            return String::new();
-        }
-        let problem = &self.fluid.problem;
-        let geometry = &problem.mesh.geometry;
-        let h = 2.0 * geometry.half_height_m(geometry.throat_centre_m) / problem.mesh.ny as f64;
-        let modulus = self.capsules.iter().map(|c| c.membrane.modulus_n_per_m()).fold(0.0, f64::max);
-        let limit = problem.params.viscosity * h / modulus;
-        format!(
-            "; the explicit coupling's step limit is of order mu h / E = {limit:.1e} s here (h the throat's element \
-             height, E the stiffest modulus); use numerics.coupling = \"implicit\", or a numerics.time_step.dt_s \
-             of that order"
-        )
+    /// Notes for a failed step from the scene's numbers: each stability limit the scheme or the coupling it
+    /// forces is beyond (the explicit coupling's `mu h / E`, the explicit convection's `dt U^2 / nu`), with the
+    /// setting to change ([`crate::plan::Scales`]).
+    fn limit_hints(&self) -> String {
+        crate::plan::Scales::of(&self.scene).warnings(&self.plan).iter().map(|w| format!("; {w}")).collect()
     }
 }

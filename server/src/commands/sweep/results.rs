@@ -130,6 +130,7 @@ pub struct Row {
     pub restored_area_pct: Option<f64>,
     pub final_dp_vs_baseline_pct: Option<f64>,
     pub steps: Option<u64>,
+    pub rejected_steps: Option<u64>,
     pub mean_step_wall_ms: Option<f64>,
     pub numeric_factorisations: Option<u64>,
     pub wall_time_s: Option<f64>,
@@ -193,6 +194,7 @@ pub fn rows(sweep: &Sweep, data: &[CaseData]) -> Vec<Row> {
                 restored_area_pct: d.restored_area_pct,
                 final_dp_vs_baseline_pct: final_vs,
                 steps,
+                rejected_steps: summary.and_then(|s| s["counters"]["steps_rejected"].as_u64()),
                 mean_step_wall_ms: wall.zip(steps).filter(|(_, n)| *n > 0).map(|(w, n)| 1e3 * w / n as f64),
                 numeric_factorisations: summary.and_then(|s| s["counters"]["numeric_factorisations"].as_u64()),
                 wall_time_s: wall,
@@ -269,6 +271,7 @@ const COLUMNS: &[Column] = &[
         value: |r, d| num(r.final_dp_vs_baseline_pct, d.map(|_| 3)),
     },
     Column { csv: "steps", md: "steps", value: |r, _| count(r.steps) },
+    Column { csv: "rejected_steps", md: "refused steps", value: |r, _| count(r.rejected_steps) },
     Column { csv: "mean_step_wall_ms", md: "mean step (ms)", value: |r, d| num(r.mean_step_wall_ms, d.map(|_| 1)) },
     Column {
         csv: "numeric_factorisations",
