@@ -115,7 +115,7 @@ fn error_paths(v: &Value) -> Vec<String> {
 }
 
 fn is_final(v: &Value) -> bool {
-    !matches!(v["status"].as_str().unwrap(), "queued" | "running" | "paused")
+    !matches!(v["status"].as_str().unwrap(), "queued" | "running" | "paused" | "stopping")
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -69,7 +69,7 @@ async fn mesh(ws: &mut Socket) -> Value {
 }
 
 fn is_final(status: &str) -> bool {
-    !matches!(status, "queued" | "running" | "paused")
+    !matches!(status, "queued" | "running" | "paused" | "stopping")
 }
 
 /// Every frame until the run's final status message.

@@ -247,7 +247,7 @@ class App {
       this.el.health.textContent = `capflow ${health.data.version} · ${health.data.cores} cores · up to ${health.data.max_concurrent_runs} runs at once`;
     }
     await this.refreshRuns();
-    const pick = ["running", "paused", "queued"].map((s) => this.runs.find((r) => r.status === s)).find(Boolean);
+    const pick = ["running", "paused", "stopping", "queued"].map((s) => this.runs.find((r) => r.status === s)).find(Boolean);
     const chosen = pick ?? this.runs[0];
     if (chosen) this.watch(chosen);
     else this.setStatusLine("No run yet: start one with the form.");

@@ -152,7 +152,7 @@ async fn read_every_frame(url: String) -> anyhow::Result<u64> {
             Message::Text(text) => {
                 let v: serde_json::Value = serde_json::from_str(&text)?;
                 let status = v["status"].as_str().unwrap_or("");
-                if v["type"] == "status" && !matches!(status, "queued" | "running" | "paused") {
+                if v["type"] == "status" && !matches!(status, "queued" | "running" | "paused" | "stopping") {
                     break;
                 }
             }
