@@ -331,8 +331,8 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
     use capflow_solver::fluid::{FluidSolver, NonlinearSettings, StepSystem};
     use capflow_solver::scene::CouplingKind;
     let scene = &sim.scene;
-    let nl = &scene.numerics.nonlinear;
-    let settings = NonlinearSettings { scheme: nl.scheme, tolerance: nl.tolerance, max_iterations: nl.max_iterations };
+    // The plan's settings: the scheme as it resolved the scene's choice.
+    let settings: NonlinearSettings = sim.plan.nonlinear;
     let capsule = &sim.capsules()[0];
     let h = 0.005;
     let [a0, a1, a2] = sim.history.coefficients(h);

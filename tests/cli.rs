@@ -366,6 +366,10 @@ fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
     // limit (it diverges at 0.14 s, docs/capsule.md); the warning names the setting and the step that would do.
     let mut fast = c4.clone();
     fast["inflow"]["flow_rate_mm2_per_s"] = json!(20.845);
+    // C4's "auto" scheme: the plan takes the linearly implicit one there, and nothing is beyond its limit.
+    let out = check(&fast);
+    assert!(out.contains("\"scheme\": \"linearly-implicit\"") && !out.contains("warning"), "{out}");
+    fast["numerics"]["nonlinear"]["scheme"] = json!("semi-implicit");
     let out = check(&fast);
     assert!(out.contains("Reynolds rho q / mu = 20.8") && out.contains("dt U^2 / nu = 26.4"), "{out}");
     assert!(out.contains("warning: the semi-implicit scheme") && out.contains("numerics.nonlinear.scheme"), "{out}");

@@ -40,8 +40,11 @@ fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
     // from x = 0.45 mm. Now the unstable steps are refused and taken in halves.
     let mut v = scene_json("c4.json");
     set(&mut v, "inflow.flow_rate_mm2_per_s", json!(20.845));
-    set(&mut v, "numerics.nonlinear.scheme", json!("linearly-implicit"));
     set(&mut v, "numerics.end_time_s", json!(0.25));
+    // C4's scheme is "auto": at this flow rate dt U^2 / nu = 26 is beyond the semi-implicit scheme's limit, and
+    // the plan takes the linearly implicit one.
+    let plan = capflow_solver::plan::Plan::from_scene(&scene(&v));
+    assert_eq!(plan.nonlinear.scheme, capflow_solver::scene::NonlinearScheme::LinearlyImplicit);
     let (outcome, records) = run(&v);
     println!(
         "{:?}: {}; peak {} Pa at {} s; {} steps refused; the capsule left at {:?} s",

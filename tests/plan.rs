@@ -125,3 +125,33 @@ fn the_plan_names_the_coupling_its_linear_system_and_what_is_written() {
     let plan = Plan::from_scene(&common::scene(&common::scene_json("no-capsule.json")));
     assert_eq!((plan.linear_system, plan.reference_solve, plan.capsules), (None, false, 0));
 }
+
+#[test]
+fn the_auto_scheme_is_semi_implicit_within_its_limit_and_linearly_implicit_beyond() {
+    use capflow_solver::plan::{scales, Plan};
+    use capflow_solver::scene::NonlinearScheme;
+    let scheme = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = common::scene_json("c4.json");
+        assert_eq!(v["numerics"]["nonlinear"]["scheme"], "auto");
+        edit(&mut v);
+        let scene = common::scene(&v);
+        (Plan::from_scene(&scene).nonlinear.scheme, scales::convection_number(&scene).unwrap())
+    };
+    // C4: dt U^2 / nu = 0.005 * (1.5 * 2.0845e-6 / 0.43e-3)^2 / 1e-6 = 0.264, within the limit of 2.
+    let (s, c) = scheme(&|_| {});
+    assert_eq!(s, NonlinearScheme::SemiImplicit);
+    assert!((c - 0.2644).abs() < 1e-3, "{c}");
+    // Three times the flow rate: nine times the number, 2.38, beyond it.
+    let (s, c) = scheme(&|v| common::set(v, "inflow.flow_rate_mm2_per_s", json!(3.0 * 2.0845)));
+    assert_eq!(s, NonlinearScheme::LinearlyImplicit);
+    assert!(c > scales::SEMI_IMPLICIT_LIMIT, "{c}");
+    // The same at a step small enough (2 ms): semi-implicit again.
+    let (s, _) = scheme(&|v| {
+        common::set(v, "inflow.flow_rate_mm2_per_s", json!(3.0 * 2.0845));
+        common::set(v, "numerics.time_step", json!({"kind": "fixed", "dt_s": 0.002}));
+    });
+    assert_eq!(s, NonlinearScheme::SemiImplicit);
+    // Stokes flow has no convection to treat: Newton, as a scheme that is not given.
+    let (s, _) = scheme(&|v| common::set(v, "fluid.model", json!("stokes")));
+    assert_eq!(s, NonlinearScheme::Newton);
+}

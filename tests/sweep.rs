@@ -294,9 +294,9 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
         }
     }
     // What must hold: the Table 1 case and the stiff E = 0.1 one complete with their area held; the paper's
-    // explicit coupling at 5 ms fails naming its limit; ten times the flow rate with the semi-implicit scheme
-    // fails naming the scheme to use, and completes with it.
-    for case in ["C4", "E0.1", "Re20-linearly-implicit"] {
+    // explicit coupling at 5 ms fails naming its limit; ten times the flow rate completes with the scheme the
+    // plan chooses, and with the semi-implicit one forced fails naming the scheme to use.
+    for case in ["C4", "E0.1", "Re20"] {
         assert_eq!(status(case), "completed", "{case}");
     }
     let c4 = rows.iter().find(|r| cell(&header, r, "case") == "C4").unwrap();
@@ -304,6 +304,8 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
     assert!((number(&header, c4, "peak_dp_pa") - 21.64).abs() < 0.01, "C4's peak as in the Table 1 sweep");
     assert_eq!(status("explicit-coupling"), "failed");
     assert!(report.lines().any(|l| l.starts_with("- explicit-coupling (failed)") && l.contains("mu h / E")));
-    assert_eq!(status("Re20"), "failed");
-    assert!(report.lines().any(|l| l.starts_with("- Re20 (failed)") && l.contains("\"linearly-implicit\"")));
+    assert_eq!(status("Re20-semi-implicit"), "failed");
+    assert!(report
+        .lines()
+        .any(|l| l.starts_with("- Re20-semi-implicit (failed)") && l.contains("\"linearly-implicit\"")));
 }

@@ -71,7 +71,7 @@ fn check(path: &Path) -> anyhow::Result<ExitCode> {
     };
     let plan = capflow_solver::plan::Plan::from_scene(&scene);
     outln!("{} is valid. Plan:\n{}", path.display(), serde_json::to_string_pretty(&plan)?);
-    let scales = capflow_solver::plan::Scales::of(&scene);
+    let scales = capflow_solver::plan::Scales::of(&scene, &plan);
     outln!("{}", describe_scales(&scales));
     for w in scales.warnings(&plan) {
         outln!("warning: {w}");

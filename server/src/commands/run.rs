@@ -94,7 +94,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     }
     let name = if scene.name.is_empty() { "run".to_string() } else { scene.name.clone() };
     let out = args.out.unwrap_or_else(|| PathBuf::from("runs").join(&name));
-    for w in capflow_solver::plan::Scales::of(&scene).warnings(&capflow_solver::plan::Plan::from_scene(&scene)) {
+    let plan = capflow_solver::plan::Plan::from_scene(&scene);
+    for w in capflow_solver::plan::Scales::of(&scene, &plan).warnings(&plan) {
         eprintln!("capflow run: warning: {w}");
     }
     let mut sim = Simulation::new(scene);

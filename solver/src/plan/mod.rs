@@ -13,7 +13,7 @@ pub use scales::Scales;
 
 use crate::coupling::LinearSystem;
 use crate::fluid::NonlinearSettings;
-use crate::scene::{CouplingKind, FlowModel, Scene, TimeStepSpec};
+use crate::scene::{CouplingKind, FlowModel, NonlinearScheme, Scene, TimeStepSpec};
 use serde::{Deserialize, Serialize};
 
 /// How the time axis is treated.
@@ -82,19 +82,23 @@ impl Plan {
         let inertia = scene.fluid.model == FlowModel::NavierStokes;
         let nl = &scene.numerics.nonlinear;
         let with_capsules = capsules > 0;
+        let scheme = nl.scheme.scheme().unwrap_or_else(|| {
+            let timed = time != TimeTreatment::Steady;
+            match scales::convection_number(scene) {
+                Some(c) if inertia && timed && c <= scales::SEMI_IMPLICIT_LIMIT => NonlinearScheme::SemiImplicit,
+                Some(_) if inertia && timed => NonlinearScheme::LinearlyImplicit,
+                _ => NonlinearScheme::Newton,
+            }
+        });
         Plan {
             inertia,
             time,
             time_step: scene.numerics.time_step.clone(),
             end_time_s: scene.numerics.end_time_s,
-            nonlinear: NonlinearSettings {
-                scheme: nl.scheme,
-                tolerance: nl.tolerance,
-                max_iterations: nl.max_iterations,
-            },
+            nonlinear: NonlinearSettings { scheme, tolerance: nl.tolerance, max_iterations: nl.max_iterations },
             capsules,
             coupling: scene.numerics.coupling,
-            linear_system: with_capsules.then(|| LinearSystem::for_fluid(inertia, nl.scheme)),
+            linear_system: with_capsules.then(|| LinearSystem::for_fluid(inertia, scheme)),
             wall_contact_range_elements: (with_capsules && scene.numerics.wall_contact_range > 0.0)
                 .then_some(scene.numerics.wall_contact_range),
             reference_solve: with_capsules,

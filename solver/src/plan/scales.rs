@@ -43,28 +43,18 @@ pub struct Scales {
 }
 
 impl Scales {
-    /// The numbers of `scene`.
-    pub fn of(scene: &Scene) -> Self {
+    /// The numbers of `scene`, run as `plan` says.
+    pub fn of(scene: &Scene, plan: &Plan) -> Self {
+        let (velocity, element) = velocity_and_element(scene);
         let geometry = scene.channel.geometry();
-        let (nx, ny) = scene.numerics.mesh.elements();
-        let height_m = geometry.height_m;
-        let gap_m = 2.0 * geometry.half_height_m(geometry.throat_centre_m);
-        let q = scene.inflow.mean_velocity_m_per_s(height_m) * height_m;
-        let walls = scene.walls.top_velocity_m_per_s().abs().max(scene.walls.bottom_velocity_m_per_s().abs());
-        let velocity = (1.5 * q / gap_m).max(walls);
-        let element = (gap_m / ny as f64).min(geometry.length_m / nx as f64);
+        let q = scene.inflow.mean_velocity_m_per_s(geometry.height_m) * geometry.height_m;
         let (mu, rho) = (scene.fluid.viscosity_pa_s, scene.fluid.density_kg_per_m3);
         let moduli: Vec<f64> = scene.capsules.iter().map(|c| c.membrane.modulus_n_per_m).collect();
         let radius = |shape: &ShapeSpec| match *shape {
             ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => 0.5e-3 * diameter_mm,
             ShapeSpec::Ellipse { major_axis_mm, minor_axis_mm, .. } => 0.5e-3 * (major_axis_mm * minor_axis_mm).sqrt(),
         };
-        let dt = match scene.numerics.time_step {
-            TimeStepSpec::Fixed { dt_s } => Some(dt_s),
-            TimeStepSpec::Adaptive { max_dt_s, .. } => Some(max_dt_s),
-        }
-        .filter(|_| !Plan::from_scene(scene).is_steady());
-        let inertia = Plan::from_scene(scene).inertia;
+        let dt = step(scene).filter(|_| !plan.is_steady());
         let stiffest = moduli.iter().copied().fold(0.0, f64::max);
         Scales {
             velocity_m_per_s: velocity,
@@ -74,7 +64,7 @@ impl Scales {
             relaxation_s: scene.capsules.iter().zip(&moduli).map(|(c, e)| mu * radius(&c.shape) / e).collect(),
             dt_s: dt,
             courant: dt.map(|dt| velocity * dt / element),
-            convection: dt.filter(|_| inertia).map(|dt| dt * velocity * velocity * rho / mu),
+            convection: dt.filter(|_| plan.inertia).map(|dt| dt * velocity * velocity * rho / mu),
             explicit_coupling_limit_s: (stiffest > 0.0).then(|| mu * element / stiffest),
         }
     }
@@ -104,4 +94,29 @@ impl Scales {
         }
         w
     }
+}
+
+/// The largest speed expected (m/s) and the smallest element side (m) of `scene`.
+fn velocity_and_element(scene: &Scene) -> (f64, f64) {
+    let geometry = scene.channel.geometry();
+    let (nx, ny) = scene.numerics.mesh.elements();
+    let gap_m = 2.0 * geometry.half_height_m(geometry.throat_centre_m);
+    let q = scene.inflow.mean_velocity_m_per_s(geometry.height_m) * geometry.height_m;
+    let walls = scene.walls.top_velocity_m_per_s().abs().max(scene.walls.bottom_velocity_m_per_s().abs());
+    ((1.5 * q / gap_m).max(walls), (gap_m / ny as f64).min(geometry.length_m / nx as f64))
+}
+
+/// The step (s): the fixed step, or the adaptive step's largest.
+fn step(scene: &Scene) -> Option<f64> {
+    Some(match scene.numerics.time_step {
+        TimeStepSpec::Fixed { dt_s } => dt_s,
+        TimeStepSpec::Adaptive { max_dt_s, .. } => max_dt_s,
+    })
+}
+
+/// `dt U^2 / nu` of the scene's step, whether or not it has inertia (for the plan's choice of scheme).
+pub fn convection_number(scene: &Scene) -> Option<f64> {
+    let (velocity, _) = velocity_and_element(scene);
+    let nu = scene.fluid.viscosity_pa_s / scene.fluid.density_kg_per_m3;
+    step(scene).map(|dt| dt * velocity * velocity / nu)
 }

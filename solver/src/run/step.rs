@@ -456,6 +456,6 @@ impl Simulation {
     /// forces is beyond (the explicit coupling's `mu h / E`, the explicit convection's `dt U^2 / nu`), with the
     /// setting to change ([`crate::plan::Scales`]).
     fn limit_hints(&self) -> String {
-        crate::plan::Scales::of(&self.scene).warnings(&self.plan).iter().map(|w| format!("; {w}")).collect()
+        crate::plan::Scales::of(&self.scene, &self.plan).warnings(&self.plan).iter().map(|w| format!("; {w}")).collect()
     }
 }

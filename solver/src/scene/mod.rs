@@ -63,7 +63,9 @@ pub use capsule::{CapsuleSpec, MembraneLawKind, MembraneSpec, PointsSpec};
 pub use channel::{ChannelSpec, ThroatSpec};
 pub use error::{SceneError, SceneErrors};
 pub use flow::{FlowModel, FluidSpec, InflowSpec, RampKind, RampSpec, WallsSpec};
-pub use numerics::{CouplingKind, MeshSpec, NonlinearScheme, NonlinearSpec, NumericsSpec, Resolution, TimeStepSpec};
+pub use numerics::{
+    CouplingKind, MeshSpec, NonlinearScheme, NonlinearSpec, NumericsSpec, Resolution, SchemeChoice, TimeStepSpec,
+};
 pub use output::OutputSpec;
 pub use shape::ShapeSpec;
 

@@ -331,12 +331,42 @@ pub enum NonlinearScheme {
     SemiImplicit,
 }
 
+/// The scheme a scene asks for: one of the schemes, or `"auto"`, the plan's choice from the scene's numbers
+/// ([`crate::plan::Scales`]): with inertia in a time loop, the semi-implicit scheme while its explicit
+/// convection is within its limit (`dt U^2 / nu` at most [`crate::plan::scales::SEMI_IMPLICIT_LIMIT`]), the
+/// linearly implicit one beyond; Newton otherwise (a steady solve, Stokes flow).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SchemeChoice {
+    /// The plan chooses (`"auto"`).
+    Auto,
+    /// Full Newton iteration (`"newton"`), the default.
+    #[default]
+    Newton,
+    /// One linear solve per step (`"linearly-implicit"`).
+    LinearlyImplicit,
+    /// The convective term explicit (`"semi-implicit"`).
+    SemiImplicit,
+}
+
+impl SchemeChoice {
+    /// The scheme asked for, `None` for the plan's choice.
+    pub fn scheme(self) -> Option<NonlinearScheme> {
+        match self {
+            SchemeChoice::Auto => None,
+            SchemeChoice::Newton => Some(NonlinearScheme::Newton),
+            SchemeChoice::LinearlyImplicit => Some(NonlinearScheme::LinearlyImplicit),
+            SchemeChoice::SemiImplicit => Some(NonlinearScheme::SemiImplicit),
+        }
+    }
+}
+
 /// The nonlinear solver of each time step.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct NonlinearSpec {
-    /// Scheme; Newton by default.
-    pub scheme: NonlinearScheme,
+    /// Scheme; Newton by default, `"auto"` for the plan's choice.
+    pub scheme: SchemeChoice,
     /// Relative residual at which the iteration stops (dimensionless), 1e-8 by default.
     pub tolerance: f64,
     /// Iterations allowed per step before the step is rejected, 20 by default.
@@ -345,7 +375,7 @@ pub struct NonlinearSpec {
 
 impl Default for NonlinearSpec {
     fn default() -> Self {
-        NonlinearSpec { scheme: NonlinearScheme::default(), tolerance: 1e-8, max_iterations: 20 }
+        NonlinearSpec { scheme: SchemeChoice::default(), tolerance: 1e-8, max_iterations: 20 }
     }
 }
 
