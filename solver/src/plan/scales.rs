@@ -45,9 +45,7 @@ pub struct Scales {
 impl Scales {
     /// The numbers of `scene`, run as `plan` says.
     pub fn of(scene: &Scene, plan: &Plan) -> Self {
-        let (velocity, element) = velocity_and_element(scene);
-        let geometry = scene.channel.geometry();
-        let q = scene.inflow.mean_velocity_m_per_s(geometry.height_m) * geometry.height_m;
+        let (velocity, element, q) = velocity_element_and_flow_rate(scene);
         let (mu, rho) = (scene.fluid.viscosity_pa_s, scene.fluid.density_kg_per_m3);
         let moduli: Vec<f64> = scene.capsules.iter().map(|c| c.membrane.modulus_n_per_m).collect();
         let radius = |shape: &ShapeSpec| match *shape {
@@ -64,7 +62,7 @@ impl Scales {
             relaxation_s: scene.capsules.iter().zip(&moduli).map(|(c, e)| mu * radius(&c.shape) / e).collect(),
             dt_s: dt,
             courant: dt.map(|dt| velocity * dt / element),
-            convection: dt.filter(|_| plan.inertia).map(|dt| dt * velocity * velocity * rho / mu),
+            convection: convection_number(scene).filter(|_| plan.inertia && dt.is_some()),
             explicit_coupling_limit_s: (stiffest > 0.0).then(|| mu * element / stiffest),
         }
     }
@@ -96,14 +94,15 @@ impl Scales {
     }
 }
 
-/// The largest speed expected (m/s) and the smallest element side (m) of `scene`.
-fn velocity_and_element(scene: &Scene) -> (f64, f64) {
+/// The largest speed expected (m/s), the smallest element side (m) and the flow rate per unit depth (m^2/s) of
+/// `scene`.
+fn velocity_element_and_flow_rate(scene: &Scene) -> (f64, f64, f64) {
     let geometry = scene.channel.geometry();
     let (nx, ny) = scene.numerics.mesh.elements();
     let gap_m = 2.0 * geometry.half_height_m(geometry.throat_centre_m);
     let q = scene.inflow.mean_velocity_m_per_s(geometry.height_m) * geometry.height_m;
     let walls = scene.walls.top_velocity_m_per_s().abs().max(scene.walls.bottom_velocity_m_per_s().abs());
-    ((1.5 * q / gap_m).max(walls), (gap_m / ny as f64).min(geometry.length_m / nx as f64))
+    ((1.5 * q / gap_m).max(walls), (gap_m / ny as f64).min(geometry.length_m / nx as f64), q)
 }
 
 /// The step (s): the fixed step, or the adaptive step's largest.
@@ -116,7 +115,7 @@ fn step(scene: &Scene) -> Option<f64> {
 
 /// `dt U^2 / nu` of the scene's step, whether or not it has inertia (for the plan's choice of scheme).
 pub fn convection_number(scene: &Scene) -> Option<f64> {
-    let (velocity, _) = velocity_and_element(scene);
+    let (velocity, _, _) = velocity_element_and_flow_rate(scene);
     let nu = scene.fluid.viscosity_pa_s / scene.fluid.density_kg_per_m3;
     step(scene).map(|dt| dt * velocity * velocity / nu)
 }

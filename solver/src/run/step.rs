@@ -322,8 +322,8 @@ impl Simulation {
                     p[1] * 1e3
                 ));
             }
-            let (before, after) =
-                (capsule.membrane.diagnostics().area_m2, crate::membrane::curve::signed_area(new).abs());
+            let area = |p: &[[f64; 2]]| crate::membrane::curve::signed_area(p).abs();
+            let (before, after) = (area(capsule.membrane.points()), area(new));
             if (after - before).abs() > MAX_AREA_CHANGE_PER_STEP * capsule.initial_area_m2() {
                 return Err(format!(
                     "capsule {}'s area changed by {:.2}% of its initial area in one step of {:.3e} s (at most {}%)",
