@@ -13,7 +13,7 @@
 //! for any fluid part (Newton's or Oseen's unsymmetric `J_f` included). Its pattern changes whenever a point
 //! enters another element or the membrane is refined, so the symbolic analysis is redone then (and counted).
 
-use super::step::{band, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep};
+use super::step::{band, capsule_pressure_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep};
 use crate::fem::element::Q2_NODES;
 use crate::fem::SparsityPattern;
 use crate::fluid::{Convection, FluidSolver, SolveError};
@@ -175,24 +175,11 @@ impl CoupledSystem for BorderedSystem {
             offset += stencils.len();
         }
         // The capsules' pressures and their no-flux constraints.
-        for (ci, g) in it.flux.iter().enumerate() {
-            let r = n_f + n_m + ci;
-            let mut outflow = 0.0;
-            for &(dof, w) in g {
-                outflow += w * it.u[dof];
-                if !d(dof) {
-                    // Momentum row `dof`, column `p_c`; constraint row `p_c`, column `dof`.
-                    f[dof] -= w * it.pc[ci];
-                    if it.assemble {
-                        values[pattern.position(dof, r)] -= w;
-                        values[pattern.position(r, dof)] -= w;
-                    }
-                }
-            }
-            // The residual counts the flux of every dof, the prescribed ones included (they are part of the
-            // iterate); the Jacobian row only the free ones, whose updates are the unknowns.
-            f[r] = -outflow;
-        }
+        // Momentum row `dof`, column `p_c`; constraint row `p_c`, column `dof`.
+        capsule_pressure_terms(it, f, n_f + n_m, d, |dof, r, w| {
+            values[pattern.position(dof, r)] -= w;
+            values[pattern.position(r, dof)] -= w;
+        });
         problem.free_residual_norm(f)
     }
 

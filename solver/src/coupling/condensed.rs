@@ -30,7 +30,7 @@
 //! with the capsules' pressures last, so a change of pattern costs a symbolic factorisation but no new
 //! ordering.
 
-use super::step::{band, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep};
+use super::step::{band, capsule_pressure_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep};
 use crate::fem::element::Q2_NODES;
 use crate::fem::{SparsityPattern, SymmetricElimination};
 use crate::fluid::{FluidSolver, SolveError};
@@ -130,20 +130,8 @@ impl CoupledSystem for CondensedSystem {
                 values[p] = fluid_upper[k];
             }
         }
-        for (ci, g) in it.flux.iter().enumerate() {
-            let col = n_f + ci;
-            let mut outflow = 0.0;
-            for &(dof, w) in g {
-                outflow += w * it.u[dof];
-                if !d(dof) {
-                    f[dof] -= w * it.pc[ci];
-                    if it.assemble {
-                        values[upper.position(dof, col)] -= w;
-                    }
-                }
-            }
-            f[col] = -outflow;
-        }
+        // The upper triangle only: momentum row `dof`, column `p_c`.
+        capsule_pressure_terms(it, f, n_f, d, |dof, col, w| values[upper.position(dof, col)] -= w);
         let norm = problem.free_residual_norm(f);
         // The eliminated positions: f_u += B K f_x / c (f is negated before the solve), matrix -B K B^T / c.
         let mut pairs: BTreeMap<(Element, Element), Box<PairBlock>> = BTreeMap::new();

@@ -464,6 +464,35 @@ fn kinematic_residuals(step: &MembraneStep, u: &[f64]) -> Vec<Vec<[f64; 2]>> {
         .collect()
 }
 
+/// The capsules' pressures and their no-flux constraints, for both linear systems: `-G p_c` added to the
+/// momentum rows of `f` (not the Dirichlet rows `d` names), the constraint residual `-G . u` written to row
+/// `first_row + c` of capsule `c`, and, when the iterate assembles, `entry(dof, row, w)` called for each free
+/// entry `w` of `G` so the system stores `-w` where its layout keeps it. The residual counts the flux of every
+/// dof, the prescribed ones included (they are part of the iterate); the Jacobian only the free ones, whose
+/// updates are the unknowns.
+pub(crate) fn capsule_pressure_terms(
+    it: &Iterate,
+    f: &mut [f64],
+    first_row: usize,
+    d: impl Fn(usize) -> bool,
+    mut entry: impl FnMut(usize, usize, f64),
+) {
+    for (ci, g) in it.flux.iter().enumerate() {
+        let row = first_row + ci;
+        let mut outflow = 0.0;
+        for &(dof, w) in g {
+            outflow += w * it.u[dof];
+            if !d(dof) {
+                f[dof] -= w * it.pc[ci];
+                if it.assemble {
+                    entry(dof, row, w);
+                }
+            }
+        }
+        f[row] = -outflow;
+    }
+}
+
 /// Adds `-B F` to the momentum rows of `f` (not the Dirichlet rows `d` names).
 pub(crate) fn spread_forces(it: &Iterate, f: &mut [f64], d: impl Fn(usize) -> bool) {
     for (stencils, forces) in it.step.stencils.iter().zip(it.forces) {
