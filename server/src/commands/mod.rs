@@ -91,12 +91,21 @@ pub fn describe_scales(s: &capflow_solver::plan::Scales) -> String {
         format!("  Reynolds rho q / mu = {:.3}", s.reynolds),
     ];
     for (i, (ca, t)) in s.capillary.iter().zip(&s.relaxation_s).enumerate() {
-        lines.push(format!("  capsule {}: capillary mu U / E = {ca:.3e}, relaxation mu R / E = {t:.3e} s", i + 1));
+        let mut line = format!("  capsule {}: capillary mu U / E = {ca:.3e}, relaxation mu R / E = {t:.3e} s", i + 1);
+        if let (Some(oh), Some(u)) = (s.ohnesorge.get(i), s.relaxation_speed_m_per_s.get(i)) {
+            if *u > 0.0 {
+                line.push_str(&format!(", Ohnesorge {oh:.3e}, relaxation speed {:.4} mm/s", u * 1e3));
+            }
+        }
+        lines.push(line);
     }
     if let Some(dt) = s.dt_s {
         let mut line = format!("  step dt = {dt:.3e} s: Courant U dt / h = {:.3}", s.courant.unwrap_or_default());
         if let Some(c) = s.convection {
             line.push_str(&format!(", dt U^2 / nu = {c:.3}"));
+        }
+        if let Some(c) = s.relaxation_convection.filter(|c| *c > 0.0) {
+            line.push_str(&format!(", dt U_r^2 / nu = {c:.3} (relaxation)"));
         }
         if let Some(l) = s.explicit_coupling_limit_s {
             line.push_str(&format!(", explicit coupling limit mu h / E = {l:.1e} s"));

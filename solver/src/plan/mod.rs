@@ -84,6 +84,11 @@ impl Plan {
         let with_capsules = capsules > 0;
         let scheme = nl.scheme.scheme().unwrap_or_else(|| {
             let timed = time != TimeTreatment::Steady;
+            // A capsule relaxing faster than the step from its initial shape needs the full convection
+            // (see `scales`); the inflow's own speed decides otherwise.
+            if inertia && timed && scales::relaxation_number(scene).is_some_and(|r| r > scales::SEMI_IMPLICIT_LIMIT) {
+                return NonlinearScheme::Newton;
+            }
             match scales::convection_number(scene) {
                 Some(c) if inertia && timed && c <= scales::SEMI_IMPLICIT_LIMIT => NonlinearScheme::SemiImplicit,
                 Some(_) if inertia && timed => NonlinearScheme::LinearlyImplicit,

@@ -11,7 +11,18 @@
 //!   one or less (an advection-diffusion bound; `nu = mu / rho`). C4 has 0.27 at 5 ms and runs; C4 at ten times
 //!   its flow rate has 26 and fails at 0.14 s (`tests/hard_cases.rs` runs it with the linearly implicit scheme).
 //! - The paper's explicit coupling needs `dt` below about `mu h / E` (the membrane's force taken at `X_n`).
+//! - A capsule that starts away from its equilibrium (a prestressed membrane, the paper's law `T = E lambda`,
+//!   on a non-circular outline) drives its own flow as it relaxes, whatever the inflow. Its speed is its initial
+//!   Taylor deformation `D` times the smaller of the viscous-capillary speed `T0 / mu` and the
+//!   inertial-capillary speed `sqrt(T0 / (rho R))` (`T0` the tension at rest); the Ohnesorge number
+//!   `mu / sqrt(rho T0 R)` says which (below 1, inertia: the membrane rings and the flow is fast). The
+//!   ellipse of 0.8 x 0.4 mm with E = 0.1 N/m in still water has `D` = 0.33, `Oh` = 0.006, a speed of about
+//!   0.2 m/s and `dt U^2 / nu` = 180 at 5 ms: the semi-implicit scheme folds it at the first step, the linearly
+//!   implicit one (convecting with the extrapolated velocity of a transient faster than the step) pushes it
+//!   through the inlet within 9 ms, Newton's method on the full convection runs it (measured with
+//!   `capflow run`, `assets/sweeps/stability.json`'s ellipse cases).
 
+use crate::membrane::{Membrane, StretchLaw, TensionLaw};
 use crate::plan::Plan;
 use crate::scene::{CouplingKind, NonlinearScheme, Scene, ShapeSpec, TimeStepSpec};
 use serde::Serialize;
@@ -40,6 +51,13 @@ pub struct Scales {
     pub convection: Option<f64>,
     /// The explicit coupling's step limit `mu h / E` (s) for the stiffest membrane.
     pub explicit_coupling_limit_s: Option<f64>,
+    /// Each capsule's Ohnesorge number `mu / sqrt(rho T0 R)` (`T0` its tension at rest; infinite without).
+    pub ohnesorge: Vec<f64>,
+    /// Each capsule's relaxation speed (m/s): its initial deformation times the smaller of `T0 / mu` and
+    /// `sqrt(T0 / (rho R))`; 0 for a capsule that starts at rest in its equilibrium.
+    pub relaxation_speed_m_per_s: Vec<f64>,
+    /// `dt U_r^2 / nu` of the fastest relaxation speed `U_r` (with inertia).
+    pub relaxation_convection: Option<f64>,
 }
 
 impl Scales {
@@ -54,6 +72,7 @@ impl Scales {
         };
         let dt = step(scene).filter(|_| !plan.is_steady());
         let stiffest = moduli.iter().copied().fold(0.0, f64::max);
+        let relaxation = relaxation_speeds(scene);
         Scales {
             velocity_m_per_s: velocity,
             element_m: element,
@@ -64,6 +83,9 @@ impl Scales {
             courant: dt.map(|dt| velocity * dt / element),
             convection: convection_number(scene).filter(|_| plan.inertia && dt.is_some()),
             explicit_coupling_limit_s: (stiffest > 0.0).then(|| mu * element / stiffest),
+            ohnesorge: relaxation.iter().map(|r| r.0).collect(),
+            relaxation_speed_m_per_s: relaxation.iter().map(|r| r.1).collect(),
+            relaxation_convection: relaxation_number(scene).filter(|_| plan.inertia && dt.is_some()),
         }
     }
 
@@ -77,6 +99,17 @@ impl Scales {
                      mm/s, dt = {dt:.3e} s) is above {SEMI_IMPLICIT_LIMIT}: expect it to diverge; use \
                      numerics.nonlinear.scheme = \"linearly-implicit\", or a numerics.time_step.dt_s below {:.1e} s",
                     self.velocity_m_per_s * 1e3,
+                    dt * SEMI_IMPLICIT_LIMIT / c
+                ));
+            }
+        }
+        if let (Some(c), Some(dt)) = (self.relaxation_convection, self.dt_s) {
+            if plan.inertia && plan.nonlinear.scheme != NonlinearScheme::Newton && c > SEMI_IMPLICIT_LIMIT {
+                let speed = self.relaxation_speed_m_per_s.iter().copied().fold(0.0, f64::max);
+                w.push(format!(
+                    "a capsule relaxes from its initial shape at about {:.3} mm/s, and dt U^2 / nu = {c:.3} for it                      (dt = {dt:.3e} s) is above {SEMI_IMPLICIT_LIMIT}: the {} scheme convects with a velocity                      extrapolated across a transient faster than the step; expect it to fold the membrane; use                      numerics.nonlinear.scheme = \"newton\" (or \"auto\"), or a numerics.time_step.dt_s below                      {:.1e} s",
+                    speed * 1e3,
+                    plan.nonlinear.scheme.name(),
                     dt * SEMI_IMPLICIT_LIMIT / c
                 ));
             }
@@ -118,4 +151,33 @@ pub fn convection_number(scene: &Scene) -> Option<f64> {
     let (velocity, _, _) = velocity_element_and_flow_rate(scene);
     let nu = scene.fluid.viscosity_pa_s / scene.fluid.density_kg_per_m3;
     step(scene).map(|dt| dt * velocity * velocity / nu)
+}
+
+/// Each capsule's Ohnesorge number and relaxation speed (m/s), see the module docs.
+fn relaxation_speeds(scene: &Scene) -> Vec<(f64, f64)> {
+    let (mu, rho) = (scene.fluid.viscosity_pa_s, scene.fluid.density_kg_per_m3);
+    scene
+        .capsules
+        .iter()
+        .map(|c| {
+            let membrane = Membrane::from_spec(c);
+            let radius = (membrane.enclosed_area() / std::f64::consts::PI).sqrt();
+            let rest_tension = StretchLaw::from_spec(&c.membrane).tension(1.0);
+            if rest_tension <= 0.0 {
+                return (f64::INFINITY, 0.0);
+            }
+            // A polygon of a circle has a deformation of round-off.
+            let deformation = Some(membrane.diagnostics().taylor_deformation.abs()).filter(|d| *d > 1e-9).unwrap_or(0.0);
+            let speed = (rest_tension / mu).min((rest_tension / (rho * radius)).sqrt());
+            (mu / (rho * rest_tension * radius).sqrt(), deformation * speed)
+        })
+        .collect()
+}
+
+/// `dt U_r^2 / nu` of the scene's fastest relaxing capsule, whether or not it has inertia (for the plan's
+/// choice of scheme); `None` without a step.
+pub fn relaxation_number(scene: &Scene) -> Option<f64> {
+    let speed = relaxation_speeds(scene).iter().map(|r| r.1).fold(0.0, f64::max);
+    let nu = scene.fluid.viscosity_pa_s / scene.fluid.density_kg_per_m3;
+    step(scene).map(|dt| dt * speed * speed / nu)
 }

@@ -331,10 +331,22 @@ pub enum NonlinearScheme {
     SemiImplicit,
 }
 
+impl NonlinearScheme {
+    /// The scheme's name in a scene file.
+    pub fn name(&self) -> &'static str {
+        match self {
+            NonlinearScheme::Newton => "newton",
+            NonlinearScheme::LinearlyImplicit => "linearly-implicit",
+            NonlinearScheme::SemiImplicit => "semi-implicit",
+        }
+    }
+}
+
 /// The scheme a scene asks for: one of the schemes, or `"auto"`, the plan's choice from the scene's numbers
 /// ([`crate::plan::Scales`]): with inertia in a time loop, the semi-implicit scheme while its explicit
 /// convection is within its limit (`dt U^2 / nu` at most [`crate::plan::scales::SEMI_IMPLICIT_LIMIT`]), the
-/// linearly implicit one beyond; Newton otherwise (a steady solve, Stokes flow).
+/// linearly implicit one beyond; Newton when a capsule relaxes from its initial shape faster than that limit
+/// allows ([`crate::plan::scales`]), and otherwise (a steady solve, Stokes flow).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SchemeChoice {
