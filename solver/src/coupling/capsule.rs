@@ -11,10 +11,10 @@ use crate::fluid::FluidProblem;
 use crate::membrane::{Membrane, MembraneDiagnostics};
 use crate::mesh::Mesh;
 use crate::scene::CapsuleSpec;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-/// One capsule and its time history.
-#[derive(Clone, Debug)]
+/// One capsule and its time history (and, serialised, its part of a run's checkpoint).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Capsule {
     /// The membrane at `t_n` (points in m).
     pub membrane: Membrane,

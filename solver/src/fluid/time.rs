@@ -29,8 +29,9 @@ pub fn bdf_coefficients(h: f64, h_prev: Option<f64>) -> [f64; 3] {
     }
 }
 
-/// The solution history of the integrator: the last three accepted states and their times.
-#[derive(Clone, Debug, Default)]
+/// The solution history of the integrator: the last three accepted states and their times (serialised in a
+/// run's checkpoint).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct History {
     /// `(t_n, u_n)`, newest first, at most three.
     states: Vec<(f64, Vec<f64>)>,
@@ -74,6 +75,32 @@ impl History {
             None if self.steady_before_start => Some(&self.states[0].1),
             None => None,
         }
+    }
+
+    /// Why this history cannot be that of a problem with `n_dofs` unknowns, if it cannot (a history read back
+    /// from a checkpoint): one to three states of `n_dofs` finite values, their times decreasing.
+    ///
+    /// # Errors
+    /// The first thing wrong, in words.
+    pub fn check(&self, n_dofs: usize) -> Result<(), String> {
+        if self.states.is_empty() || self.states.len() > 3 {
+            return Err(format!("{} solution states, not 1 to 3", self.states.len()));
+        }
+        for (k, (t, u)) in self.states.iter().enumerate() {
+            if u.len() != n_dofs {
+                return Err(format!("solution state {k} has {} values, the problem {n_dofs} unknowns", u.len()));
+            }
+            if !t.is_finite() || u.iter().any(|v| !v.is_finite()) {
+                return Err(format!("solution state {k} is not finite"));
+            }
+        }
+        if self.states.windows(2).any(|w| w[1].0 >= w[0].0) {
+            return Err("the solution states' times do not decrease".into());
+        }
+        if self.last_step.is_some_and(|h| !(h.is_finite() && h > 0.0)) {
+            return Err("the last step size is not a positive number".into());
+        }
+        Ok(())
     }
 
     /// The size of the last accepted step (s), if any.

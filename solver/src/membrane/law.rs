@@ -26,7 +26,7 @@ pub trait TensionLaw {
 }
 
 /// The tension laws the scene can select, each with its modulus `E` (N/m).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum StretchLaw {
     /// The paper's eq. (5), `T = E λ`.
     Paper {

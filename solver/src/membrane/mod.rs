@@ -60,7 +60,7 @@ use curve::{add, mat_axpy, norm, outer, scale, sub, Mat2, IDENTITY};
 pub type JacobianBlock = (usize, usize, [[f64; 2]; 2]);
 
 /// The Lagrangian membrane of one capsule.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Membrane {
     /// Current positions `X_i` (m), counter-clockwise.
     points: Vec<[f64; 2]>,

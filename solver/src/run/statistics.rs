@@ -1,17 +1,24 @@
 //! The running figures of a run, updated once per accepted step: how many steps, the peak pressure drop, the
 //! extra pressure over the no-capsule reference, each capsule's extremes. The run's outcome, the log and the
-//! server read them here; nobody tracks them again.
+//! server read them here; nobody tracks them again. They are kept in a run's checkpoint, so that a resumed run's
+//! summary goes on counting where the checkpoint was written.
 
 use crate::coupling::CapsuleDiagnostics;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// What a run has done so far.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunStatistics {
     /// Accepted steps (the steady solve counts as one).
     pub steps: u64,
-    /// When the run started (wall clock).
+    /// When this process started the run, or resumed it (wall clock); not kept in a checkpoint.
+    #[serde(skip, default = "Instant::now")]
     pub started: Instant,
+    /// Wall time (s) spent on the run before [`RunStatistics::started`], by the processes that ran it up to the
+    /// checkpoint it was resumed from; 0 for a run started from t = 0.
+    #[serde(default)]
+    pub earlier_wall_time_s: f64,
     /// The largest pressure drop of the accepted steps (Pa) and its time (s).
     pub peak: Option<(f64, f64)>,
     /// The pressure drop of the last accepted step (Pa).
@@ -28,6 +35,7 @@ impl RunStatistics {
         RunStatistics {
             steps: 0,
             started: Instant::now(),
+            earlier_wall_time_s: 0.0,
             peak: None,
             last_pressure_drop_pa: 0.0,
             extra: None,
@@ -62,8 +70,9 @@ impl RunStatistics {
         }
     }
 
-    /// Wall-clock time since the run started (s).
+    /// Wall-clock time the run has taken so far (s): since it started, plus what it took before the checkpoint it
+    /// was resumed from.
     pub fn wall_time_s(&self) -> f64 {
-        self.started.elapsed().as_secs_f64()
+        self.earlier_wall_time_s + self.started.elapsed().as_secs_f64()
     }
 }
