@@ -12,7 +12,7 @@
 //!    and the step's record is returned for the observers.
 
 use super::{RunError, Simulation, StepRecord};
-use crate::coupling::{Capsule, MembraneStep, Stencil, WallContact};
+use crate::coupling::{Capsule, CapsuleDiagnostics, MembraneStep, Stencil, WallContact};
 use crate::fluid::time::History;
 use crate::fluid::{BoundaryData, SolveError, SolveReport, StepSystem};
 use crate::scene::{CouplingKind, TimeStepSpec};
@@ -69,6 +69,8 @@ struct Solution {
     report: SolveReport,
     /// Each capsule in the channel's new positions (m), not yet accepted.
     positions: Vec<Vec<[f64; 2]>>,
+    /// Each capsule in the channel's pressure `p_c` (Pa), not yet accepted.
+    pressures: Vec<f64>,
 }
 
 impl Simulation {
@@ -76,8 +78,18 @@ impl Simulation {
     ///
     /// # Errors
     /// [`RunError`] when no acceptable step can be found or the solution diverges; the state is then the last
-    /// accepted one.
+    /// accepted one, the size of the next step included (only the work counters count the failed tries), so a
+    /// checkpoint written then is the last good state.
     pub fn step(&mut self) -> Result<StepRecord, RunError> {
+        let dt_s = self.dt_s;
+        let result = self.try_step();
+        if result.is_err() {
+            self.dt_s = dt_s;
+        }
+        result
+    }
+
+    fn try_step(&mut self) -> Result<StepRecord, RunError> {
         if self.plan.is_steady() {
             return self.steady_solve();
         }
@@ -151,7 +163,7 @@ impl Simulation {
         let system = trial.system(self.velocity_scale);
         if !self.capsules.iter().any(Capsule::in_channel) {
             let (u, report) = self.fluid.solve(system, &self.plan.nonlinear)?;
-            return Ok(Solution { u, report, positions: Vec::new() });
+            return Ok(Solution { u, report, positions: Vec::new(), pressures: Vec::new() });
         }
         self.coupled_solve(trial)
     }
@@ -198,12 +210,9 @@ impl Simulation {
         };
         let kind = self.plan.linear_system.expect("a plan with capsules names its linear system");
         let system = trial.system(self.velocity_scale);
-        let (u, pc, report) = self.coupled.solve_by(kind, &mut self.fluid, system, &self.plan.nonlinear, step)?;
-        let slots = self.capsule_pressures.iter_mut().zip(&self.capsules).filter(|(_, c)| c.in_channel());
-        for ((slot, _), p) in slots.zip(pc) {
-            *slot = p;
-        }
-        Ok(Solution { u, report, positions: membranes.into_iter().map(|m| m.points().to_vec()).collect() })
+        let (u, pressures, report) =
+            self.coupled.solve_by(kind, &mut self.fluid, system, &self.plan.nonlinear, step)?;
+        Ok(Solution { u, report, positions: membranes.into_iter().map(|m| m.points().to_vec()).collect(), pressures })
     }
 
     /// Stage 4a: a step that failed (its solve, or its physical checks) is tried again at half the size, down
@@ -353,17 +362,21 @@ impl Simulation {
         Ok(())
     }
 
-    /// Stage 5: each capsule in the channel takes its new positions, or leaves the flow when it has reached
-    /// the outlet.
+    /// Stage 5: each capsule in the channel takes its new positions and pressure, or leaves the flow when it
+    /// has reached the outlet. All or none: when one capsule cannot take its positions, none has moved.
     fn move_capsules(&mut self, trial: &Trial, solution: &Solution) -> Result<(), RunError> {
         let t = trial.t + trial.h;
         let mesh = &self.fluid.problem.mesh;
         let made_up = solution.report.area_made_up_m2.iter().copied().chain(std::iter::repeat(0.0));
-        let in_channel = self.capsules.iter_mut().enumerate().filter(|(_, c)| c.in_channel());
-        for (((i, capsule), new), made_up) in in_channel.zip(&solution.positions).zip(made_up) {
+        let mut capsules = self.capsules.clone();
+        let mut pressures = self.capsule_pressures.clone();
+        let in_channel = capsules.iter_mut().zip(&mut pressures).enumerate().filter(|(_, (c, _))| c.in_channel());
+        for ((((i, (capsule, slot)), new), made_up), &p) in
+            in_channel.zip(&solution.positions).zip(made_up).zip(&solution.pressures)
+        {
             if Capsule::reaches_outlet(mesh, new) {
                 capsule.leave(t);
-                self.capsule_pressures[i] = 0.0;
+                *slot = 0.0;
                 continue;
             }
             capsule.accept(mesh, new.clone(), trial.h, made_up).map_err(|cause| RunError::CapsuleLeft {
@@ -371,7 +384,10 @@ impl Simulation {
                 capsule: i + 1,
                 cause,
             })?;
+            *slot = p;
         }
+        self.capsules = capsules;
+        self.capsule_pressures = pressures;
         Ok(())
     }
 
@@ -403,14 +419,7 @@ impl Simulation {
     fn record(&mut self, h: f64, dp: f64, report: &SolveReport, error: Option<f64>, rejected: u32) -> StepRecord {
         self.fluid.problem.counters.steps_accepted += 1;
         let t = self.time();
-        self.capsule_diagnostics = self
-            .capsules
-            .iter()
-            .zip(&self.capsule_pressures)
-            .enumerate()
-            .filter(|(_, (c, _))| c.in_channel())
-            .map(|(i, (c, &pc))| c.diagnostics(i + 1, &self.fluid.problem, self.history.current(), pc))
-            .collect();
+        self.capsule_diagnostics = self.current_capsule_diagnostics();
         let ramp_end_s = match &self.fluid.problem.boundary {
             BoundaryData::Channel(flow) => flow.ramp.end_time_s(),
             BoundaryData::Exact(_) => 0.0,
@@ -429,6 +438,17 @@ impl Simulation {
             wall_time_s: self.stats.wall_time_s(),
             capsules: self.capsule_diagnostics.clone(),
         }
+    }
+
+    /// The diagnostics of each capsule in the channel in the current state (SI units).
+    pub(super) fn current_capsule_diagnostics(&self) -> Vec<CapsuleDiagnostics> {
+        self.capsules
+            .iter()
+            .zip(&self.capsule_pressures)
+            .enumerate()
+            .filter(|(_, (c, _))| c.in_channel())
+            .map(|(i, (c, &pc))| c.diagnostics(i + 1, &self.fluid.problem, self.history.current(), pc))
+            .collect()
     }
 
     /// A note for a failed step when a membrane was under compression at the last accepted step: a law
