@@ -10,11 +10,15 @@
 //!   the capsules moved, the step recorded.
 //! * [`outcome`]: what a run reports: the step records, the outcome, the errors, the observers.
 //! * [`statistics`]: the running figures (steps, peak, extra pressure, the capsules' extremes).
+//! * [`checkpoint`]: the state a run keeps in its folder, and [`Simulation::from_checkpoint`], which continues
+//!   it.
 
+pub mod checkpoint;
 mod outcome;
 mod statistics;
 pub mod step;
 
+pub use checkpoint::{Checkpoint, CheckpointError, CHECKPOINT_FILE};
 pub use outcome::{CapsuleSummary, Observer, RunError, RunOutcome, RunStatus, StepRecord};
 pub use statistics::RunStatistics;
 
