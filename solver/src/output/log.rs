@@ -1,9 +1,13 @@
-//! The run folder: `log.csv`, `summary.json`, `scene.json`, and optionally `vtk/`.
+//! The run folder: `log.csv`, `summary.json`, `scene.json`, `checkpoint.json`, and optionally `vtk/`.
 //!
 //! The log is written and flushed row by row, and the summary is rewritten at the start, at most every
 //! [`SUMMARY_INTERVAL`] of wall time while the run goes (status `running` and the outcome so far) and at the end,
 //! so a run that is killed still leaves everything it computed, and a summary whose status says `running` tells
-//! that it was cut off and how far it had got. Users read millimetres and seconds; every column names its unit.
+//! that it was cut off and how far it had got. The checkpoint ([`crate::run::checkpoint`]) is written with the
+//! running summary, when its last write is long enough ago ([`CHECKPOINT_COST_FACTOR`]), and at the end whatever
+//! the outcome. A simulation restored from a checkpoint continues the folder: the log is cut back to the rows
+//! up to the checkpoint and goes on from there, and so does the VTK series. Users read millimetres and
+//! seconds; every column names its unit.
 //!
 //! The log's columns are defined once, in [`STEP_COLUMNS`] and [`CAPSULE_COLUMNS`]: name, number format and
 //! field of [`LogRow`]. The writer ([`LogRow::write`]) and the reader ([`LogTable::parse`]) both go through them.
@@ -11,7 +15,7 @@
 use super::vtk::{write_polylines_vtp, write_vtu, Field, PvdSeries, QuadMesh};
 use crate::fem::Q2_NODES;
 use crate::plan::Plan;
-use crate::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord};
+use crate::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord, CHECKPOINT_FILE};
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
@@ -22,6 +26,12 @@ use std::time::{Duration, Instant};
 /// The longest wall time between two rewrites of `summary.json` while a run goes: how much progress a killed
 /// run's summary can miss, against the cost of serialising the scene and the plan again.
 pub const SUMMARY_INTERVAL: Duration = Duration::from_secs(2);
+
+/// A running checkpoint is written with the running summary only once this many times the wall time of its
+/// last write has passed since then, so that writing checkpoints costs at most about 1% of a run whatever the
+/// size of its state: C4's (0.56 MB, 3 ms) goes with every summary, one of a few seconds on a fine mesh every
+/// few minutes.
+pub const CHECKPOINT_COST_FACTOR: u32 = 100;
 
 /// How a column's numbers are written: each quantity with the digits it carries.
 #[derive(Clone, Copy, Debug)]
@@ -381,6 +391,8 @@ pub struct RunFolder {
     frame_interval_s: f64,
     summary_interval: Duration,
     last_summary: Option<Instant>,
+    /// No running checkpoint before this ([`CHECKPOINT_COST_FACTOR`]).
+    next_checkpoint: Option<Instant>,
 }
 
 impl RunFolder {
@@ -388,7 +400,15 @@ impl RunFolder {
     pub fn new(dir: impl Into<PathBuf>, vtk: bool, frame_interval_s: f64) -> Self {
         let dir = dir.into();
         let vtk = vtk.then(|| (PvdSeries::new(dir.join("vtk").join("series.pvd")), f64::NEG_INFINITY));
-        RunFolder { dir, log: None, vtk, frame_interval_s, summary_interval: SUMMARY_INTERVAL, last_summary: None }
+        RunFolder {
+            dir,
+            log: None,
+            vtk,
+            frame_interval_s,
+            summary_interval: SUMMARY_INTERVAL,
+            last_summary: None,
+            next_checkpoint: None,
+        }
     }
 
     /// The same folder with `summary.json` rewritten at most every `interval` of wall time while the run goes
@@ -422,6 +442,52 @@ impl RunFolder {
         let tmp = self.dir.join("summary.json.tmp");
         std::fs::write(&tmp, text)?;
         std::fs::rename(tmp, self.dir.join("summary.json"))
+    }
+
+    /// Writes the checkpoint of `sim`'s current state ([`CHECKPOINT_FILE`]) and sets when the next running
+    /// one may be written.
+    fn write_checkpoint(&mut self, sim: &Simulation) -> std::io::Result<()> {
+        let start = Instant::now();
+        sim.checkpoint().write(&self.dir.join(CHECKPOINT_FILE))?;
+        let end = Instant::now();
+        self.next_checkpoint = Some(end + (end - start) * CHECKPOINT_COST_FACTOR);
+        Ok(())
+    }
+
+    /// Opens the log of a run resumed from a checkpoint at step `steps` for appending, cut back to its header
+    /// and the rows of the steps up to the checkpoint (the later ones, and a row a kill cut short, are done
+    /// again). Checks that those rows are there and that the last of them is the checkpoint's step.
+    fn reopen_log(&self, sim: &Simulation) -> std::io::Result<BufWriter<File>> {
+        let path = self.dir.join("log.csv");
+        let bad = |m: String| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{}: {m}", path.display()));
+        let text = std::fs::read(&path)?;
+        let steps = sim.statistics().steps;
+        let rows = usize::try_from(steps).map_err(|e| bad(e.to_string()))?;
+        let ends: Vec<usize> =
+            text.iter().enumerate().filter(|(_, b)| **b == b'\n').map(|(i, _)| i + 1).take(rows + 1).collect();
+        if ends.len() < rows + 1 {
+            return Err(bad(format!(
+                "it has {} complete rows, the checkpoint is at step {steps}",
+                ends.len().saturating_sub(1)
+            )));
+        }
+        let kept = std::str::from_utf8(&text[..ends[rows]]).map_err(|e| bad(e.to_string()))?;
+        let header = log_header(sim.capsules().len());
+        if kept.lines().next() != Some(header.as_str()) {
+            return Err(bad(format!("its header is not that of a run with {} capsules", sim.capsules().len())));
+        }
+        let table = LogTable::parse(kept).map_err(|e| bad(e.to_string()))?;
+        // The log's times have 9 decimals.
+        let t = (sim.time() * 1e9).round() / 1e9;
+        if let Some(last) = table.rows.last().filter(|r| r.step != steps || r.time_s != t) {
+            return Err(bad(format!(
+                "its row {steps} is step {} at t = {} s, the checkpoint step {steps} at t = {t} s",
+                last.step, last.time_s
+            )));
+        }
+        let file = std::fs::OpenOptions::new().append(true).open(&path)?;
+        file.set_len(ends[rows] as u64)?;
+        Ok(BufWriter::new(file))
     }
 
     fn write_vtk_frame(&mut self, sim: &Simulation, time_s: f64) -> std::io::Result<()> {
@@ -467,13 +533,28 @@ impl RunFolder {
 }
 
 impl Observer for RunFolder {
+    /// Starts the folder; a simulation that has taken steps already (restored from a checkpoint) continues
+    /// the log and the VTK series it finds there, from the checkpoint on.
     fn started(&mut self, sim: &Simulation) -> std::io::Result<()> {
         std::fs::create_dir_all(&self.dir)?;
         std::fs::write(self.dir.join("scene.json"), sim.scene.to_json_pretty())?;
-        let mut log = BufWriter::new(File::create(self.dir.join("log.csv"))?);
-        writeln!(log, "{}", log_header(sim.capsules().len()))?;
-        log.flush()?;
-        self.log = Some(log);
+        if sim.statistics().steps > 0 {
+            self.log = Some(self.reopen_log(sim)?);
+            if let Some((series, last)) = self.vtk.as_mut() {
+                *series = PvdSeries::resumed(series.path().to_path_buf(), sim.time())?;
+                *last = series.last_time_s().unwrap_or(f64::NEG_INFINITY);
+            }
+        } else {
+            // A checkpoint of an earlier run in this folder is not this run's.
+            match std::fs::remove_file(self.dir.join(CHECKPOINT_FILE)) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+                _ => {}
+            }
+            let mut log = BufWriter::new(File::create(self.dir.join("log.csv"))?);
+            writeln!(log, "{}", log_header(sim.capsules().len()))?;
+            log.flush()?;
+            self.log = Some(log);
+        }
         self.write_summary(sim, &sim.outcome(RunStatus::Running, "running"))
     }
 
@@ -486,16 +567,23 @@ impl Observer for RunFolder {
         // The last step's summary is written by `finished`, with the final status.
         let due = self.last_summary.is_none_or(|t| t.elapsed() >= self.summary_interval);
         if due && !sim.is_finished() {
+            if self.next_checkpoint.is_none_or(|t| Instant::now() >= t) {
+                self.write_checkpoint(sim)?;
+            }
             self.write_summary(sim, &sim.outcome(RunStatus::Running, "running"))?;
         }
         Ok(())
     }
 
+    /// Flushes the log and writes the last checkpoint (the last accepted step, whatever the outcome) and the
+    /// final summary; the summary is written even when the checkpoint cannot be.
     fn finished(&mut self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
         if let Some(log) = self.log.as_mut() {
             log.flush()?;
         }
-        self.write_summary(sim, outcome)
+        let checkpoint = self.write_checkpoint(sim);
+        self.write_summary(sim, outcome)?;
+        checkpoint
     }
 }
 
@@ -628,9 +716,9 @@ mod tests {
         };
         let s = summary("every-step");
         let (peak_pa, peak_time_s) = sim.peak_pressure_drop().unwrap();
-        // serde_json's default float parser can be one unit in the last place off (it is exact only with its
-        // `float_roundtrip` feature): the summary's numbers are compared to 1e-15.
-        let close = |a: f64, b: f64| (a - b).abs() <= 1e-15 * b.abs();
+        // serde_json reads its own shortest round-trip decimals back to the same bits (the workspace turns on
+        // its `float_roundtrip` feature, without which it can be one unit in the last place off).
+        let close = |a: f64, b: f64| a.to_bits() == b.to_bits();
         assert_eq!((s.status, s.steps), (RunStatus::Running, steps));
         assert!(close(s.time_s, sim.time()), "{} vs {}", s.time_s, sim.time());
         assert!(close(s.peak_pressure_drop_pa, peak_pa) && close(s.peak_time_s, peak_time_s), "{s:?}");

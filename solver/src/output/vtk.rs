@@ -257,6 +257,50 @@ impl PvdSeries {
         Self { path, entries: Vec::new() }
     }
 
+    /// The series an earlier run indexed at `path` (as [`PvdSeries::push`] writes it), kept up to the data
+    /// sets of time `until_s` (s) and rewritten so: a run resumed at `until_s` pushes the later ones again,
+    /// under the same file names. Without an index at `path`, an empty series.
+    ///
+    /// # Errors
+    /// When the index cannot be read, a `DataSet` line lacks an attribute or has a time that is not a
+    /// number, or the shortened index cannot be written.
+    pub fn resumed(path: PathBuf, until_s: f64) -> io::Result<Self> {
+        let text = match fs::read_to_string(&path) {
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Self::new(path)),
+            read => read?,
+        };
+        let bad = |m: String| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {m}", path.display()));
+        let mut entries = Vec::new();
+        let mut dropped = false;
+        for line in text.lines().filter(|l| l.trim_start().starts_with("<DataSet ")) {
+            let attribute = |name: &str| -> io::Result<&str> {
+                let key = format!(" {name}=\"");
+                let start = line.find(&key).ok_or_else(|| bad(format!("no {name} in {line:?}")))? + key.len();
+                let len = line[start..].find('"').ok_or_else(|| bad(format!("{name} unterminated in {line:?}")))?;
+                Ok(&line[start..start + len])
+            };
+            let time_s: f64 = attribute("timestep")?.parse().map_err(|e| bad(format!("timestep: {e}")))?;
+            let part: u32 = attribute("part")?.parse().map_err(|e| bad(format!("part: {e}")))?;
+            let file = unescape_xml(attribute("file")?);
+            if time_s <= until_s {
+                entries.push(PvdEntry { time_s, file, part });
+            } else {
+                dropped = true;
+            }
+        }
+        let series = Self { path, entries };
+        if dropped {
+            series.rewrite()?;
+        }
+        Ok(series)
+    }
+
+    /// The time of the last data set pushed (s), if any.
+    #[must_use]
+    pub fn last_time_s(&self) -> Option<f64> {
+        self.entries.last().map(|e| e.time_s)
+    }
+
     /// Location of the index file.
     #[must_use]
     pub fn path(&self) -> &Path {
@@ -486,6 +530,14 @@ fn escape_xml(text: &str) -> String {
     escaped
 }
 
+/// The text [`escape_xml`] escaped.
+fn unescape_xml(text: &str) -> String {
+    // `&amp;` last, so that an escaped entity (`&amp;lt;`) is not unescaped twice.
+    [("&lt;", "<"), ("&gt;", ">"), ("&quot;", "\""), ("&apos;", "'"), ("&amp;", "&")]
+        .iter()
+        .fold(text.to_string(), |t, (from, to)| t.replace(from, to))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -673,6 +725,29 @@ mod tests {
         assert!(data_sets[1].contains("file=\"frame_000001.vtu\""));
         assert!(data_sets[2].contains("timestep=\"0.1\" part=\"1\""));
         assert!(!dir.0.join("run.pvd.tmp").exists());
+    }
+
+    #[test]
+    fn a_resumed_series_keeps_its_data_sets_up_to_the_resume_and_goes_on() {
+        let dir = TempDir::new("pvd-resumed");
+        let path = dir.0.join("run.pvd");
+        assert!(PvdSeries::resumed(path.clone(), 1.0).unwrap().is_empty());
+        let mut series = PvdSeries::new(path.clone());
+        let times = [0.005, 0.1 + 0.2, 0.31, 0.4];
+        for (k, t) in times.iter().enumerate() {
+            series.push(*t, &format!("frame-{k}&<'\">.vtu"), 0).unwrap();
+            series.push(*t, &format!("membranes-{k}.vtp"), 1).unwrap();
+        }
+        let whole = fs::read_to_string(&path).unwrap();
+        let mut resumed = PvdSeries::resumed(path.clone(), times[1]).unwrap();
+        assert_eq!((resumed.len(), resumed.last_time_s()), (4, Some(times[1])));
+        // The index on disk is cut at once, so it never lists frames the resumed run has not written again.
+        assert_eq!(fs::read_to_string(&path).unwrap().matches("<DataSet").count(), 4);
+        for (k, t) in times.iter().enumerate().skip(2) {
+            resumed.push(*t, &format!("frame-{k}&<'\">.vtu"), 0).unwrap();
+            resumed.push(*t, &format!("membranes-{k}.vtp"), 1).unwrap();
+        }
+        assert_eq!(fs::read_to_string(&path).unwrap(), whole);
     }
 
     #[test]
