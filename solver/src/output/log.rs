@@ -4,8 +4,8 @@
 //! [`SUMMARY_INTERVAL`] of wall time while the run goes (status `running` and the outcome so far) and at the end,
 //! so a run that is killed still leaves everything it computed, and a summary whose status says `running` tells
 //! that it was cut off and how far it had got. The checkpoint ([`crate::run::checkpoint`]) is written with the
-//! running summary, when its last write is long enough ago ([`CHECKPOINT_COST_FACTOR`]), and at the end whatever
-//! the outcome. A simulation restored from a checkpoint continues the folder: the log is cut back to the rows
+//! summary after the first step, then with the running summary when its last write is long enough ago
+//! ([`CHECKPOINT_COST_FACTOR`]), and at the end whatever the outcome. A simulation restored from a checkpoint continues the folder: the log is cut back to the rows
 //! up to the checkpoint and goes on from there, and so does the VTK series. Users read millimetres and
 //! seconds; every column names its unit.
 //!
@@ -29,7 +29,7 @@ pub const SUMMARY_INTERVAL: Duration = Duration::from_secs(2);
 
 /// A running checkpoint is written with the running summary only once this many times the wall time of its
 /// last write has passed since then, so that writing checkpoints costs at most about 1% of a run whatever the
-/// size of its state: C4's (0.56 MB, 3 ms) goes with every summary, one of a few seconds on a fine mesh every
+/// size of its state: C4's (0.53 MB, 3 ms) goes with every summary, one of a few seconds on a fine mesh every
 /// few minutes.
 pub const CHECKPOINT_COST_FACTOR: u32 = 100;
 
@@ -564,12 +564,20 @@ impl Observer for RunFolder {
             log.flush()?;
         }
         self.write_vtk_frame(sim, r.time_s)?;
-        // The last step's summary is written by `finished`, with the final status.
-        let due = self.last_summary.is_none_or(|t| t.elapsed() >= self.summary_interval);
-        if due && !sim.is_finished() {
-            if self.next_checkpoint.is_none_or(|t| Instant::now() >= t) {
-                self.write_checkpoint(sim)?;
-            }
+        // The last step's summary and checkpoint are written by `finished`, with the final status.
+        if sim.is_finished() {
+            return Ok(());
+        }
+        let summary_due = self.last_summary.is_none_or(|t| t.elapsed() >= self.summary_interval);
+        // The first step's at once, so that a run cut off in its first seconds has a checkpoint too.
+        let checkpoint_due = match self.next_checkpoint {
+            None => true,
+            Some(t) => summary_due && Instant::now() >= t,
+        };
+        if checkpoint_due {
+            self.write_checkpoint(sim)?;
+        }
+        if summary_due || checkpoint_due {
             self.write_summary(sim, &sim.outcome(RunStatus::Running, "running"))?;
         }
         Ok(())
@@ -737,9 +745,9 @@ mod tests {
         assert_eq!(top.time_s, (peak_time_s * 1e9).round() / 1e9);
         // The peak is not simply the last step's dp (here it is the first step's, the start from rest).
         assert!(top.step < steps, "peak at step {}", top.step);
-        // Within the interval the summary is not rewritten: it still says the start.
+        // Within the interval the summary is rewritten only with the first step's checkpoint.
         let h = summary("hourly");
-        assert_eq!((h.status, h.steps, h.time_s), (RunStatus::Running, 0, 0.0));
+        assert_eq!((h.status, h.steps, h.time_s), (RunStatus::Running, 1, 0.005));
         std::fs::remove_dir_all(&base).unwrap();
     }
 }

@@ -22,13 +22,21 @@
 //! with its `float_roundtrip` feature (the workspace turns it on), reads it back to the same bits, so the
 //! state read back is the state written. Every value is finite: a step whose solution is not is refused.
 //! It is written through a temporary file, synced, then renamed, so a reader (or a resume after a kill)
-//! sees a whole checkpoint or the previous one, never half of one. The run folder
-//! ([`crate::output::RunFolder`]) writes it together with the running summary, so a killed run's summary
-//! says where its checkpoint is, but at most once per [`crate::output::log::CHECKPOINT_COST_FACTOR`] times the
-//! last write's wall time, so that writing costs at most about 1% of the run (measured on C4, 7698 unknowns,
-//! one capsule of about 400 points: 0.56 MB and 3 ms a write, every 2 s of its 50 ms steps); and at the end of
-//! every run, whatever its outcome: a failed or stopped run's state then is that of its last accepted step
-//! ([`Simulation::step`] leaves it so).
+//! sees a whole checkpoint or the previous one, never half of one.
+//!
+//! ## When
+//!
+//! The run folder ([`crate::output::RunFolder`]) writes it after the first step (so that a run cut off in its
+//! first seconds has one too), then with the running summary, every
+//! [`SUMMARY_INTERVAL`](crate::output::log::SUMMARY_INTERVAL) of wall time, so that a killed run's summary
+//! says where its checkpoint is; but only once [`CHECKPOINT_COST_FACTOR`](crate::output::log::CHECKPOINT_COST_FACTOR)
+//! times the last write's wall time has passed since it, so that writing costs at most about 1% of a run
+//! whatever the size of its state. A wall-time cadence rather than a step count, because a step costs from
+//! milliseconds to seconds from one mesh to another: it bounds both the work a kill loses and the cost.
+//! Measured on C4 (7698 unknowns, a membrane of 384 points at 0.3 s): 0.53 MB, 3 ms a write with its sync
+//! (1 ms of it the serialisation), against 50 ms a step: every 2 s, 0.2% of the run. And at the end of every
+//! run, whatever its outcome: a failed or stopped run's state is then that of its last accepted step
+//! ([`Simulation::step`] leaves it so), the last good one.
 //!
 //! ## What a resume guarantees
 //!
@@ -362,7 +370,8 @@ impl Simulation {
     /// [`CheckpointError::SceneMismatch`], [`CheckpointError::PlanMismatch`], [`CheckpointError::Invalid`],
     /// [`CheckpointError::EndBeforeCheckpoint`].
     pub fn from_checkpoint(scene: Scene, checkpoint: Checkpoint) -> Result<Simulation, CheckpointError> {
-        if scene.numerics.end_time_s < checkpoint.time_s {
+        // As [`Simulation::is_finished`] has it: steps that land on the end time do so to round-off.
+        if checkpoint.time_s - scene.numerics.end_time_s > 1e-6 * checkpoint.dt_s {
             return Err(CheckpointError::EndBeforeCheckpoint {
                 end_time_s: scene.numerics.end_time_s,
                 time_s: checkpoint.time_s,
