@@ -162,6 +162,11 @@ fn a_failed_run_keeps_its_log_and_says_why() {
     assert!(reason.contains("numerics.time_step.dt_s"), "the reason names the field to change: {reason}");
     let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
     assert_eq!(log.lines().count() as u64, summary["steps"].as_u64().unwrap() + 1, "every accepted step is logged");
+    // Its checkpoint is the last good step's: the failed one is not in it, nor the halvings of its size.
+    let checkpoint: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint.json")).unwrap()).unwrap();
+    assert_eq!((&checkpoint["steps"], &checkpoint["time_s"]), (&summary["steps"], &summary["time_s"]));
+    assert_eq!(checkpoint["dt_s"], 0.02);
 }
 
 #[test]

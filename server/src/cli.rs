@@ -16,7 +16,8 @@ pub struct Cli {
 pub enum Command {
     /// Serve the page and the API (the default): watch case C4 run at once, start others with E and d.
     Serve(ServeArgs),
-    /// Run one scene to its end time and write its run folder (log.csv, summary.json, scene.json, vtk/).
+    /// Run one scene to its end time and write its run folder (log.csv, summary.json, scene.json,
+    /// checkpoint.json, vtk/); or, with --resume, continue a run folder from its checkpoint.
     Run(RunArgs),
     /// Run the cases of a sweep file on several threads, then write a results table (Markdown, CSV) and plots.
     Sweep(SweepArgs),
@@ -119,12 +120,17 @@ pub struct RunArgs {
     /// Write a VTK series (vtk/series.pvd, one .vtu per frame) for ParaView, whatever the scene says.
     #[arg(long)]
     pub vtk: bool,
-    /// Override the scene's end time (s).
+    /// Override the scene's end time (s); with --resume, take the run on to this time.
     #[arg(long)]
     pub end_time_s: Option<f64>,
     /// No progress: neither the bar (stderr a terminal) nor the plain line every 3 s (stderr a pipe or file).
     #[arg(long, short)]
     pub quiet: bool,
+    /// Continue the run in this folder from its checkpoint (DIR/checkpoint.json) with its scene
+    /// (DIR/scene.json), to the scene's end time or --end-time-s: the log is cut back to the checkpoint's step
+    /// and goes on, the summary rewritten.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out"])]
+    pub resume: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]

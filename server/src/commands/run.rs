@@ -1,11 +1,13 @@
-//! `capflow run`: one scene to its end, with its progress on stderr, into a run folder.
+//! `capflow run`: one scene to its end, with its progress on stderr, into a run folder; `capflow run --resume
+//! DIR`: a run folder continued from its checkpoint.
 
 use crate::cli::RunArgs;
 use capflow_solver::output::RunFolder;
-use capflow_solver::run::{Observer, RunStatus, Simulation, StepRecord};
+use capflow_solver::run::{Checkpoint, CheckpointError, Observer, RunStatus, Simulation, StepRecord, CHECKPOINT_FILE};
+use capflow_solver::scene::Scene;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{IsTerminal, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Wall time between two progress lines when stderr is not a terminal (s): often enough that a batch job's log
@@ -81,24 +83,100 @@ impl Observer for Progress {
 }
 
 pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    if let Some(dir) = args.resume.clone() {
+        return resume(&dir, args);
+    }
     let mut scene = match super::load_scene(args.scene.as_deref())? {
         Ok(s) => s,
         Err(code) => return Ok(code),
     };
-    if let Some(t) = args.end_time_s {
-        scene.numerics.end_time_s = t;
-        if let Err(errors) = scene.validate() {
-            eprintln!("error: --end-time-s {t} makes the scene invalid:\n{errors}");
-            return Ok(ExitCode::from(2));
-        }
+    if let Err(code) = set_end_time(&mut scene, args.end_time_s) {
+        return Ok(code);
     }
     let name = if scene.name.is_empty() { "run".to_string() } else { scene.name.clone() };
-    let out = args.out.unwrap_or_else(|| PathBuf::from("runs").join(&name));
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&name));
     let plan = capflow_solver::plan::Plan::from_scene(&scene);
     for w in capflow_solver::plan::Scales::of(&scene, &plan).warnings(&plan) {
         eprintln!("capflow run: warning: {w}");
     }
-    let mut sim = Simulation::new(scene);
+    execute(Simulation::new(scene), &name, &out, &args)
+}
+
+/// Sets the scene's end time to `--end-time-s`, when given; exit code 2 when that makes it invalid.
+fn set_end_time(scene: &mut Scene, end_time_s: Option<f64>) -> Result<(), ExitCode> {
+    if let Some(t) = end_time_s {
+        scene.numerics.end_time_s = t;
+        if let Err(errors) = scene.validate() {
+            eprintln!("error: --end-time-s {t} makes the scene invalid:\n{errors}");
+            return Err(ExitCode::from(2));
+        }
+    }
+    Ok(())
+}
+
+/// `--resume DIR`: the run in `dir` continued from its checkpoint with its scene, to the scene's end time or
+/// `--end-time-s`. Exit code 2, naming the file and what is wrong, when there is no checkpoint, the scene or
+/// the checkpoint cannot be read, or they do not match; success without touching the folder when the
+/// checkpoint is at the end time already.
+fn resume(dir: &Path, args: RunArgs) -> anyhow::Result<ExitCode> {
+    let scene_path = dir.join("scene.json");
+    let checkpoint_path = dir.join(CHECKPOINT_FILE);
+    if !scene_path.exists() {
+        eprintln!("error: cannot resume {}: it has no scene.json (is it a run folder?)", dir.display());
+        return Ok(ExitCode::from(2));
+    }
+    let mut scene = match super::load_scene(Some(&scene_path))? {
+        Ok(s) => s,
+        Err(code) => return Ok(code),
+    };
+    let checkpoint = match Checkpoint::read(&checkpoint_path) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: cannot resume {}: {e}", dir.display());
+            return Ok(ExitCode::from(2));
+        }
+    };
+    if let Err(code) = set_end_time(&mut scene, args.end_time_s) {
+        return Ok(code);
+    }
+    let (time_s, steps) = (checkpoint.time_s, checkpoint.steps);
+    let sim = match Simulation::from_checkpoint(scene, checkpoint) {
+        Ok(sim) => sim,
+        Err(e @ (CheckpointError::SceneMismatch { .. } | CheckpointError::PlanMismatch { .. })) => {
+            eprintln!(
+                "error: cannot resume {}: {} does not match {}: {e}",
+                dir.display(),
+                scene_path.display(),
+                checkpoint_path.display()
+            );
+            return Ok(ExitCode::from(2));
+        }
+        Err(e) => {
+            eprintln!("error: cannot resume {} from {}: {e}", dir.display(), checkpoint_path.display());
+            return Ok(ExitCode::from(2));
+        }
+    };
+    if sim.is_finished() {
+        outln!(
+            "nothing to do: the checkpoint of {} is at t = {time_s:.6} s, the end time {} s (--end-time-s takes the \
+             run further)",
+            dir.display(),
+            sim.end_time()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    eprintln!(
+        "capflow run: resuming {} from its checkpoint at t = {time_s:.6} s (step {steps}) to {} s",
+        dir.display(),
+        sim.end_time()
+    );
+    let name = if sim.scene.name.is_empty() { "run".to_string() } else { sim.scene.name.clone() };
+    execute(sim, &name, dir, &args)
+}
+
+/// Runs `sim` to its end into the run folder `out`, its progress on stderr, and prints how it ended; exit code
+/// 3 unless it completed.
+fn execute(mut sim: Simulation, name: &str, out: &Path, args: &RunArgs) -> anyhow::Result<ExitCode> {
     let vtk = args.vtk || sim.plan.vtk;
     let frame = sim.plan.frame_interval_s;
     let p = sim.problem();
@@ -110,7 +188,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         if sim.plan.inertia { "Navier-Stokes" } else { "Stokes" },
         sim.plan.time.name()
     );
-    let mut folder = RunFolder::new(&out, vtk, frame);
+    let mut folder = RunFolder::new(out, vtk, frame);
     let mut progress = Progress::new(args.quiet);
     let outcome = sim.run(&mut [&mut folder, &mut progress], None);
     progress.finish();
