@@ -329,13 +329,17 @@ async fn a_run_from_creation_to_deletion() {
     assert_eq!(scene["capsules"][0]["membrane"]["modulus_n_per_m"], 0.02);
     assert_eq!(scene["capsules"][0]["shape"]["diameter_mm"], 0.7);
 
-    // The zip holds the whole folder, the same bytes as the single downloads.
+    // The zip holds the whole folder, the same bytes as the single downloads; with its checkpoint, `capflow run
+    // --resume` takes the run further where it is unpacked.
     let zip = s.get(&format!("/api/runs/{id}/run.zip")).await;
     assert_eq!((zip.status, zip.content_type.as_str()), (StatusCode::OK, "application/zip"));
     let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zip.body.clone())).unwrap();
     let mut names: Vec<String> = archive.file_names().map(|n| n.unwrap().to_string()).collect();
     names.sort();
-    assert_eq!(names, ["r-000001/log.csv", "r-000001/run.json", "r-000001/scene.json", "r-000001/summary.json"]);
+    assert_eq!(
+        names,
+        ["checkpoint.json", "log.csv", "run.json", "scene.json", "summary.json"].map(|f| format!("r-000001/{f}"))
+    );
     let mut zipped_log = String::new();
     std::io::Read::read_to_string(&mut archive.by_name("r-000001/log.csv").unwrap(), &mut zipped_log).unwrap();
     assert_eq!(zipped_log, log.text());

@@ -105,16 +105,18 @@ fn a_shutdown_cuts_the_set_up_of_a_fine_mesh_short() {
     // The bound above, and the exit of the process.
     assert!(took < STOP_BOUND + Duration::from_secs(1), "the server took {took:?} to exit after SIGINT");
     let summary = read_json(&dir.join(&id).join("summary.json"));
-    let reason = "the server shut down: stopped on request at t = 0.000000 s, during a step";
+    // Interrupted, with a checkpoint of where it got (its start): it can be resumed after a restart.
+    let reason = "the server shut down: stopped on request at t = 0.000000 s, during a step; resuming continues it \
+                  from its checkpoint";
     assert_eq!(
         (summary["status"].as_str(), summary["steps"].as_u64(), summary["reason"].as_str()),
-        (Some("stopped"), Some(0), Some(reason)),
+        (Some("interrupted"), Some(0), Some(reason)),
         "{summary}"
     );
     assert_eq!(summary["scene"]["numerics"]["mesh"]["resolution"], "paper-x2", "the rest of the summary is kept");
     let again = Server::start(&dir, "shutdown-again.log");
     let run = again.json(&format!("api/runs/{id}"));
-    assert_eq!((run["status"].as_str(), run["reason"].as_str()), (Some("stopped"), Some(reason)), "{run}");
+    assert_eq!((run["status"].as_str(), run["reason"].as_str()), (Some("interrupted"), Some(reason)), "{run}");
     again.kill();
 }
 
@@ -360,7 +362,7 @@ fn open_streams_get_a_close_frame_when_the_server_shuts_down() {
         let close = close.expect("a Close frame with a code");
         assert_eq!((close.code, close.reason.as_str()), (CloseCode::Away, "the server is shutting down"));
         // Before it, the run's final status.
-        assert_eq!(status["status"], "stopped", "{status}");
+        assert_eq!(status["status"], "interrupted", "{status}");
         assert!(status["reason"].as_str().unwrap().starts_with("the server shut down: "), "{status}");
     }
 }

@@ -1,10 +1,12 @@
 //! The real server binary. Restarts on one data directory: a run that completed and one cut off by a kill are
 //! both listed after the restart (completed, interrupted: as far as its last running summary says, which is
 //! rewritten to say `interrupted`) and their logs download; ids keep increasing even after the newest run is
-//! deleted; a run going when the server gets SIGTERM is stopped, and says so. Queued runs are queued again and
-//! run, paused ones come back paused (after a kill or SIGTERM) and run again from t = 0 when resumed. And how it
-//! starts: no subcommand is `serve` (environment variables read, case C4 started when the data directory has no
-//! runs, and only then); a non-loopback address is refused without `--allow-remote`.
+//! deleted; a run going when the server gets SIGTERM is interrupted, and says so. An interrupted run resumes
+//! from its checkpoint, and its log is then that of a run never interrupted, to the last digit. Queued runs are
+//! queued again and run, paused ones come back paused (after a kill or SIGTERM) and continue from their
+//! checkpoint when resumed, or, without one, run again from t = 0. And how it starts: no subcommand is `serve`
+//! (environment variables read, case C4 started when the data directory has no runs, and only then); a
+//! non-loopback address is refused without `--allow-remote`.
 
 #[path = "common/served.rs"]
 mod served;
@@ -52,7 +54,8 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     let cut_listed = c.clone();
     assert_eq!(d, &done_info, "the completed run is listed as it was");
     assert_eq!(c["name"], "cut off");
-    assert!(c["reason"].as_str().unwrap().contains("server stopped"), "{c}");
+    let reason = c["reason"].as_str().unwrap();
+    assert!(reason.contains("server stopped") && reason.contains("resuming continues it from its checkpoint at t = "));
     // On disk its summary now says so too, the rest of it (how far it got, the scene) as it was.
     let rewritten = read_summary();
     assert_eq!(
@@ -93,8 +96,8 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     std::io::Read::read_to_string(&mut archive.by_name(&format!("{cut}/summary.json")).unwrap(), &mut summary).unwrap();
     assert_eq!(serde_json::from_str::<Value>(&summary).unwrap(), rewritten);
     assert!(archive.by_name(&format!("{cut}/log.csv")).is_ok() && archive.by_name(&format!("{cut}/run.json")).is_ok());
-    // An interrupted run cannot be resumed.
-    for action in ["pause", "resume", "stop"] {
+    // An interrupted run can be neither paused nor stopped (it can be resumed: see the test below).
+    for action in ["pause", "stop"] {
         assert_eq!(second.post(&format!("api/runs/{cut}/{action}"), "").0, 409, "{action}");
     }
 
@@ -112,11 +115,17 @@ fn runs_written_before_a_restart_are_listed_and_downloadable_after_it() {
     let list = third.json("api/runs");
     assert_eq!(
         ids(&list),
-        [(going.clone(), "stopped".into()), (cut.clone(), "interrupted".into()), (done.clone(), "completed".into())]
+        [
+            (going.clone(), "interrupted".into()),
+            (cut.clone(), "interrupted".into()),
+            (done.clone(), "completed".into())
+        ]
     );
     let summary = third.json(&format!("api/runs/{going}/summary.json"));
-    assert_eq!(summary["status"], "stopped", "SIGTERM stops the runs, and their summaries say so");
-    assert!(summary["reason"].as_str().unwrap().starts_with("the server shut down: stopped on request"), "{summary}");
+    assert_eq!(summary["status"], "interrupted", "SIGTERM interrupts the runs, and their summaries say so");
+    let reason = summary["reason"].as_str().unwrap();
+    assert!(reason.starts_with("the server shut down: stopped on request"), "{summary}");
+    assert!(reason.ends_with("; resuming continues it from its checkpoint"), "{summary}");
     // Read back a second time, the interrupted run is as the first restart left it.
     assert_eq!(list["runs"][1], cut_listed);
     assert_eq!(third.create(r#"{"end_time_s": 0.001}"#), "r-000005");
@@ -230,7 +239,12 @@ fn queued_runs_run_after_a_restart_and_paused_runs_come_back_paused() {
     let at = recorded_pause(&dir, &a);
     let listed = first.json(&format!("api/runs/{a}"));
     assert_eq!((&at["steps"], &at["time_s"]), (&listed["steps"], &listed["time_s"]), "{at} {listed}");
+    // The pause wrote a checkpoint where the run waits.
+    let checkpoint = read_json(&dir.join(&a).join("checkpoint.json"));
+    assert_eq!((&checkpoint["steps"], &checkpoint["time_s"]), (&at["steps"], &at["time_s"]));
     first.kill();
+    // As a run of a capflow that kept no checkpoints: after the restart, resumed, it runs again from t = 0.
+    std::fs::remove_file(dir.join(&a).join("checkpoint.json")).unwrap();
 
     // a is paused where it waited; b and c are queued again, and run (a has no thread to hold the slot).
     let second = Server::start_with(&dir, "queue-second.log", &one_slot);
@@ -238,7 +252,8 @@ fn queued_runs_run_after_a_restart_and_paused_runs_come_back_paused() {
     assert_eq!((&run["status"], &run["steps"], &run["time_s"]), (&json!("paused"), &at["steps"], &at["time_s"]));
     let reason = run["reason"].as_str().unwrap();
     let steps = at["steps"].as_u64().unwrap();
-    assert!(reason.contains(&format!("after {steps} steps")) && reason.contains("again from t = 0"), "{reason}");
+    assert!(reason.contains(&format!("after {steps} steps")) && reason.contains("no checkpoint"), "{reason}");
+    assert!(reason.contains("again from t = 0"), "{reason}");
     assert_eq!(read_json(&dir.join(&a).join("summary.json"))["status"], "paused");
     for id in [&b, &c] {
         let run = second.wait_for(id, completed);
@@ -262,6 +277,8 @@ fn queued_runs_run_after_a_restart_and_paused_runs_come_back_paused() {
     let third = Server::start_with(&dir, "queue-third.log", &one_slot);
     let run = third.json(&format!("api/runs/{d}"));
     assert_eq!((&run["status"], &run["steps"], &run["time_s"]), (&json!("paused"), &at["steps"], &at["time_s"]));
+    let resume = format!("resuming continues it from its checkpoint at t = {:.6} s", at["time_s"].as_f64().unwrap());
+    assert!(run["reason"].as_str().unwrap().ends_with(&resume), "{run}");
     let run = third.wait_for(&a, completed);
     assert_eq!(run["steps"], 100, "a ran all of its steps again: {run}");
     let (status, log) = third.get(&format!("api/runs/{a}/log.csv"));
@@ -280,4 +297,74 @@ fn queued_runs_run_after_a_restart_and_paused_runs_come_back_paused() {
         [&e, &d, &c, &b, &a].map(|id| (id.clone(), if id == &d { "stopped" } else { "completed" }.to_string()))
     );
     fourth.kill();
+}
+
+/// The log's rows as text cells, the wall time (which no two runs share) left out.
+fn log_cells(csv: &str) -> Vec<Vec<String>> {
+    let mut lines = csv.lines();
+    let wall = lines.next().unwrap().split(',').position(|c| c == "wall_time_s").unwrap();
+    lines.map(|l| l.split(',').enumerate().filter(|(k, _)| *k != wall).map(|(_, c)| c.to_string()).collect()).collect()
+}
+
+#[test]
+fn an_interrupted_run_resumes_from_its_checkpoint_and_writes_the_log_of_one_never_interrupted() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("capflow-restart-resume-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let args = ["--no-default-run"];
+    // C4 to 0.3 s: 60 steps of 5 ms, some 3 s of one core.
+    let submission = r#"{"name": "cut off twice", "end_time_s": 0.3}"#;
+
+    // Killed once it has a checkpoint (its first is written after its first step).
+    let first = Server::start_with(&dir, "resume-first.log", &args);
+    let a = first.create(submission);
+    let checkpoint_path = dir.join(&a).join("checkpoint.json");
+    let start = Instant::now();
+    while !checkpoint_path.exists() {
+        assert!(start.elapsed() < Duration::from_secs(60), "no checkpoint was written");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    first.kill();
+    let checkpoint = read_json(&checkpoint_path);
+    let (at, steps) = (checkpoint["time_s"].as_f64().unwrap(), checkpoint["steps"].as_u64().unwrap());
+    assert!(steps >= 1 && steps < 60, "{checkpoint}");
+
+    // Interrupted, resumable from there; resumed, it goes on from there.
+    let second = Server::start_with(&dir, "resume-second.log", &args);
+    let run = second.json(&format!("api/runs/{a}"));
+    assert_eq!(run["status"], "interrupted");
+    let reason = run["reason"].as_str().unwrap();
+    assert!(reason.ends_with(&format!("resuming continues it from its checkpoint at t = {at:.6} s")), "{reason}");
+    let (status, run) = second.post(&format!("api/runs/{a}/resume"), "");
+    assert_eq!(status, 200, "{run}");
+    assert!(matches!(run["status"].as_str(), Some("running" | "queued")), "{run}");
+    assert_eq!((&run["steps"], &run["time_s"]), (&json!(steps), &checkpoint["time_s"]), "{run}");
+    let resumed = format!("resumed from the checkpoint at t = {at:.6} s after {steps} steps");
+    assert_eq!(run["reason"].as_str(), Some(resumed.as_str()), "{run}");
+    second.wait_for(&a, |v| v["steps"].as_u64().unwrap() >= steps + 3);
+    // Then SIGTERM: interrupted again, its checkpoint the last step before the shutdown.
+    second.terminate();
+    let summary = read_json(&dir.join(&a).join("summary.json"));
+    assert_eq!(summary["status"], "interrupted", "{summary}");
+    assert_eq!(
+        (&summary["steps"], &summary["time_s"]),
+        (&read_json(&checkpoint_path)["steps"], &read_json(&checkpoint_path)["time_s"])
+    );
+
+    // Resumed again, it completes; a run of the same scene never interrupted writes the same log.
+    let third = Server::start_with(&dir, "resume-third.log", &args);
+    assert_eq!(third.json(&format!("api/runs/{a}"))["status"], "interrupted");
+    assert_eq!(third.post(&format!("api/runs/{a}/resume"), "").0, 200);
+    let b = third.create(submission);
+    let completed = |v: &Value| v["status"] == "completed";
+    let (run_a, run_b) = (third.wait_for(&a, completed), third.wait_for(&b, completed));
+    for key in ["steps", "time_s", "peak_pressure_drop_pa", "peak_time_s"] {
+        assert_eq!(run_a[key], run_b[key], "{key}");
+    }
+    let (log_a, log_b) = (third.get(&format!("api/runs/{a}/log.csv")).1, third.get(&format!("api/runs/{b}/log.csv")).1);
+    let (cells_a, cells_b) = (log_cells(&log_a), log_cells(&log_b));
+    assert_eq!(cells_a.len(), 60);
+    for (k, (x, y)) in cells_a.iter().zip(&cells_b).enumerate() {
+        assert_eq!(x, y, "row {} of the resumed run's log differs from the uninterrupted run's", k + 1);
+    }
+    third.kill();
 }

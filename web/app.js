@@ -503,6 +503,12 @@ class App {
     const r = await request("POST", `/api/runs/${encodeURIComponent(c.id)}/${action}`);
     if (this.current !== c) return;
     if (r.ok && r.data) {
+      // A resumed interrupted run has a new life: its stream, which had ended, is opened again.
+      if (FINISHED.has(c.status)) {
+        this.watch({ ...c.info, ...r.data });
+        this.refreshRuns();
+        return;
+      }
       Object.assign(c.info, r.data);
       this.setCurrentStatus(r.data.status);
       this.refreshRuns();
@@ -779,7 +785,8 @@ class App {
   renderControls() {
     const s = this.current?.status;
     this.el.pause.disabled = s !== "running";
-    this.el.resume.disabled = s !== "paused";
+    // An interrupted run (cut off by a stop of the server) resumes from its checkpoint.
+    this.el.resume.disabled = s !== "paused" && s !== "interrupted";
     this.el.stop.disabled = !["running", "paused", "queued"].includes(s);
   }
 

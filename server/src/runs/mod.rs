@@ -8,10 +8,13 @@
 //! client, or none, cannot slow it down; a client that connects late reads the current frame at once.
 //!
 //! Pausing is done on the solver thread itself: after an accepted step, the frame publisher (an observer of the
-//! simulation) blocks on a condition variable while the run is paused, so the solver's state stays exactly as
-//! it was and resuming is a notification. `run.json` records the pause, so a restart finds the run paused;
-//! without the solver's state it then runs again from t = 0 when resumed ([`restore`]). A stop is a flag the
-//! solver reads between two steps and between two iterations of its solves.
+//! simulation) writes the run's checkpoint and blocks on a condition variable while the run is paused, so the
+//! solver's state stays exactly as it was and resuming is a notification. `run.json` records the pause, so a
+//! restart finds the run paused. A stop is a flag the solver reads between two steps and between two
+//! iterations of its solves. A run cut off by a stop of the server (a kill, a crash, a shutdown) is
+//! `interrupted`; resumed, it continues from the checkpoint its run folder keeps
+//! (`capflow_solver::run::checkpoint`), as does a paused one read back after a restart; one without a
+//! checkpoint runs again from t = 0 ([`restore`]).
 //!
 //! On disk ([`persist`]): deletes are marked before anything is removed ([`trash`]), zips are streamed from a
 //! temporary file ([`archive`]), and new runs are refused while the data folder is over its limit ([`disk`]).
@@ -35,7 +38,7 @@ pub mod trash;
 use bytes::Bytes;
 use capflow_solver::mesh::Mesh;
 use capflow_solver::output::RunFolder;
-use capflow_solver::run::{RunStatus, Simulation};
+use capflow_solver::run::{Checkpoint, CheckpointError, RunOutcome, RunStatus, Simulation, CHECKPOINT_FILE};
 use capflow_solver::scene::Scene;
 use persist::{Ended, RunRecord};
 use request::Submission;
@@ -67,7 +70,8 @@ pub enum RunState {
     Stopped,
     /// The solver failed; the reason says why.
     Failed,
-    /// Cut off by a stop of the server; its log so far is kept.
+    /// Cut off by a stop of the server (a kill, a crash, a shutdown); its log so far is kept, and it can be
+    /// resumed, from its checkpoint when it has one.
     Interrupted,
 }
 
@@ -128,7 +132,7 @@ pub struct RunInfo {
     pub peak_pressure_drop_pa: f64,
     /// When it was reached (s).
     pub peak_time_s: f64,
-    /// Why it ended (or why it waits); `None` while it runs.
+    /// Why it ended (or why it waits); while it runs, `None`, or from where it was resumed.
     pub reason: Option<String>,
     /// Membrane modulus E of the first capsule (N/m).
     pub modulus_n_per_m: Option<f64>,
@@ -206,11 +210,13 @@ struct Live {
     reason: Option<String>,
     /// True while a solver thread runs it (paused included); a run read back paused after a restart has none.
     thread: bool,
+    /// Queued to continue from its checkpoint, for this reason (kept as its reason while it runs).
+    resuming: Option<String>,
 }
 
 impl Live {
     fn new(state: RunState, progress: Progress, reason: Option<String>) -> Self {
-        Live { state, queue_position: None, progress, reason, thread: false }
+        Live { state, queue_position: None, progress, reason, thread: false, resuming: None }
     }
 }
 
@@ -566,17 +572,26 @@ impl RunManager {
         Ok(run.info())
     }
 
-    /// Resumes a paused run: on its thread, where it was; a run read back paused after a restart has no solver
-    /// state, so it is queued to run again from t = 0 (its log and summary so far removed).
+    /// Resumes a paused run: on its thread, where it was. A run with no thread (read back paused after a
+    /// restart, or interrupted by a stop of the server) is queued to continue from its checkpoint, or, without
+    /// a readable one, to run again from t = 0 (its log and summary so far removed).
     ///
     /// # Errors
-    /// [`RunsError::Conflict`] unless it is paused; [`RunsError::Io`] when the output of a run read back paused
-    /// cannot be removed.
+    /// [`RunsError::Conflict`] unless it is paused or interrupted (and its scene could be read back);
+    /// [`RunsError::Io`] when the output of a run to be run again cannot be removed.
     pub fn resume(&self, id: &str) -> Result<RunInfo, RunsError> {
         let run = self.get(id)?;
+        // Read before the locks are taken: a checkpoint of a fine mesh is tens of megabytes.
+        let checkpoint = matches!(run.state(), RunState::Paused | RunState::Interrupted)
+            .then(|| Checkpoint::read_head(&run.dir.join(CHECKPOINT_FILE)));
         let mut reg = lock(&self.inner.registry);
         let mut live = lock(&run.live);
-        if live.state != RunState::Paused {
+        let resumable = match live.state {
+            RunState::Paused => true,
+            RunState::Interrupted => !live.thread && run.scene.is_some(),
+            _ => false,
+        };
+        if !resumable {
             return Err(RunsError::Conflict { id: run.id.clone(), state: live.state, action: "resume" });
         }
         if live.thread {
@@ -589,12 +604,40 @@ impl RunManager {
             drop((live, reg));
             return Ok(run.info());
         }
-        persist::clear_output(&run.dir)
-            .map_err(|source| RunsError::Io { what: format!("cannot clear the output of {}", run.id), source })?;
-        run.update_record(|r| r.paused = None);
-        live.progress = Progress::default();
-        let reason = "resumed after a restart of the server: it runs again from t = 0".to_string();
-        run.set_state(&mut live, RunState::Queued, Some(reason));
+        let was_paused = live.state == RunState::Paused;
+        match checkpoint {
+            Some(Ok(at)) => {
+                let reason = format!("resumed from the checkpoint at t = {:.6} s after {} steps", at.time_s, at.steps);
+                let (peak_pressure_drop_pa, peak_time_s) = at.peak.unwrap_or((0.0, 0.0));
+                live.progress = Progress { time_s: at.time_s, steps: at.steps, peak_pressure_drop_pa, peak_time_s };
+                live.resuming = Some(reason.clone());
+                run.update_record(|r| r.paused = None);
+                if was_paused {
+                    // A restart before it starts finds it interrupted, and resumable, rather than paused.
+                    if let Err(e) = persist::rewrite_summary(&run.dir, RunState::Interrupted, &reason) {
+                        tracing::warn!("cannot rewrite the summary of {}: {e}", run.id);
+                    }
+                }
+                run.set_state(&mut live, RunState::Queued, Some(reason));
+            }
+            other => {
+                persist::clear_output(&run.dir).map_err(|source| RunsError::Io {
+                    what: format!("cannot clear the output of {}", run.id),
+                    source,
+                })?;
+                run.update_record(|r| r.paused = None);
+                live.progress = Progress::default();
+                let why = match other {
+                    Some(Err(e)) if !matches!(e, CheckpointError::Missing(_)) => {
+                        format!("its checkpoint cannot be read ({e})")
+                    }
+                    _ => "it has no checkpoint".to_string(),
+                };
+                let when = if was_paused { " after a restart of the server" } else { "" };
+                let reason = format!("resumed{when}: {why}, so it runs again from t = 0");
+                run.set_state(&mut live, RunState::Queued, Some(reason));
+            }
+        }
         drop(live);
         reg.queue.push_back(run.number);
         self.inner.start_queued(&mut reg);
@@ -674,7 +717,8 @@ impl RunManager {
     }
 
     /// Stops every run on a thread and waits up to `timeout` for their threads to end; queued runs stay queued
-    /// on disk and paused ones paused (`run.json`), and so they are after a restart ([`restore`]).
+    /// on disk (those queued to resume from a checkpoint interrupted) and paused ones paused (`run.json`), and so
+    /// they are after a restart ([`restore`]); the runs stopped are interrupted, their checkpoints written.
     pub fn shutdown(&self, timeout: Duration) {
         let active: Vec<Arc<Run>> = {
             let mut reg = lock(&self.inner.registry);
@@ -698,17 +742,19 @@ impl Inner {
             let Some(run) = reg.runs.get(&number).cloned() else { continue };
             let Some(scene) = run.scene.clone() else { continue };
             reg.active += 1;
-            {
+            let resuming = {
                 let mut live = lock(&run.live);
                 live.thread = true;
-                run.set_state(&mut live, RunState::Running, None);
-            }
+                let resuming = live.resuming.take();
+                run.set_state(&mut live, RunState::Running, resuming.clone());
+                resuming.is_some()
+            };
             let inner = self.clone();
             let thread_run = run.clone();
             let spawned = std::thread::Builder::new()
                 .name(format!("capflow {}", run.id))
                 .stack_size(8 << 20)
-                .spawn(move || inner.simulate(thread_run, scene));
+                .spawn(move || inner.simulate(thread_run, scene, resuming));
             if let Err(e) = spawned {
                 reg.active -= 1;
                 let mut live = lock(&run.live);
@@ -737,18 +783,32 @@ impl Inner {
         run.set_state(&mut live, state, Some(reason));
     }
 
-    /// The body of a run's thread: the simulation, watched by its run folder and its frame publisher, then the
-    /// bookkeeping, whatever happened (a panic of the solver is reported as a failure).
-    fn simulate(self: Arc<Self>, run: Arc<Run>, scene: Scene) {
-        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let mut sim = Simulation::new(scene);
+    /// The body of a run's thread: the simulation (from t = 0, or from the run's checkpoint when `resuming`),
+    /// watched by its run folder and its frame publisher, then the bookkeeping, whatever happened (a panic of
+    /// the solver, or a checkpoint that does not fit the scene, is reported as a failure).
+    fn simulate(self: Arc<Self>, run: Arc<Run>, scene: Scene, resuming: bool) {
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<RunOutcome, String> {
+            let mut sim = if resuming {
+                let path = run.dir.join(CHECKPOINT_FILE);
+                Checkpoint::read(&path)
+                    .and_then(|c| Simulation::from_checkpoint(scene, c))
+                    .map_err(|e| format!("cannot resume from its checkpoint: {e}"))?
+            } else {
+                Simulation::new(scene)
+            };
             sim.cancel_with(run.control.stop.clone());
             let mut folder = RunFolder::new(&run.dir, sim.plan.vtk, sim.plan.frame_interval_s);
             let mut publisher = publisher::Publisher::new(&run);
-            sim.run(&mut [&mut folder, &mut publisher], Some(&*run.control.stop))
+            Ok(sim.run(&mut [&mut folder, &mut publisher], Some(&*run.control.stop)))
         }));
         let (state, reason) = match result {
-            Ok(outcome) => {
+            Ok(Err(reason)) => {
+                if let Err(e) = persist::rewrite_summary(&run.dir, RunState::Failed, &reason) {
+                    tracing::warn!("cannot rewrite the summary of {}: {e}", run.id);
+                }
+                (RunState::Failed, reason)
+            }
+            Ok(Ok(outcome)) => {
                 let state = match outcome.status {
                     RunStatus::Completed => RunState::Completed,
                     RunStatus::Stopped => RunState::Stopped,
@@ -766,21 +826,25 @@ impl Inner {
             }
         };
         let mut reg = lock(&self.registry);
-        let reason = if state == RunState::Stopped && reg.shutting_down {
-            // The solver's summary says "stopped on request"; the request was the server's shutdown.
-            let reason = format!("the server shut down: {reason}");
+        // The solver's summary says "stopped on request"; the request was the server's shutdown, which
+        // interrupts the run: it can be resumed after the next start.
+        let shut_down = state == RunState::Stopped && reg.shutting_down;
+        let (state, reason) = if shut_down {
+            let then =
+                if run.dir.join(CHECKPOINT_FILE).exists() { "; resuming continues it from its checkpoint" } else { "" };
+            let reason = format!("the server shut down: {reason}{then}");
             if !run.deleted.load(Ordering::Relaxed) {
-                if let Err(e) = persist::rewrite_summary(&run.dir, state, &reason) {
+                if let Err(e) = persist::rewrite_summary(&run.dir, RunState::Interrupted, &reason) {
                     tracing::warn!("cannot record the shutdown in the summary of {}: {e}", run.id);
                 }
             }
-            reason
+            (RunState::Interrupted, reason)
         } else {
-            reason
+            (state, reason)
         };
         // A run paused when the shutdown stopped it stays paused for the next start; one that ended otherwise
         // (a pause asked for just after its last step) is no longer paused.
-        let stays_paused = reg.shutting_down && state == RunState::Stopped;
+        let stays_paused = shut_down;
         if !stays_paused && lock(&run.record).paused.is_some() {
             run.update_record(|r| r.paused = None);
         }

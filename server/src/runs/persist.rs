@@ -148,8 +148,8 @@ pub fn write_last_id(data_dir: &Path, n: u64) -> io::Result<()> {
     write_atomic(&data_dir.join(LAST_ID_FILE), n.to_string().as_bytes())
 }
 
-/// Removes what the solver wrote into a run folder (`log.csv`, `summary.json`, `vtk/`), before the run is
-/// run again from t = 0; `run.json` and `scene.json` stay.
+/// Removes what the solver wrote into a run folder (`log.csv`, `summary.json`, `checkpoint.json`, `vtk/`),
+/// before the run is run again from t = 0; `run.json` and `scene.json` stay.
 ///
 /// # Errors
 /// When a file is there but cannot be removed.
@@ -160,6 +160,7 @@ pub fn clear_output(dir: &Path) -> io::Result<()> {
     };
     gone(std::fs::remove_file(dir.join("log.csv")))?;
     gone(std::fs::remove_file(dir.join(SUMMARY_FILE)))?;
+    gone(std::fs::remove_file(dir.join(capflow_solver::run::CHECKPOINT_FILE)))?;
     gone(std::fs::remove_dir_all(dir.join("vtk")))
 }
 

@@ -1,10 +1,11 @@
 //! The observer that connects a simulation to its run: it records the progress after every step, builds and
 //! publishes a frame at most [`FRAMES_PER_S`] times a second (plus the first and the last), and holds the
-//! solver thread while the run is paused.
+//! solver thread while the run is paused, its checkpoint written first so that a restart meanwhile can resume
+//! it where it waits.
 
 use super::{Frame, Progress, Run};
 use crate::stream::simulation_frame;
-use capflow_solver::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord};
+use capflow_solver::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord, CHECKPOINT_FILE};
 use std::time::{Duration, Instant};
 
 /// The most frames built per second of wall time; more would only be dropped by the clients' screens.
@@ -67,6 +68,12 @@ impl Observer for Publisher<'_> {
             // The page shows the state the run is paused in.
             if self.framed_step != Some(self.step) {
                 self.publish(sim, "paused");
+            }
+            // The run folder's checkpoint may be seconds older; this one is where the run waits.
+            if !self.run.is_deleted() {
+                if let Err(e) = sim.checkpoint().write(&self.run.dir().join(CHECKPOINT_FILE)) {
+                    tracing::warn!("cannot write the checkpoint of the paused run {}: {e}", self.run.id);
+                }
             }
             self.run.wait_while_paused(self.progress);
         }

@@ -1,17 +1,21 @@
 //! What each run folder is after a restart, read back by [`load`]. In order of precedence:
 //!
 //! 1. `run.json` says how it ended (stopped while queued, or while paused after a restart): that.
-//! 2. `run.json` says it is paused: `paused` again. The solver's state is not kept, so resuming it runs it again
-//!    from t = 0 ([`super::RunManager::resume`]); its summary is rewritten to say so.
+//! 2. `run.json` says it is paused: `paused` again. Resuming it ([`super::RunManager::resume`]) continues it
+//!    from its checkpoint (written when it was paused), or, without one, runs it again from t = 0; its summary
+//!    is rewritten to say which.
 //! 3. The summary says `running`: the server stopped while it went (a kill, a crash). It is `interrupted`, as
-//!    far as that summary says (the run folder rewrites it every [`SUMMARY_INTERVAL`]), its log kept; the
-//!    summary is rewritten to say `interrupted` and why, the rest of it kept.
-//! 4. The summary says how it ended: that (an `interrupted` one read back again included).
+//!    far as that summary says (the run folder rewrites it every [`SUMMARY_INTERVAL`], with the checkpoint),
+//!    its log kept; the summary is rewritten to say `interrupted`, why, and from where a resume continues it,
+//!    the rest of it kept.
+//! 4. The summary says how it ended: that (an `interrupted` one read back again included, and one the
+//!    server's shutdown interrupted).
 //! 5. No summary: it never reached the solver, so it was waiting for a slot: `queued` again, and it runs.
 
 use super::persist::{self, RunRecord, LAST_ID_FILE, SUMMARY_FILE};
 use super::{archive, trash, Progress, RunState};
 use capflow_solver::output::log::SUMMARY_INTERVAL;
+use capflow_solver::run::{Checkpoint, CHECKPOINT_FILE};
 use capflow_solver::scene::Scene;
 use serde::Deserialize;
 use std::io;
@@ -99,14 +103,25 @@ fn load_one(number: u64, dir: &Path) -> io::Result<StoredRun> {
             tracing::warn!("cannot rewrite the summary of {}: {e}", dir.display());
         }
     };
+    // What a resume does, for the reason of a run that can be resumed.
+    let resume = || match Checkpoint::read_head(&dir.join(CHECKPOINT_FILE)) {
+        Ok(at) => format!("resuming continues it from its checkpoint at t = {:.6} s", at.time_s),
+        Err(e) => {
+            if dir.join(CHECKPOINT_FILE).exists() {
+                tracing::warn!("the checkpoint of {} cannot be read: {e}", dir.display());
+            }
+            "it has no checkpoint, so resuming runs it again from t = 0".to_string()
+        }
+    };
     let (state, reason, progress) = match (&record.ended, record.paused, &summary) {
         (Some(ended), _, _) => (ended.status, ended.reason.clone(), progress),
         // Where it waited, as the solver thread recorded it (the summary may be up to 2 s older).
         (None, Some(at), _) => {
             let reason = format!(
-                "paused when the server stopped, at t = {:.6} s after {} steps; the solver's state is not kept \
-                 across a restart, so resuming runs it again from t = 0",
-                at.time_s, at.steps
+                "paused when the server stopped, at t = {:.6} s after {} steps; {}",
+                at.time_s,
+                at.steps,
+                resume()
             );
             if summary.as_ref().is_some_and(|s| s.status != RunState::Paused || s.reason != reason) {
                 rewrite(RunState::Paused, &reason);
@@ -116,10 +131,11 @@ fn load_one(number: u64, dir: &Path) -> io::Result<StoredRun> {
         (None, None, Some(s)) if s.status == RunState::Running => {
             let reason = format!(
                 "the server stopped while this run was going; its summary, rewritten every {} s, last said t = \
-                 {:.6} s after {} steps; its log so far is kept",
+                 {:.6} s after {} steps; its log so far is kept; {}",
                 SUMMARY_INTERVAL.as_secs_f64(),
                 s.time_s,
-                s.steps
+                s.steps,
+                resume()
             );
             rewrite(RunState::Interrupted, &reason);
             (RunState::Interrupted, reason, progress)

@@ -175,6 +175,30 @@ struct Head {
     version: Option<u32>,
 }
 
+/// Where a checkpoint is, read without its state ([`Checkpoint::read_head`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CheckpointHead {
+    /// Simulated time of its state (s).
+    pub time_s: f64,
+    /// Accepted steps up to its state.
+    pub steps: u64,
+    /// The largest pressure drop of those steps (Pa) and its time (s).
+    pub peak: Option<(f64, f64)>,
+}
+
+/// The fields of a [`CheckpointHead`] as the checkpoint has them.
+#[derive(Deserialize)]
+struct HeadFields {
+    time_s: f64,
+    steps: u64,
+    statistics: PeakField,
+}
+
+#[derive(Deserialize)]
+struct PeakField {
+    peak: Option<(f64, f64)>,
+}
+
 impl Checkpoint {
     /// The checkpoint of `sim` in its current state.
     pub fn of(sim: &Simulation) -> Checkpoint {
@@ -230,6 +254,20 @@ impl Checkpoint {
     /// version, [`CheckpointError::Format`] for a file that is not a checkpoint, and
     /// [`CheckpointError::Io`].
     pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
+        Self::read_as(path)
+    }
+
+    /// The time and step of the checkpoint at `path`, its format and version checked, its state not read into
+    /// memory (for a list of runs).
+    ///
+    /// # Errors
+    /// As [`Checkpoint::read`].
+    pub fn read_head(path: &Path) -> Result<CheckpointHead, CheckpointError> {
+        let h: HeadFields = Self::read_as(path)?;
+        Ok(CheckpointHead { time_s: h.time_s, steps: h.steps, peak: h.statistics.peak })
+    }
+
+    fn read_as<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, CheckpointError> {
         let bytes = match std::fs::read(path) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(CheckpointError::Missing(path.into())),
             Err(source) => return Err(CheckpointError::Io { path: path.into(), source }),
@@ -241,7 +279,7 @@ impl Checkpoint {
         })
     }
 
-    fn parse(bytes: &[u8]) -> Result<Checkpoint, ParseError> {
+    fn parse<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, ParseError> {
         let head: Head = serde_json::from_slice(bytes).map_err(|e| ParseError::Format(e.to_string()))?;
         if head.format != FORMAT {
             return Err(ParseError::Format(format!("its format is {:?}, not {FORMAT:?}", head.format)));
@@ -423,7 +461,7 @@ mod tests {
         }
         let written = sim.checkpoint();
         let bytes = written.to_json().unwrap();
-        let mut read = Checkpoint::parse(&bytes).map_err(|_| "unreadable").unwrap();
+        let mut read: Checkpoint = Checkpoint::parse(&bytes).map_err(|_| "unreadable").unwrap();
         // The wall clock's start is this process's, not kept.
         read.statistics.started = written.statistics.started;
         // Debug prints every f64 as its shortest round-trip text, and every field of every type in it: equal
@@ -470,8 +508,9 @@ mod tests {
 
         let mut v: Value = serde_json::from_slice(&checkpoint.to_json().unwrap()).unwrap();
         v["version"] = 2.into();
-        assert!(matches!(Checkpoint::parse(&serde_json::to_vec(&v).unwrap()), Err(ParseError::Version(2))));
-        assert!(matches!(Checkpoint::parse(b"{\"version\": 1}"), Err(ParseError::Format(_))));
+        let parse = |bytes: &[u8]| Checkpoint::parse::<Checkpoint>(bytes);
+        assert!(matches!(parse(&serde_json::to_vec(&v).unwrap()), Err(ParseError::Version(2))));
+        assert!(matches!(parse(b"{\"version\": 1}"), Err(ParseError::Format(_))));
         let dir = std::env::temp_dir().join(format!("capflow-checkpoint-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join(CHECKPOINT_FILE);
@@ -482,6 +521,7 @@ mod tests {
         let size = checkpoint.write(&path).unwrap();
         assert_eq!(std::fs::metadata(&path).unwrap().len() as usize, size);
         assert!(Checkpoint::read(&path).is_ok());
+        assert_eq!(Checkpoint::read_head(&path).unwrap(), CheckpointHead { time_s: 0.0, steps: 0, peak: None });
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -18,7 +18,7 @@ mod outcome;
 mod statistics;
 pub mod step;
 
-pub use checkpoint::{Checkpoint, CheckpointError, CHECKPOINT_FILE};
+pub use checkpoint::{Checkpoint, CheckpointError, CheckpointHead, CHECKPOINT_FILE};
 pub use outcome::{CapsuleSummary, Observer, RunError, RunOutcome, RunStatus, StepRecord};
 pub use statistics::RunStatistics;
 
