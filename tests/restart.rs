@@ -326,7 +326,7 @@ fn an_interrupted_run_resumes_from_its_checkpoint_and_writes_the_log_of_one_neve
     first.kill();
     let checkpoint = read_json(&checkpoint_path);
     let (at, steps) = (checkpoint["time_s"].as_f64().unwrap(), checkpoint["steps"].as_u64().unwrap());
-    assert!(steps >= 1 && steps < 60, "{checkpoint}");
+    assert!((1..60).contains(&steps), "{checkpoint}");
 
     // Interrupted, resumable from there; resumed, it goes on from there.
     let second = Server::start_with(&dir, "resume-second.log", &args);

@@ -131,7 +131,7 @@ fn a_resumed_run_writes_the_log_of_the_uninterrupted_run_to_the_last_digit() {
     let (cut, checkpoint) = (read_json(&killed.join("summary.json")), read_json(&killed.join("checkpoint.json")));
     assert_eq!(cut["status"], "running");
     let steps = checkpoint["steps"].as_u64().unwrap();
-    assert!(steps > 0 && steps < 60, "{steps}");
+    assert!((1..60).contains(&steps), "{steps}");
     assert_eq!((&cut["steps"], &cut["time_s"]), (&checkpoint["steps"], &checkpoint["time_s"]));
     assert!(cut["peak_pressure_drop_pa"].as_f64().unwrap() > 0.0 && cut["counters"]["solves"].as_u64() > Some(0));
     // As a kill may leave it: rows after the checkpoint, the last one cut short.

@@ -105,7 +105,7 @@ pub struct RunRecord {
     #[serde(default)]
     pub ended: Option<Ended>,
     /// While the run is paused, how far it had got, so that a restart finds it paused and says where (its solver
-    /// state is not kept).
+    /// state is in the checkpoint the pause wrote).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub paused: Option<Progress>,
 }
