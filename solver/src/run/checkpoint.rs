@@ -42,10 +42,13 @@
 //!
 //! The resumed run takes the same steps on the same numbers, with factorisations made again of the same
 //! matrices: its log continues the uninterrupted run's bit for bit. Measured on C4 to 0.3 s, resumed at
-//! 0.15 s and after a kill: every cell of every row of `log.csv` but the wall time is the same text, and the
-//! summaries' steps, peak and final pressure drop are the same numbers (`tests/cli.rs`). The work counters
-//! differ: the resumed run analyses and factorises its matrices again, and a failed run's counters count the
-//! tries that failed before the checkpoint and again after it.
+//! 0.15 s and after a kill: every cell of every row of `log.csv` but the wall time is the same text (a
+//! difference of 0 in every logged number), the summaries' steps, time, peak, final and extra pressure drop
+//! and capsule figures are the same numbers, and so are the VTK files of a run resumed at a frame, byte for
+//! byte (`tests/resume.rs`; in the server, `tests/restart.rs`). The work counters may differ: the resumed
+//! run analyses and factorises its matrices again where the uninterrupted one kept them (C4 to 0.3 s resumed at
+//! 0.15 s: the same counters), and a failed run resumed counts again the tries that failed after its
+//! checkpoint.
 
 use super::{RunStatistics, Simulation};
 use crate::coupling::Capsule;
