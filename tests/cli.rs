@@ -385,4 +385,18 @@ fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
     let out = check(&explicit);
     assert!(out.contains("warning: the explicit coupling's step limit is about mu h / E = 3.3e-6 s"), "{out}");
     assert!(out.contains("numerics.coupling = \"implicit\""), "{out}");
+    // An ellipse of 0.8 x 0.4 mm, E = 0.1 N/m, in still water: Taylor deformation D = 0.2 / 0.6 = 1/3, tension at
+    // rest E = 0.1 N/m, R = sqrt(0.4 * 0.2) mm: the inertial-capillary speed sqrt(E / (rho R)) = 0.596 m/s is below
+    // E / mu, so it relaxes at about 0.199 m/s with Ohnesorge mu / sqrt(rho E R) = 0.00595; dt U_r^2 / nu = 197
+    // at 5 ms. The plan takes Newton's method; the semi-implicit scheme forced is warned of.
+    let mut ellipse = c4.clone();
+    ellipse["inflow"]["flow_rate_mm2_per_s"] = json!(0.0);
+    ellipse["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(0.1);
+    ellipse["capsules"][0]["shape"] = json!({"kind": "ellipse", "major_axis_mm": 0.8, "minor_axis_mm": 0.4});
+    let out = check(&ellipse);
+    assert!(out.contains("\"scheme\": \"newton\"") && !out.contains("warning"), "{out}");
+    assert!(out.contains("Ohnesorge 5.9") && out.contains("relaxation speed 19"), "{out}");
+    ellipse["numerics"]["nonlinear"]["scheme"] = json!("semi-implicit");
+    let out = check(&ellipse);
+    assert!(out.contains("warning: a capsule relaxes from its initial shape") && out.contains("\"newton\""), "{out}");
 }

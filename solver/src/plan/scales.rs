@@ -107,7 +107,11 @@ impl Scales {
             if plan.inertia && plan.nonlinear.scheme != NonlinearScheme::Newton && c > SEMI_IMPLICIT_LIMIT {
                 let speed = self.relaxation_speed_m_per_s.iter().copied().fold(0.0, f64::max);
                 w.push(format!(
-                    "a capsule relaxes from its initial shape at about {:.3} mm/s, and dt U^2 / nu = {c:.3} for it                      (dt = {dt:.3e} s) is above {SEMI_IMPLICIT_LIMIT}: the {} scheme convects with a velocity                      extrapolated across a transient faster than the step; expect it to fold the membrane; use                      numerics.nonlinear.scheme = \"newton\" (or \"auto\"), or a numerics.time_step.dt_s below                      {:.1e} s",
+                    "a capsule relaxes from its initial shape at about {:.3} mm/s, and dt U^2 / nu = {c:.3} for it \
+                     (dt = {dt:.3e} s) is above {SEMI_IMPLICIT_LIMIT}: the {} scheme convects with a velocity \
+                     extrapolated across a transient faster than the step; expect it to fold the membrane; use \
+                     numerics.nonlinear.scheme = \"newton\" (or \"auto\"), or a numerics.time_step.dt_s below \
+                     {:.1e} s",
                     speed * 1e3,
                     plan.nonlinear.scheme.name(),
                     dt * SEMI_IMPLICIT_LIMIT / c
@@ -167,7 +171,8 @@ fn relaxation_speeds(scene: &Scene) -> Vec<(f64, f64)> {
                 return (f64::INFINITY, 0.0);
             }
             // A polygon of a circle has a deformation of round-off.
-            let deformation = Some(membrane.diagnostics().taylor_deformation.abs()).filter(|d| *d > 1e-9).unwrap_or(0.0);
+            let deformation =
+                Some(membrane.diagnostics().taylor_deformation.abs()).filter(|d| *d > 1e-9).unwrap_or(0.0);
             let speed = (rest_tension / mu).min((rest_tension / (rho * radius)).sqrt());
             (mu / (rho * rest_tension * radius).sqrt(), deformation * speed)
         })
