@@ -60,9 +60,9 @@ fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
     assert!(outcome.counters.steps_rejected > 0, "the 5 ms step was expected to need halving here");
     // The capsule's extra pressure grows at most in proportion to the flow rate (the viscous stresses that
     // squeeze it do; a capsule that deforms more relative to its stiffness costs less), so the peak is below
-    // ten times C4's (21.6 Pa at its flow rate, docs/capsule.md) and above the no-capsule drop.
+    // ten times C4's (21.0 Pa at its flow rate, docs/capsule.md) and above the no-capsule drop.
     let peak = outcome.peak_pressure_drop_pa;
-    assert!(peak > outcome.reference_pressure_drop_pa.unwrap() && peak < 10.0 * 21.64, "peak {peak} Pa");
+    assert!(peak > outcome.reference_pressure_drop_pa.unwrap() && peak < 10.0 * 21.0, "peak {peak} Pa");
     // It leaves through the outlet when it can have got there: 3.7 mm from its front to the outlet's column
     // at most twice the mean speed (21 mm/s at full flow) takes at least 0.09 s.
     let left = outcome.capsules[0].left_through_outlet_s.expect("the capsule leaves through the outlet");
@@ -145,5 +145,78 @@ fn a_stiff_capsule_at_the_throat_stops_honestly_where_it_cannot_go_on() {
     assert!(records.iter().all(|r| r.newton_iterations <= 20));
     let entry_pa = 2.0 * 1.0 * (1.0 / 0.43e-3 - 1.0 / 1e-3);
     assert!(outcome.peak_pressure_drop_pa < 3.0 * entry_pa, "peak {} Pa", outcome.peak_pressure_drop_pa);
-    assert!(records.iter().all(|r| r.capsules[0].area_change_pct.abs() < 1e-3), "the area is held exactly");
+    // Each step ends at the initial area exactly; what is left is the refinement's, which inserts points on the
+    // cubic through their neighbours (measured up to 0.0025% in the last steps, where points are inserted fast).
+    let area = records.iter().map(|r| r.capsules[0].area_change_pct.abs()).fold(0.0, f64::max);
+    println!("largest area change {area}%");
+    assert!(area < 1e-2, "the area is held: {area}%");
+}
+
+/// An ellipse of 0.8 x 0.4 mm with modulus `e` (N/m, the paper's law) in the middle of the straight channel
+/// in still water, with C4's numerics (5 ms, the scheme "auto"), to `end_s`.
+fn ellipse_in_still_water(e: f64, end_s: f64) -> serde_json::Value {
+    let mut v = scene_json("c4.json");
+    set(&mut v, "channel.constriction_ratio", json!(1.0));
+    set(&mut v, "inflow.flow_rate_mm2_per_s", json!(0.0));
+    set(&mut v, "inflow.ramp", json!({"kind": "none", "time_s": 0.2}));
+    set(&mut v, "numerics.end_time_s", json!(end_s));
+    v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(e);
+    v["capsules"][0]["shape"] = json!({"kind": "ellipse", "major_axis_mm": 0.8, "minor_axis_mm": 0.4});
+    v["capsules"][0]["centre_mm"] = json!([2.25, 0.0]);
+    v
+}
+
+#[test]
+fn a_stiff_ellipse_relaxes_in_still_water_with_the_scheme_the_plan_chooses() {
+    // E = 0.1 N/m: it relaxes in mu R / E = 3 us by the viscous estimate, but its Ohnesorge number is 0.006, so
+    // it rings at about 0.2 m/s; dt U^2 / nu = 180 at 5 ms, and the plan takes Newton's method (the
+    // semi-implicit scheme folded it at the first step, the linearly implicit one pushed it through the inlet).
+    let v = ellipse_in_still_water(0.1, 0.1);
+    let plan = capflow_solver::plan::Plan::from_scene(&scene(&v));
+    assert_eq!(plan.nonlinear.scheme, capflow_solver::scene::NonlinearScheme::Newton);
+    let (outcome, records) = run(&v);
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    assert!(all_finite(&records));
+    let last = &records.last().unwrap().capsules[0];
+    // From D = 0.33 to a circle: the ringing has died out well within 0.1 s (viscous decay time rho R^2 / mu
+    // = 0.08 s for the slowest mode, and the step's own damping is far stronger at 5 ms).
+    assert!(last.membrane.taylor_deformation < 1e-2, "D = {}", last.membrane.taylor_deformation);
+    let area = records.iter().map(|r| r.capsules[0].area_change_pct.abs()).fold(0.0, f64::max);
+    println!(
+        "largest area change {area}%, {} points at the end, {} steps refused",
+        last.membrane.points, outcome.counters.steps_rejected
+    );
+    // Each step ends at the initial area exactly; what is left is the refinement's, which inserts points on
+    // the cubic through their neighbours while the ringing membrane is far from a circle (measured 0.0024%).
+    assert!(area < 1e-2, "the area is held: {area}%");
+    // A circle of the ellipse's area under uniform tension E lambda: lambda = its perimeter over the ellipse's.
+    let (a, b) = (0.4e-3f64, 0.2e-3f64);
+    let ellipse = std::f64::consts::PI * (3.0 * (a + b) - ((3.0 * a + b) * (a + 3.0 * b)).sqrt());
+    let tension = 0.1 * 2.0 * std::f64::consts::PI * (a * b).sqrt() / ellipse;
+    // To 5%: within each element the tension is uniform at once (crate::membrane::relax); the steps from element
+    // to element are left to the flow, which evens them out slowly (measured 2.4% above at 0.1 s).
+    for t in [last.membrane.max_tension_n_per_m, last.membrane.min_tension_n_per_m] {
+        assert!((t / tension - 1.0).abs() < 0.05, "tension {t} N/m against {tension} N/m");
+    }
+}
+
+#[test]
+fn a_relaxed_ellipse_stays_where_it_is_with_a_uniform_tension() {
+    // E = 0.01 N/m. Before the stretch was projected element by element (crate::membrane::relax) its
+    // tension came to rest ranging over 0.0052-0.0124 N/m point to point, and the currents of that pattern
+    // pushed it along the channel, its speed growing thirtyfold per 0.1 s to 0.14 mm/s at 0.6 s (0.01 mm
+    // travelled). At rest in still water its centroid must not move and its tension must be uniform.
+    let v = ellipse_in_still_water(0.01, 0.6);
+    let (outcome, records) = run(&v);
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    assert!(all_finite(&records));
+    let last = &records.last().unwrap().capsules[0];
+    assert!(last.membrane.taylor_deformation < 1e-3, "D = {}", last.membrane.taylor_deformation);
+    let drift_mm =
+        records.iter().map(|r| (r.capsules[0].membrane.centroid_m[0] - 2.25e-3).abs()).fold(0.0, f64::max) * 1e3;
+    assert!(drift_mm < 1e-4, "the centroid moved by {drift_mm} mm");
+    // Uniform to 5%: the projection takes out what varies inside an element; what is left is a step of a few
+    // percent from element to element, which the flow feels and relaxes, slowly (measured 2.3% at 1 s).
+    let (hi, lo) = (last.membrane.max_tension_n_per_m, last.membrane.min_tension_n_per_m);
+    assert!(hi / lo < 1.05, "tension from {lo} to {hi} N/m");
 }

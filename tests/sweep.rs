@@ -293,15 +293,16 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
             assert!(line.contains("numerics."), "{line}");
         }
     }
-    // What must hold: the Table 1 case and the stiff E = 0.1 one complete with their area held; the paper's
+    // What must hold: the Table 1 case and the stiff E = 0.1 one complete with their area held, and so do both
+    // ellipses relaxing in still water; the paper's
     // explicit coupling at 5 ms fails naming its limit; ten times the flow rate completes with the scheme the
     // plan chooses, and with the semi-implicit one forced fails naming the scheme to use.
-    for case in ["C4", "E0.1", "Re20"] {
+    for case in ["C4", "E0.1", "Re20", "ellipse-in-water", "relaxed-ellipse"] {
         assert_eq!(status(case), "completed", "{case}");
     }
     let c4 = rows.iter().find(|r| cell(&header, r, "case") == "C4").unwrap();
     assert!(number(&header, c4, "max_abs_area_change_pct") < 1e-3);
-    assert!((number(&header, c4, "peak_dp_pa") - 21.64).abs() < 0.01, "C4's peak as in the Table 1 sweep");
+    assert!((number(&header, c4, "peak_dp_pa") - 21.01).abs() < 0.01, "C4's peak as in the Table 1 sweep");
     assert_eq!(status("explicit-coupling"), "failed");
     assert!(report.lines().any(|l| l.starts_with("- explicit-coupling (failed)") && l.contains("mu h / E")));
     assert_eq!(status("Re20-semi-implicit"), "failed");

@@ -209,5 +209,8 @@ fn execute(mut sim: Simulation, name: &str, out: &Path, args: &RunArgs) -> anyho
         outcome.counters.steps_rejected,
         out.display()
     );
+    for w in &outcome.warnings {
+        outln!("  warning: {w}");
+    }
     Ok(if outcome.status == RunStatus::Completed { ExitCode::SUCCESS } else { ExitCode::from(3) })
 }

@@ -26,6 +26,9 @@ pub struct Capsule {
     max_segment_fraction: f64,
     /// Points whose segments are both shorter than this fraction are merged away.
     min_segment_fraction: f64,
+    /// Whether the stretch is projected, element by element, onto what the element's velocity can shape after
+    /// every step ([`Membrane::relax_within_elements`]).
+    tangential_relaxation: bool,
     /// Velocity of the centroid over the last step (m/s).
     centroid_velocity_m_per_s: [f64; 2],
     /// Points moved back from a wall so far (see [`confine`]).
@@ -61,6 +64,10 @@ pub struct CapsuleDiagnostics {
     /// Area the exact end-of-step constraint made up so far against the plain one, summed in absolute value,
     /// in percent of the initial area: the leak the plain constraint would have had (0 when it is off).
     pub restored_area_pct: f64,
+    /// The flow through the membrane (m^2/s per unit depth): half the integral along the polygon of
+    /// `|(u - U_h) . n|`, `u` the fluid velocity, `U_h` the points' velocities interpolated linearly along each
+    /// segment ([`through_flow`]). An impermeable membrane has none; NaN when a point is outside the mesh.
+    pub through_flow_m2_per_s: f64,
 }
 
 impl Capsule {
@@ -70,6 +77,7 @@ impl Capsule {
         let mut c =
             Capsule::new(Membrane::from_spec(spec), spec.points.max_segment_fraction, spec.points.min_segment_fraction);
         c.conserve_area = spec.points.conserve_area;
+        c.tangential_relaxation = spec.points.tangential_relaxation;
         c.refine(mesh, None);
         // The refined outline is the reference configuration: points inserted on the smooth curve would
         // otherwise be stretched against the chords of the initial polygon (by 0.29% for 24 points, a 0.29%
@@ -90,6 +98,7 @@ impl Capsule {
             previous: None,
             max_segment_fraction: max_fraction,
             min_segment_fraction: min_fraction,
+            tangential_relaxation: false,
             centroid_velocity_m_per_s: [0.0; 2],
             wall_contacts: 0,
             conserve_area: false,
@@ -168,6 +177,9 @@ impl Capsule {
         let before = self.membrane.diagnostics().centroid_m;
         let mut previous = self.membrane.replace_points(confined);
         self.wall_contacts += contacts;
+        if self.tangential_relaxation {
+            self.membrane.relax_within_elements(&|x| super::location::element_of(mesh, x));
+        }
         let after = self.membrane.diagnostics().centroid_m;
         self.centroid_velocity_m_per_s = [(after[0] - before[0]) / h, (after[1] - before[1]) / h];
         self.refine(mesh, Some(&mut previous));
@@ -202,6 +214,7 @@ impl Capsule {
             pressure_outside_pa: outside,
             wall_contacts: self.wall_contacts,
             restored_area_pct: 100.0 * self.restored_area_m2 / self.initial_area_m2,
+            through_flow_m2_per_s: through_flow(problem, x, self.membrane.points()),
         }
     }
 
@@ -212,6 +225,44 @@ impl Capsule {
     pub fn stencils(&self, mesh: &Mesh) -> Result<Vec<Stencil>, Outside> {
         Stencil::of_points(mesh, self.membrane.points())
     }
+}
+
+/// The flow through a membrane of `points` (m^2/s per unit depth) in the fluid solution `x` of `problem`:
+/// `(1/2) sum over segments of integral |(u - U_h) . n| ds` by the 2-point Gauss rule, `U_h` the linear
+/// interpolant of the points' own velocities `U(X_k)`. The points move with the fluid, but between them the Q2
+/// field may cross the polygon: fluid going in on one side and out on the other while the enclosed area stays
+/// what it was. Measured at 5 ms on the paper mesh: at most 0.3% of the flow rate for C4 (segments of an eighth
+/// of an element); 46% for a capsule with E = 1 N/m and segments of half an element stopped at the throat's
+/// entrance, the flow passing through it (docs/capsule.md).
+pub fn through_flow(problem: &FluidProblem, x: &[f64], points: &[[f64; 2]]) -> f64 {
+    let n = points.len();
+    let gauss = [0.5 - 0.5 / 3f64.sqrt(), 0.5 + 0.5 / 3f64.sqrt()];
+    let mut samples = Vec::with_capacity(2 * n);
+    for k in 0..n {
+        let (a, b) = (points[k], points[(k + 1) % n]);
+        for g in gauss {
+            samples.push([a[0] + g * (b[0] - a[0]), a[1] + g * (b[1] - a[1])]);
+        }
+    }
+    let (Ok(at_points), Ok(at_samples)) =
+        (Stencil::of_points(&problem.mesh, points), Stencil::of_points(&problem.mesh, &samples))
+    else {
+        return f64::NAN;
+    };
+    let own: Vec<[f64; 2]> = at_points.iter().map(|s| s.interpolate(x)).collect();
+    let mut flux = 0.0;
+    for k in 0..n {
+        let (a, b) = (points[k], points[(k + 1) % n]);
+        // The segment's normal scaled by its length: the Gauss weights are 1/2 each.
+        let normal = [b[1] - a[1], a[0] - b[0]];
+        for (q, g) in gauss.iter().enumerate() {
+            let u = at_samples[2 * k + q].interpolate(x);
+            let (ua, ub) = (own[k], own[(k + 1) % n]);
+            let relative = [u[0] - (1.0 - g) * ua[0] - g * ub[0], u[1] - (1.0 - g) * ua[1] - g * ub[1]];
+            flux += 0.5 * (relative[0] * normal[0] + relative[1] * normal[1]).abs();
+        }
+    }
+    0.5 * flux
 }
 
 /// Area-weighted mean pressures (Pa) at the quadrature points inside `membrane` and outside it, each counting

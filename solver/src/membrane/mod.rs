@@ -33,6 +33,12 @@
 //! `∂g/∂d = (T'/ΔS) t tᵀ + (T/|d|)(I - t tᵀ)`, which enters the blocks `(i, i+1)` and `(i+1, i)` with `+` and
 //! `(i, i)`, `(i+1, i+1)` with `-`; the bending blocks reach second neighbours.
 //!
+//! ## Tangential relaxation
+//!
+//! [`Membrane::relax_within_elements`] ([`relax`]) projects the stretch, element by element, onto what the
+//! fluid element's velocity can shape, relabelling the reference without moving a point: below an element the
+//! fluid cannot relax a tension pattern, a real membrane does so at once.
+//!
 //! ## Refinement
 //!
 //! [`Membrane::refine`] splits segments that have grown too long, inserting a point at the reference midpoint
@@ -46,6 +52,7 @@ pub mod curve;
 pub mod diagnostics;
 pub mod law;
 mod refine;
+pub mod relax;
 
 use std::collections::BTreeMap;
 

@@ -116,6 +116,8 @@ pub struct CapsuleRow {
     pub wall_contacts: u64,
     /// Area the exact end-of-step constraint made up so far against the plain one (% of the initial area).
     pub restored_area_pct: f64,
+    /// The flow through the membrane (mm^2/s per unit depth; see `crate::coupling::capsule::through_flow`).
+    pub through_flow_mm2_per_s: f64,
 }
 
 /// A column holding a plain number field of the row, named as the field (after `$prefix`).
@@ -156,7 +158,7 @@ pub const STEP_COLUMNS: [Column<LogRow>; 10] = [
 ];
 
 /// The columns of each capsule `i` (1-based), appended to [`STEP_COLUMNS`] capsule by capsule.
-pub const CAPSULE_COLUMNS: [Column<CapsuleRow>; 15] = [
+pub const CAPSULE_COLUMNS: [Column<CapsuleRow>; 16] = [
     column!("capsule{i}_", area_mm2, Format::Exp(9)),
     column!("capsule{i}_", area_change_pct, Format::Exp(6)),
     column!("capsule{i}_", perimeter_mm, Format::Exp(9)),
@@ -172,6 +174,7 @@ pub const CAPSULE_COLUMNS: [Column<CapsuleRow>; 15] = [
     column!("capsule{i}_", points, Format::Count),
     column!("capsule{i}_", wall_contacts, Format::Count),
     column!("capsule{i}_", restored_area_pct, Format::Exp(6)),
+    column!("capsule{i}_", through_flow_mm2_per_s, Format::Exp(6)),
 ];
 
 /// The name of a capsule column for capsule `i` (1-based), e.g. `capsule1_area_change_pct`.
@@ -231,6 +234,7 @@ impl LogRow {
                         points: m.points as u64,
                         wall_contacts: d.wall_contacts,
                         restored_area_pct: d.restored_area_pct,
+                        through_flow_mm2_per_s: d.through_flow_m2_per_s * 1e6,
                     })
                 })
                 .collect(),
@@ -635,6 +639,7 @@ mod tests {
             points: 48,
             wall_contacts: 7,
             restored_area_pct: 2.5e-3 * k,
+            through_flow_mm2_per_s: 1.25e-3 * k,
         }
     }
 
@@ -661,7 +666,8 @@ mod tests {
                       capsule1_area_change_pct,capsule1_perimeter_mm,capsule1_centroid_x_mm,capsule1_centroid_y_mm,\
                       capsule1_velocity_x_mm_per_s,capsule1_velocity_y_mm_per_s,capsule1_taylor_deformation,\
                       capsule1_tension_max_n_per_m,capsule1_tension_min_n_per_m,capsule1_pressure_inside_pa,\
-                      capsule1_pressure_outside_pa,capsule1_points,capsule1_wall_contacts,capsule1_restored_area_pct";
+                      capsule1_pressure_outside_pa,capsule1_points,capsule1_wall_contacts,capsule1_restored_area_pct,\
+                      capsule1_through_flow_mm2_per_s";
         assert_eq!(log_header(1), header);
         assert!(text.lines().nth(3).unwrap().contains(&",".repeat(CAPSULE_COLUMNS.len() + 1)), "{text}");
         let table = LogTable::parse(&text).unwrap();

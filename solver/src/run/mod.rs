@@ -19,7 +19,7 @@ mod statistics;
 pub mod step;
 
 pub use checkpoint::{Checkpoint, CheckpointError, CheckpointHead, CHECKPOINT_FILE};
-pub use outcome::{CapsuleSummary, Observer, RunError, RunOutcome, RunStatus, StepRecord};
+pub use outcome::{through_flow_warnings, CapsuleSummary, Observer, RunError, RunOutcome, RunStatus, StepRecord};
 pub use statistics::RunStatistics;
 
 use crate::coupling::{Capsule, CapsuleDiagnostics, CoupledStep};
@@ -33,6 +33,10 @@ use crate::plan::{Plan, TimeTreatment, WorkCounters};
 use crate::scene::{NonlinearScheme, Scene, TimeStepSpec};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+
+/// The fraction of the mean inflow velocity below which a capsule's centroid counts as at rest at the end of a
+/// run ([`RunOutcome::warnings`]).
+pub const STALLED_FRACTION: f64 = 0.01;
 
 /// A running simulation of one scene.
 pub struct Simulation {
@@ -267,7 +271,7 @@ impl Simulation {
 
     /// The outcome so far, with the given status and reason.
     pub fn outcome(&self, status: RunStatus, reason: impl Into<String>) -> RunOutcome {
-        RunOutcome {
+        let mut outcome = RunOutcome {
             status,
             reason: reason.into(),
             time_s: self.time(),
@@ -284,7 +288,8 @@ impl Simulation {
                 .capsules
                 .iter()
                 .zip(&self.stats.capsule_extremes)
-                .map(|(c, ext)| {
+                .enumerate()
+                .map(|(i, (c, ext))| {
                     let d = c.membrane.diagnostics();
                     CapsuleSummary {
                         final_area_change_pct: 100.0 * (d.area_m2 / c.initial_area_m2() - 1.0),
@@ -292,11 +297,51 @@ impl Simulation {
                         final_points: d.points,
                         wall_contacts: c.wall_contacts(),
                         max_taylor_deformation: ext.1,
+                        max_through_flow_mm2_per_s: self.stats.through_flow_m2_per_s.get(i).copied().unwrap_or(0.0)
+                            * 1e6,
                         left_through_outlet_s: c.left_at_s(),
                     }
                 })
                 .collect(),
+            warnings: Vec::new(),
+        };
+        let height = self.fluid.problem.mesh.geometry.height_m;
+        let flow_rate = self.scene.inflow.mean_velocity_m_per_s(height) * height;
+        outcome.warnings = outcome::through_flow_warnings(&outcome.capsules, flow_rate);
+        outcome.warnings.extend(self.stalled_capsules());
+        outcome
+    }
+
+    /// A warning for each capsule that ends the run at rest while the inflow goes on: its centroid moving at
+    /// less than [`STALLED_FRACTION`] of the mean inflow velocity. Nothing in a channel flow holds a capsule
+    /// still but the walls (the contact repulsion at the throat) or the fluid leaking through it, so such an end
+    /// is not a passage: C5 at 1.25 ms steps without the tangential relaxation came to rest at the throat's exit
+    /// at 0.75 s, dp 15 times the no-capsule value, and the run said `completed`.
+    fn stalled_capsules(&self) -> Vec<String> {
+        let mean = self.inflow_velocity(self.time()).abs();
+        if mean.is_nan() || mean <= 0.0 || self.stats.steps < 2 {
+            return Vec::new();
         }
+        self.capsule_diagnostics
+            .iter()
+            .filter(|d| {
+                let v = d.centroid_velocity_m_per_s;
+                v[0].hypot(v[1]) < STALLED_FRACTION * mean
+            })
+            .map(|d| {
+                let v = d.centroid_velocity_m_per_s;
+                format!(
+                    "capsule {} is at rest at x = {:.4} mm at t = {:.4} s (its centroid moves at {:.3e} mm/s, the mean \
+                     inflow at {:.3} mm/s): the walls or a leak through its membrane hold it, so what the log shows \
+                     from where it stopped is not a passage",
+                    d.capsule,
+                    d.membrane.centroid_m[0] * 1e3,
+                    self.time(),
+                    v[0].hypot(v[1]) * 1e3,
+                    mean * 1e3
+                )
+            })
+            .collect()
     }
 
     /// Runs to the end, reporting every step to `observers`; `stop` (when set by another thread) ends the run

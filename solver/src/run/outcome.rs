@@ -136,6 +136,37 @@ pub struct RunOutcome {
     /// Each capsule's headline numbers.
     #[serde(default)]
     pub capsules: Vec<CapsuleSummary>,
+    /// What makes the result doubtful although every step was accepted, each naming the setting to change.
+    #[serde(default)]
+    pub warnings: Vec<String>,
+}
+
+/// The flow through a membrane, as a fraction of the channel's flow rate, beyond which a run warns: a capsule
+/// that lets that much through is not the impermeable membrane of the model (C4 at most 0.003; a stiff capsule
+/// with segments of half an element stopped at the throat 0.46, measured in `docs/capsule.md`).
+pub const THROUGH_FLOW_WARNING: f64 = 0.05;
+
+/// The warnings of a run's capsules: a membrane that let more than [`THROUGH_FLOW_WARNING`] of the flow rate
+/// `flow_rate_m2_per_s` (m^2/s per unit depth) through, naming the capsule and the setting. None without a flow.
+pub fn through_flow_warnings(capsules: &[CapsuleSummary], flow_rate_m2_per_s: f64) -> Vec<String> {
+    if flow_rate_m2_per_s.abs() <= 0.0 {
+        return Vec::new();
+    }
+    capsules
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.max_through_flow_mm2_per_s * 1e-6 > THROUGH_FLOW_WARNING * flow_rate_m2_per_s.abs())
+        .map(|(i, c)| {
+            format!(
+                "up to {:.3} mm^2/s went through the membrane of capsule {} between its points, {:.0}% of the flow \
+                 rate: the membrane leaked and the pressure across it is too low; use a smaller \
+                 capsules[{i}].points.max_segment_fraction",
+                c.max_through_flow_mm2_per_s,
+                i + 1,
+                100.0 * c.max_through_flow_mm2_per_s * 1e-6 / flow_rate_m2_per_s.abs()
+            )
+        })
+        .collect()
 }
 
 /// The headline numbers of one capsule in a run.
@@ -151,6 +182,10 @@ pub struct CapsuleSummary {
     pub wall_contacts: u64,
     /// Largest Taylor deformation over the run.
     pub max_taylor_deformation: f64,
+    /// Largest flow through the membrane over the run (mm^2/s per unit depth): fluid crossing the polygon
+    /// between its points (`crate::coupling::capsule::through_flow`).
+    #[serde(default)]
+    pub max_through_flow_mm2_per_s: f64,
     /// When the capsule left through the outlet (s); `None` while it is in the channel. The "final" figures
     /// above are then those of its last step in the channel.
     #[serde(default)]

@@ -27,6 +27,9 @@ pub struct RunStatistics {
     pub extra: Option<(f64, f64)>,
     /// For each of the scene's capsules: its largest `|area change|` (percent) and Taylor deformation.
     pub capsule_extremes: Vec<(f64, f64)>,
+    /// For each of the scene's capsules: its largest flow through the membrane (m^2/s).
+    #[serde(default)]
+    pub through_flow_m2_per_s: Vec<f64>,
 }
 
 impl RunStatistics {
@@ -40,6 +43,7 @@ impl RunStatistics {
             last_pressure_drop_pa: 0.0,
             extra: None,
             capsule_extremes: vec![(0.0, 0.0); capsules],
+            through_flow_m2_per_s: vec![0.0; capsules],
         }
     }
 
@@ -67,6 +71,9 @@ impl RunStatistics {
             let ext = &mut self.capsule_extremes[d.capsule - 1];
             ext.0 = ext.0.max(d.area_change_pct.abs());
             ext.1 = ext.1.max(d.membrane.taylor_deformation);
+            if let Some(q) = self.through_flow_m2_per_s.get_mut(d.capsule - 1) {
+                *q = q.max(d.through_flow_m2_per_s);
+            }
         }
     }
 

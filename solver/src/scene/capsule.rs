@@ -198,11 +198,21 @@ pub struct PointsSpec {
     /// incompressible, so its area is a constant of the motion; with `false` the pressure only imposes
     /// `dA/dt = 0` at the start of each step, and the positions drift (about 2% over C4's passage at 5 ms).
     pub conserve_area: bool,
+    /// After every step, project the stretch, element by element, onto a linear function of the arc length
+    /// (true by default; false for the paper's method as it is): the tangential relaxation the fluid cannot
+    /// resolve below an element, see `crate::membrane::relax`.
+    pub tangential_relaxation: bool,
 }
 
 impl Default for PointsSpec {
     fn default() -> Self {
-        PointsSpec { initial: 24, max_segment_fraction: 0.125, min_segment_fraction: 0.025, conserve_area: true }
+        PointsSpec {
+            initial: 24,
+            max_segment_fraction: 0.125,
+            min_segment_fraction: 0.025,
+            conserve_area: true,
+            tangential_relaxation: true,
+        }
     }
 }
 
