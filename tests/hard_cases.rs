@@ -220,3 +220,37 @@ fn a_relaxed_ellipse_stays_where_it_is_with_a_uniform_tension() {
     let (hi, lo) = (last.membrane.max_tension_n_per_m, last.membrane.min_tension_n_per_m);
     assert!(hi / lo < 1.05, "tension from {lo} to {hi} N/m");
 }
+
+#[test]
+fn a_porous_membrane_and_a_stopped_capsule_are_reported() {
+    // E = 1 N/m with segments of half an element (points.max_segment_fraction = 0.5, four times the default):
+    // the capsule stops at the throat's entrance at about 0.35 s, and the flow goes through it, between its
+    // points, instead of pushing it: dp stays near 68 Pa where the membrane's entry pressure is 2.65 kPa.
+    // Every step is accepted, so the run completes; what it must say is that the membrane leaked and that the
+    // capsule is held. Measured 0.82 mm^2/s through the membrane, 40% of the flow rate q = 2.0845 mm^2/s.
+    let mut v = scene_json("c4.json");
+    v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(1.0);
+    v["capsules"][0]["points"]["max_segment_fraction"] = json!(0.5);
+    v["capsules"][0]["points"]["min_segment_fraction"] = json!(0.1);
+    set(&mut v, "numerics.end_time_s", json!(0.5));
+    let (outcome, records) = run(&v);
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    assert!(all_finite(&records));
+    let q_mm2_per_s = 2.0845;
+    let leak = outcome.capsules[0].max_through_flow_mm2_per_s;
+    assert!(leak > 0.2 * q_mm2_per_s, "through-flow {leak} mm^2/s");
+    let warnings = outcome.warnings.join("\n");
+    assert!(
+        warnings.contains("went through the membrane of capsule 1") && warnings.contains("max_segment_fraction"),
+        "{warnings}"
+    );
+    assert!(warnings.contains("capsule 1 is at rest at x = 1.09"), "{warnings}");
+    // C4 itself, to past its peak: a tight membrane (below 1% of q; measured 0.47%) and nothing to warn of.
+    let mut c4 = scene_json("c4.json");
+    set(&mut c4, "numerics.end_time_s", json!(0.45));
+    let (outcome, _) = run(&c4);
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    let leak = outcome.capsules[0].max_through_flow_mm2_per_s;
+    assert!(leak < 0.01 * q_mm2_per_s, "C4's through-flow {leak} mm^2/s");
+    assert!(outcome.warnings.is_empty(), "{:?}", outcome.warnings);
+}

@@ -232,7 +232,7 @@ impl Capsule {
 /// interpolant of the points' own velocities `U(X_k)`. The points move with the fluid, but between them the Q2
 /// field may cross the polygon: fluid going in on one side and out on the other while the enclosed area stays
 /// what it was. Measured at 5 ms on the paper mesh: at most 0.3% of the flow rate for C4 (segments of an eighth
-/// of an element); 46% for a capsule with E = 1 N/m and segments of half an element stopped at the throat's
+/// of an element); 40% for a capsule with E = 1 N/m and segments of half an element stopped at the throat's
 /// entrance, the flow passing through it (docs/capsule.md).
 pub fn through_flow(problem: &FluidProblem, x: &[f64], points: &[[f64; 2]]) -> f64 {
     let n = points.len();

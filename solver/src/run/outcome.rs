@@ -143,7 +143,7 @@ pub struct RunOutcome {
 
 /// The flow through a membrane, as a fraction of the channel's flow rate, beyond which a run warns: a capsule
 /// that lets that much through is not the impermeable membrane of the model (C4 at most 0.003; a stiff capsule
-/// with segments of half an element stopped at the throat 0.46, measured in `docs/capsule.md`).
+/// with segments of half an element stopped at the throat 0.40, `tests/hard_cases.rs`).
 pub const THROUGH_FLOW_WARNING: f64 = 0.05;
 
 /// The warnings of a run's capsules: a membrane that let more than [`THROUGH_FLOW_WARNING`] of the flow rate
