@@ -276,11 +276,11 @@ fn a_membrane_ten_times_stiffer_than_c5_runs_at_c1s_step() {
         last.dt_s, last.time_s, last.pressure_drop_pa, d.pressure_inside_pa - d.pressure_outside_pa, 1.0 / 0.35e-3, d.membrane.taylor_deformation, d.area_change_pct, d.restored_area_pct
     );
     assert!((last.time_s - 0.3).abs() < 1e-9);
-    // dp at 0.3 s (the capsule entering the throat), measured 1.3652 Pa with this test's command
+    // dp at 0.3 s (the capsule entering the throat), measured 1.3605 Pa with this test's command
     // (`cargo test --release -p capflow-tests --test capsule stiffer`); asserted to 1%: the run is deterministic,
     // and 1% is a tenth of the gap to C5 below, so a change to the coupling that moved it by more is a change
     // of result, to look at, not round-off.
-    assert!((last.pressure_drop_pa / 1.3652 - 1.0).abs() < 0.01, "dp {} Pa, measured 1.3652 Pa", last.pressure_drop_pa);
+    assert!((last.pressure_drop_pa / 1.3605 - 1.0).abs() < 0.01, "dp {} Pa, measured 1.3605 Pa", last.pressure_drop_pa);
     // And above C5's (E = 0.1 N/m) at the same time and step, measured 1.2647 Pa: a stiffer membrane deforms less
     // as it enters the throat, so it blocks more of it, the paper's ordering of C4 and C5.
     let (_, c5) = run_asset("c5.json", |v| {
@@ -418,10 +418,10 @@ fn a_slack_membrane_that_crumples_says_so_and_bending_rigidity_holds_it() {
     // negative, and a membrane under compression without bending rigidity crumples at the point spacing. The run
     // must fail with an error that says so and names the field that helps; with a small bending modulus (the
     // circle as the stress-free shape) the same capsule passes the throat.
-    // That is the paper's method as it is: with the stretch averaged below the element scale (the default
-    // `points.tangential_relaxation`, crate::membrane::relax) the compression is spread over half an element,
-    // and the same capsule passes the throat at 5 ms (measured: tension down to -0.006 N/m at 0.26 s, through
-    // the throat by 0.57 s). The failure path is tested without it.
+    // That is the paper's method as it is: with the stretch projected element by element away from the walls
+    // (the default `points.tangential_relaxation`, crate::membrane::relax) the compression does not gather at
+    // the point spacing, and the same capsule passes the throat at 5 ms (measured with `capflow run`: tension
+    // down to -0.029 N/m, the centroid at 2.12 mm at 0.59 s). The failure path is tested without it.
     let mut v = scene_json("c2.json");
     v["capsules"][0]["membrane"]["law"] = json!("hookean");
     v["capsules"][0]["points"]["tangential_relaxation"] = json!(false);

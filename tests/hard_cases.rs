@@ -60,9 +60,9 @@ fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
     assert!(outcome.counters.steps_rejected > 0, "the 5 ms step was expected to need halving here");
     // The capsule's extra pressure grows at most in proportion to the flow rate (the viscous stresses that
     // squeeze it do; a capsule that deforms more relative to its stiffness costs less), so the peak is below
-    // ten times C4's (21.0 Pa at its flow rate, docs/capsule.md) and above the no-capsule drop.
+    // ten times C4's (21.6 Pa at its flow rate, docs/capsule.md) and above the no-capsule drop.
     let peak = outcome.peak_pressure_drop_pa;
-    assert!(peak > outcome.reference_pressure_drop_pa.unwrap() && peak < 10.0 * 21.0, "peak {peak} Pa");
+    assert!(peak > outcome.reference_pressure_drop_pa.unwrap() && peak < 10.0 * 21.6, "peak {peak} Pa");
     // It leaves through the outlet when it can have got there: 3.7 mm from its front to the outlet's column
     // at most twice the mean speed (21 mm/s at full flow) takes at least 0.09 s.
     let left = outcome.capsules[0].left_through_outlet_s.expect("the capsule leaves through the outlet");

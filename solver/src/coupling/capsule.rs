@@ -161,12 +161,21 @@ impl Capsule {
     }
 
     /// Accepts the positions `new` (m) at `t_n + h`, for which the area constraint made up `made_up_m2`:
-    /// `X_n` becomes the previous positions, points too close to a wall are moved back (and counted), and the
-    /// membrane is refined for the mesh.
+    /// `X_n` becomes the previous positions, points too close to a wall are moved back (and counted), the
+    /// stretch is projected element by element ([`Membrane::relax_within_elements`]) away from the walls (twice
+    /// the wall repulsion's range `wall_range_elements`, in element heights), and the membrane is refined for
+    /// the mesh.
     ///
     /// # Errors
     /// [`Outside`] when a point has left through the inlet or the outlet; the capsule is then unchanged.
-    pub fn accept(&mut self, mesh: &Mesh, new: Vec<[f64; 2]>, h: f64, made_up_m2: f64) -> Result<(), Outside> {
+    pub fn accept(
+        &mut self,
+        mesh: &Mesh,
+        new: Vec<[f64; 2]>,
+        h: f64,
+        made_up_m2: f64,
+        wall_range_elements: Option<f64>,
+    ) -> Result<(), Outside> {
         let mut confined = Vec::with_capacity(new.len());
         let mut contacts = 0;
         for x in new {
@@ -178,7 +187,14 @@ impl Capsule {
         let mut previous = self.membrane.replace_points(confined);
         self.wall_contacts += contacts;
         if self.tangential_relaxation {
-            self.membrane.relax_within_elements(&|x| super::location::element_of(mesh, x));
+            // Near a wall the repulsion acts on each point by itself, and the tension steps from segment to
+            // segment are what balance its pull along the membrane: they are left as they are there.
+            let reach = wall_range_elements.map_or(0.0, |r| 2.0 * r);
+            let element = |x: [f64; 2]| {
+                let from_wall = (1.0 - super::location::relative_height(mesh, x).abs()) * 0.5 * mesh.ny as f64;
+                (from_wall >= reach).then(|| super::location::element_of(mesh, x))
+            };
+            self.membrane.relax_within_elements(&element);
         }
         let after = self.membrane.diagnostics().centroid_m;
         self.centroid_velocity_m_per_s = [(after[0] - before[0]) / h, (after[1] - before[1]) / h];
@@ -231,7 +247,7 @@ impl Capsule {
 /// `(1/2) sum over segments of integral |(u - U_h) . n| ds` by the 2-point Gauss rule, `U_h` the linear
 /// interpolant of the points' own velocities `U(X_k)`. The points move with the fluid, but between them the Q2
 /// field may cross the polygon: fluid going in on one side and out on the other while the enclosed area stays
-/// what it was. Measured at 5 ms on the paper mesh: at most 0.3% of the flow rate for C4 (segments of an eighth
+/// what it was. Measured at 5 ms on the paper mesh: at most 0.5% of the flow rate for C4 (segments of an eighth
 /// of an element); 40% for a capsule with E = 1 N/m and segments of half an element stopped at the throat's
 /// entrance, the flow passing through it (docs/capsule.md).
 pub fn through_flow(problem: &FluidProblem, x: &[f64], points: &[[f64; 2]]) -> f64 {

@@ -23,22 +23,29 @@
 //! run is left as it is, and the projection, done after every step, does not spread the stretch further the
 //! more steps there are (averaging it over a width `w` instead, every step, would diffuse it along the
 //! membrane by `w^2 / 6` per step, however small the step).
+//!
+//! *Where not.* A segment the caller labels `None` is left alone and ends its run. The capsule
+//! (`crate::coupling::capsule`) leaves the segments within twice the wall repulsion's range of a wall: the
+//! repulsion acts on each point by itself, and there the tension steps from segment to segment are what balance
+//! its pull along the membrane, a real sub-element load, not a pattern to relax. Projected there too, the stiff
+//! capsules C2 and C5 folded at 2.5 and 1.25 ms steps (at 0.44-0.66 s, where their fronts leave the throat
+//! pressed on its walls), and C4's peak fell by 2.9%; left alone there, they run and C4's peak moves by 0.1%.
 
 use super::Membrane;
 
 impl Membrane {
     /// Projects the stretch, within each run of consecutive segments whose midpoints lie in one fluid element
-    /// (`element_of(x)`, any label), onto a linear function of the arc length (least squares weighted by the
+    /// (`element_of(x)`, any label; `None` for a segment to leave alone, which ends a run), onto a linear function of the arc length (least squares weighted by the
     /// segment lengths), and relabels the reference to match, each run keeping its reference length: no
     /// material moves between elements, the points do not move, and a projection repeated leaves the labels as
     /// they are. Runs of one or two segments are left alone. Returns the largest change of a stretch
     /// (dimensionless).
-    pub fn relax_within_elements(&mut self, element_of: &dyn Fn([f64; 2]) -> usize) -> f64 {
+    pub fn relax_within_elements(&mut self, element_of: &dyn Fn([f64; 2]) -> Option<usize>) -> f64 {
         let n = self.len();
         let lengths = self.segment_lengths();
         let stretch = self.stretches();
         let reference = self.segment_reference_lengths();
-        let element: Vec<usize> = (0..n)
+        let element: Vec<Option<usize>> = (0..n)
             .map(|k| {
                 let (a, b) = (self.points[k], self.points[(k + 1) % n]);
                 element_of([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])])
@@ -54,7 +61,7 @@ impl Membrane {
                 k += 1;
             }
             let run: Vec<usize> = (first..k).map(|j| (start + j) % n).collect();
-            if run.len() < 3 {
+            if run.len() < 3 || element[run[0]].is_none() {
                 continue;
             }
             // Arc-length coordinate of each midpoint along the run, and the weighted least-squares line.
@@ -110,8 +117,8 @@ mod tests {
     }
 
     /// Elements of a square grid of side `h` (m), labelled by their indices.
-    fn grid(h: f64) -> impl Fn([f64; 2]) -> usize {
-        move |x| ((x[0] / h).floor() as i64 * 1000 + (x[1] / h).floor() as i64 + 500_000) as usize
+    fn grid(h: f64) -> impl Fn([f64; 2]) -> Option<usize> {
+        move |x| Some(((x[0] / h).floor() as i64 * 1000 + (x[1] / h).floor() as i64 + 500_000) as usize)
     }
 
     #[test]

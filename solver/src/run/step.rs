@@ -379,11 +379,9 @@ impl Simulation {
                 *slot = 0.0;
                 continue;
             }
-            capsule.accept(mesh, new.clone(), trial.h, made_up).map_err(|cause| RunError::CapsuleLeft {
-                t_s: t,
-                capsule: i + 1,
-                cause,
-            })?;
+            capsule
+                .accept(mesh, new.clone(), trial.h, made_up, self.plan.wall_contact_range_elements)
+                .map_err(|cause| RunError::CapsuleLeft { t_s: t, capsule: i + 1, cause })?;
             *slot = p;
         }
         self.capsules = capsules;
