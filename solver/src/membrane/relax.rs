@@ -148,7 +148,7 @@ mod tests {
         assert!((sum - p0).abs() < 1e-12 * p0, "the reference perimeter is kept: {sum} vs {p0}");
         // Inside the runs of three segments or more the zig-zag is gone: neighbours differ by the slope of a
         // line over a segment at most, far below the 0.4 they differed by.
-        let element: Vec<usize> = (0..n)
+        let element: Vec<Option<usize>> = (0..n)
             .map(|k| {
                 let (a, b) = (moved[k], moved[(k + 1) % n]);
                 elements([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])])

@@ -54,6 +54,12 @@ pub struct Simulation {
     dt_s: f64,
     /// The velocity scale of the stopping tests (m/s): the largest inflow or wall speed.
     velocity_scale: f64,
+    /// The scene's own speed scale (m/s), what an accepted step's largest speed is measured against
+    /// ([`crate::run::step::SPEED_GROWTH_LIMIT`]): the largest of the throat's centreline speed at full inflow
+    /// or a wall's, each capsule's relaxation speed from its initial shape, and a thousandth of the capillary
+    /// speed `E / mu` of its stiffest membrane (the currents a membrane stirs where the elements cannot carry its
+    /// jump: C4's stay below 1e-4 of it).
+    speed_scale: f64,
     /// The scene's capsules, those that have left through the outlet included.
     capsules: Vec<Capsule>,
     /// The solver of the coupled fluid-membrane step, its factorisations kept between steps.
@@ -110,6 +116,7 @@ impl Simulation {
             controller,
             dt_s,
             velocity_scale,
+            speed_scale: speed_scale(&scene, &plan),
             coupled: CoupledStep::new(),
             capsule_pressures: vec![0.0; capsules.len()],
             stats: RunStatistics::new(capsules.len()),
@@ -390,6 +397,18 @@ impl Simulation {
         }
         outcome
     }
+}
+
+/// The scene's own speed scale (m/s): the `speed_scale` of a [`Simulation`].
+fn speed_scale(scene: &Scene, plan: &Plan) -> f64 {
+    let scales = crate::plan::Scales::of(scene, plan);
+    let relaxing = scales.relaxation_speed_m_per_s.iter().copied().fold(0.0, f64::max);
+    let capillary = scene
+        .capsules
+        .iter()
+        .map(|c| 1e-3 * c.membrane.modulus_n_per_m / scene.fluid.viscosity_pa_s)
+        .fold(0.0, f64::max);
+    scales.velocity_m_per_s.max(relaxing).max(capillary).max(1e-12)
 }
 
 impl TimeTreatment {

@@ -21,9 +21,12 @@ use crate::scene::{CouplingKind, TimeStepSpec};
 /// down to 78 us.
 pub const FIXED_STEP_HALVINGS: u32 = 6;
 
-/// The factor by which the largest speed may grow in one step. A flow driven by the inflow ramp, the walls or
-/// a membrane changes its largest speed by a few percent per step; an unstable step multiplies it (measured:
-/// by about 1000 per step when the explicit convection of C4 at ten times its flow rate blows up at 5 ms).
+/// How many times the scene's own speed scale (the simulation's `speed_scale`) the largest speed of an
+/// accepted step may be. A flow driven by the inflow, the walls or a membrane stays within a few times it; an
+/// unstable step multiplies the speed (measured: by about 1000 per step when the explicit convection of C4 at ten
+/// times its flow rate blows up at 5 ms). The bound is the scene's, not the last step's: measured against the
+/// last step's speed, a blow-up growing by less than a hundredfold per step was accepted step after step
+/// (C4 at ten times its flow rate with the semi-implicit scheme forced logged a peak of 3e5 Pa before it failed).
 pub const SPEED_GROWTH_LIMIT: f64 = 100.0;
 
 /// The most a capsule's area may change in one step, as a fraction of its initial area. With the exact
@@ -247,13 +250,22 @@ impl Simulation {
     }
 
     /// Stage 4b: the estimated relative local error of the velocity (Milne's device: the difference between
-    /// the solution and the predictor, scaled by the history's error factor), when the history allows one.
+    /// the solution and the predictor, scaled by the history's error factor), when the history allows one: its
+    /// root mean square over the velocity dofs, over the larger of the velocity scale and the largest speed.
+    ///
+    /// The mean, not the largest: at a membrane the velocity changes within an element as the points move
+    /// through it, and the largest difference there is the step's whole error by the max norm. Measured on C4
+    /// with an adaptive step (tolerance 1e-3, up to 10 ms, `capflow run` of `c4.json` with
+    /// `numerics.time_step` replaced): with the largest difference the step fell to the 1e-7 s floor at
+    /// 0.318 s after 3855 steps; with the root mean square the run reaches 0.5 s in 1507 steps (91 s), its peak
+    /// 20.25 Pa against 20.30 Pa at a fixed 1.25 ms, though its steps in the throat are still 30-300 us. The
+    /// no-capsule flow takes 115 steps instead of 124, its peak the same to 1e-4.
     fn error_estimate(&self, trial: &Trial, u: &[f64]) -> Option<f64> {
         let n_vel = self.fluid.problem.n_velocity_dofs();
         let scale = self.velocity_scale.max(self.fluid.problem.max_speed(u));
         self.history.error_factor(trial.h).map(|f| {
-            let diff = u[..n_vel].iter().zip(&trial.predicted[..n_vel]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-            (f * diff).abs() / scale
+            let squares: f64 = u[..n_vel].iter().zip(&trial.predicted[..n_vel]).map(|(a, b)| (a - b) * (a - b)).sum();
+            (f * (squares / n_vel as f64).sqrt()).abs() / scale
         })
     }
 
@@ -285,9 +297,8 @@ impl Simulation {
     }
 
     /// Stage 4d: the physical checks of a solution, beyond its solve's convergence: every value finite; the
-    /// largest speed at most [`SPEED_GROWTH_LIMIT`] times the larger of the scene's velocity scale and the
-    /// last accepted step's largest speed (or, with capsules, the speed that crosses one element per step: a
-    /// membrane relaxing in still fluid starts from rest); every membrane point inside the walls; no membrane
+    /// largest speed at most [`SPEED_GROWTH_LIMIT`] times the scene's speed scale
+    /// (the simulation's `speed_scale`); every membrane point inside the walls; no membrane
     /// folded onto itself; no capsule's area changed by more than [`MAX_AREA_CHANGE_PER_STEP`]; no membrane
     /// point moved by more than one element length along the channel. Returns why the solution is refused.
     fn check_physical(&self, trial: &Trial, solution: &Solution) -> Result<(), String> {
@@ -300,13 +311,11 @@ impl Simulation {
         }
         let element_m = problem.mesh.geometry.length_m / problem.mesh.nx as f64;
         let speed = problem.max_speed(&solution.u);
-        let mut allowed = SPEED_GROWTH_LIMIT * self.velocity_scale.max(problem.max_speed(self.history.current()));
-        if !solution.positions.is_empty() {
-            allowed = allowed.max(element_m / trial.h);
-        }
+        let allowed = SPEED_GROWTH_LIMIT * self.speed_scale;
         if speed > allowed {
             return Err(format!(
-                "the largest speed {speed:.3e} m/s grew past {allowed:.3e} m/s in one step of {:.3e} s",
+                "the largest speed {speed:.3e} m/s is above {allowed:.3e} m/s, {SPEED_GROWTH_LIMIT} times the scene's \
+                 speed scale, after a step of {:.3e} s",
                 trial.h
             ));
         }
