@@ -85,7 +85,7 @@ impl Scales {
             explicit_coupling_limit_s: (stiffest > 0.0).then(|| mu * element / stiffest),
             ohnesorge: relaxation.iter().map(|r| r.0).collect(),
             relaxation_speed_m_per_s: relaxation.iter().map(|r| r.1).collect(),
-            relaxation_convection: relaxation_number(scene).filter(|_| plan.inertia && dt.is_some()),
+            relaxation_convection: relaxation_convection(scene, &relaxation).filter(|_| plan.inertia && dt.is_some()),
         }
     }
 
@@ -182,7 +182,12 @@ fn relaxation_speeds(scene: &Scene) -> Vec<(f64, f64)> {
 /// `dt U_r^2 / nu` of the scene's fastest relaxing capsule, whether or not it has inertia (for the plan's
 /// choice of scheme); `None` without a step.
 pub fn relaxation_number(scene: &Scene) -> Option<f64> {
-    let speed = relaxation_speeds(scene).iter().map(|r| r.1).fold(0.0, f64::max);
+    relaxation_convection(scene, &relaxation_speeds(scene))
+}
+
+/// `dt U_r^2 / nu` of the fastest of the capsules' `(Ohnesorge, relaxation speed)` of `scene`.
+fn relaxation_convection(scene: &Scene, relaxation: &[(f64, f64)]) -> Option<f64> {
+    let speed = relaxation.iter().map(|r| r.1).fold(0.0, f64::max);
     let nu = scene.fluid.viscosity_pa_s / scene.fluid.density_kg_per_m3;
     step(scene).map(|dt| dt * speed * speed / nu)
 }
