@@ -276,11 +276,12 @@ fn a_membrane_ten_times_stiffer_than_c5_runs_at_c1s_step() {
         last.dt_s, last.time_s, last.pressure_drop_pa, d.pressure_inside_pa - d.pressure_outside_pa, 1.0 / 0.35e-3, d.membrane.taylor_deformation, d.area_change_pct, d.restored_area_pct
     );
     assert!((last.time_s - 0.3).abs() < 1e-9);
-    // dp at 0.3 s (the capsule entering the throat), measured 1.3605 Pa with this test's command
+    // dp at 0.3 s (the capsule entering the throat), measured 1.8474 Pa with this test's command
     // (`cargo test --release -p capflow-tests --test capsule stiffer`); asserted to 1%: the run is deterministic,
     // and 1% is a tenth of the gap to C5 below, so a change to the coupling that moved it by more is a change
-    // of result, to look at, not round-off.
-    assert!((last.pressure_drop_pa / 1.3605 - 1.0).abs() < 0.01, "dp {} Pa, measured 1.3605 Pa", last.pressure_drop_pa);
+    // of result, to look at, not round-off. (It was 1.3605 Pa before the plan put the grad-div term in the
+    // elements this membrane crosses: flow then crossed the membrane through those elements' divergence.)
+    assert!((last.pressure_drop_pa / 1.8474 - 1.0).abs() < 0.01, "dp {} Pa, measured 1.8474 Pa", last.pressure_drop_pa);
     // And above C5's (E = 0.1 N/m) at the same time and step, measured 1.2647 Pa: a stiffer membrane deforms less
     // as it enters the throat, so it blocks more of it, the paper's ordering of C4 and C5.
     let (_, c5) = run_asset("c5.json", |v| {
@@ -369,6 +370,7 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
             coupling: CouplingKind::Implicit,
             contact,
             target_areas: &[capsule.target_area()],
+            grad_div_pa_s: 0.0,
         };
         let kind = if condensed { LinearSystem::Condensed } else { LinearSystem::Bordered };
         let (u, pc, _) = CoupledStep::new().solve_by(kind, &mut fluid, system, &settings, step).expect("coupled step");

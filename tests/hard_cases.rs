@@ -116,40 +116,70 @@ fn a_stop_interrupts_the_set_up_solve_without_waiting_for_it() {
     assert_eq!(outcome.steps, 0, "the stop waited for a step");
 }
 
-#[test]
-fn a_stiff_capsule_at_the_throat_stops_honestly_where_it_cannot_go_on() {
-    // E = 1 N/m, a hundred times C4's: the capsule is nearly rigid for this flow and must be squeezed through a
-    // throat 0.61 of its diameter. The method does not take it through yet: at the throat's entrance (about
-    // 0.37 s) no step converges, down to 5 ms / 2^6. What is asserted is that the run says so: it fails there,
-    // naming the step and the setting, with every logged step finite, converged and physical, and the
-    // capsule not counted as through the outlet. The accepted steps' dp stays below 3 times the capillary
-    // entry pressure of such a membrane, 2 E (1/w - 1/H) = 2651 Pa (w = 0.43 mm, H = 1 mm): the flow rate is
-    // imposed, so dp rises as far as the membrane's tension needs, but not without bound.
+/// C4 with the membrane modulus `e` (N/m) to `end_s`, the numerics the plan chooses.
+fn stiff_c4(e: f64, end_s: f64) -> (capflow_solver::run::RunOutcome, Vec<StepRecord>) {
     let mut v = scene_json("c4.json");
-    v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(1.0);
-    set(&mut v, "numerics.end_time_s", json!(0.45));
-    let (outcome, records) = run(&v);
+    v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(e);
+    set(&mut v, "numerics.end_time_s", json!(end_s));
+    run(&v)
+}
+
+/// The checks of a stiff capsule's passage: every step finite and converged, the area held, and the peak dp
+/// that of a membrane squeezed through the throat: the flow rate is imposed, so dp rises to what the tension
+/// needs, the capillary entry pressure `2 E (1/w - 1/H)` (w = 0.43 mm, H = 1 mm) of a membrane under the
+/// tension `E` (the paper's law at rest). It is an estimate for a drop whose ends fill the gap and the channel,
+/// and the capsule's tension grows as it stretches, so the bounds are a factor of two either way (measured: 0.81
+/// of it for E = 1 N/m, 0.80 for E = 10 N/m).
+fn assert_squeezed_through(e: f64, outcome: &capflow_solver::run::RunOutcome, records: &[StepRecord]) {
     println!(
-        "{:?}: {}; peak {} Pa at {} s",
-        outcome.status, outcome.reason, outcome.peak_pressure_drop_pa, outcome.peak_time_s
+        "E = {e}: {:?}: {}; peak {} Pa at {} s, {} steps, {} rejected",
+        outcome.status,
+        outcome.reason,
+        outcome.peak_pressure_drop_pa,
+        outcome.peak_time_s,
+        records.len(),
+        outcome.counters.steps_rejected
     );
-    assert_eq!(outcome.status, RunStatus::Failed);
-    assert!(
-        outcome.reason.contains("numerics.time_step.dt_s") && outcome.reason.contains("7.813e-5 s"),
-        "{}",
-        outcome.reason
-    );
-    assert!(outcome.time_s > 0.3 && outcome.time_s < 0.45, "failed at {} s", outcome.time_s);
-    assert!(outcome.capsules[0].left_through_outlet_s.is_none());
-    assert!(all_finite(&records));
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    assert!(all_finite(records));
     assert!(records.iter().all(|r| r.newton_iterations <= 20));
-    let entry_pa = 2.0 * 1.0 * (1.0 / 0.43e-3 - 1.0 / 1e-3);
-    assert!(outcome.peak_pressure_drop_pa < 3.0 * entry_pa, "peak {} Pa", outcome.peak_pressure_drop_pa);
+    let entry_pa = 2.0 * e * (1.0 / 0.43e-3 - 1.0 / 1e-3);
+    let peak = outcome.peak_pressure_drop_pa;
+    assert!(peak > 0.5 * entry_pa && peak < 2.0 * entry_pa, "peak {peak} Pa against {entry_pa} Pa");
+    // Past the throat (its exit at x = 2 mm) the capsule moves with the flow again (the last step that has it).
+    let last = records.iter().rev().find_map(|r| r.capsules.first()).expect("a step with the capsule");
+    assert!(last.membrane.centroid_m[0] > 2.05e-3, "centroid at {} mm", last.membrane.centroid_m[0] * 1e3);
     // Each step ends at the initial area exactly; what is left is the refinement's, which inserts points on the
-    // cubic through their neighbours (measured up to 0.0025% in the last steps, where points are inserted fast).
-    let area = records.iter().map(|r| r.capsules[0].area_change_pct.abs()).fold(0.0, f64::max);
+    // cubic through their neighbours (measured up to 0.0025% where points are inserted fast).
+    let area = records.iter().flat_map(|r| r.capsules.first()).map(|c| c.area_change_pct.abs()).fold(0.0, f64::max);
     println!("largest area change {area}%");
     assert!(area < 1e-2, "the area is held: {area}%");
+    // No leak through the membrane: the grad-div stabilisation in the elements it crosses (measured 2% of q
+    // at most, against 40% when it is off, below).
+    let leak = outcome.capsules[0].max_through_flow_mm2_per_s;
+    assert!(leak < 0.05 * 2.0845, "through-flow {leak} mm^2/s");
+}
+
+#[test]
+fn a_capsule_a_hundred_times_stiffer_than_c4_is_squeezed_through_the_throat_and_leaves() {
+    // E = 1 N/m: nearly rigid for this flow, it must be squeezed through a throat 0.61 of its diameter, and then
+    // carried to the outlet (its rear reaches x = 4.5 mm at about 1.7 s).
+    let (outcome, records) = stiff_c4(1.0, 2.0);
+    assert_squeezed_through(1.0, &outcome, &records);
+    let left = outcome.capsules[0].left_through_outlet_s.expect("it leaves through the outlet");
+    assert!(left > 1.0 && left < 2.0, "left at {left} s");
+    // With the capsule gone the flow is the channel's own again.
+    let last = records.last().expect("steps");
+    let reference = outcome.reference_pressure_drop_pa.expect("a reference solve");
+    assert!((last.pressure_drop_pa - reference).abs() < 0.01 * reference, "{} Pa", last.pressure_drop_pa);
+}
+
+#[test]
+fn a_capsule_a_thousand_times_stiffer_than_c4_is_squeezed_through_the_throat() {
+    // E = 10 N/m: the plan takes the linearly implicit scheme for its spring-back past the throat
+    // (`IMPLICIT_CONVECTION_STIFFNESS`).
+    let (outcome, records) = stiff_c4(10.0, 0.7);
+    assert_squeezed_through(10.0, &outcome, &records);
 }
 
 /// An ellipse of 0.8 x 0.4 mm with modulus `e` (N/m, the paper's law) in the middle of the straight channel
@@ -223,7 +253,8 @@ fn a_relaxed_ellipse_stays_where_it_is_with_a_uniform_tension() {
 
 #[test]
 fn a_porous_membrane_and_a_stopped_capsule_are_reported() {
-    // E = 1 N/m with segments of half an element (points.max_segment_fraction = 0.5, four times the default):
+    // E = 1 N/m with segments of half an element (points.max_segment_fraction = 0.5, four times the default) and
+    // without the grad-div stabilisation (numerics.grad_div = 0):
     // the capsule stops at the throat's entrance at about 0.35 s, and the flow goes through it, between its
     // points, instead of pushing it: dp stays near 68 Pa where the membrane's entry pressure is 2.65 kPa.
     // Every step is accepted, so the run completes; what it must say is that the membrane leaked and that the
@@ -232,6 +263,7 @@ fn a_porous_membrane_and_a_stopped_capsule_are_reported() {
     v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(1.0);
     v["capsules"][0]["points"]["max_segment_fraction"] = json!(0.5);
     v["capsules"][0]["points"]["min_segment_fraction"] = json!(0.1);
+    set(&mut v, "numerics.grad_div", json!(0.0));
     set(&mut v, "numerics.end_time_s", json!(0.5));
     let (outcome, records) = run(&v);
     assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);

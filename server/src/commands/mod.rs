@@ -92,6 +92,9 @@ pub fn describe_scales(s: &capflow_solver::plan::Scales) -> String {
     ];
     for (i, (ca, t)) in s.capillary.iter().zip(&s.relaxation_s).enumerate() {
         let mut line = format!("  capsule {}: capillary mu U / E = {ca:.3e}, relaxation mu R / E = {t:.3e} s", i + 1);
+        if let Some(k) = s.stiffness.get(i) {
+            line.push_str(&format!(", stiffness E h / (mu U R) = {k:.3e}"));
+        }
         if let (Some(oh), Some(u)) = (s.ohnesorge.get(i), s.relaxation_speed_m_per_s.get(i)) {
             if *u > 0.0 {
                 line.push_str(&format!(", Ohnesorge {oh:.3e}, relaxation speed {:.4} mm/s", u * 1e3));

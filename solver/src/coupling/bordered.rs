@@ -13,7 +13,9 @@
 //! for any fluid part (Newton's or Oseen's unsymmetric `J_f` included). Its pattern changes whenever a point
 //! enters another element or the membrane is refined, so the symbolic analysis is redone then (and counted).
 
-use super::step::{band, capsule_pressure_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep};
+use super::step::{
+    band, capsule_pressure_terms, grad_div_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep,
+};
 use crate::fem::element::Q2_NODES;
 use crate::fem::SparsityPattern;
 use crate::fluid::{Convection, FluidSolver, SolveError};
@@ -74,6 +76,8 @@ impl BorderedSystem {
             }
             offset += m;
         }
+        // The grad-div blocks of `grad_div_terms` couple both velocity components within an element, which the
+        // fluid's pattern already does: this system is only used with inertia (LinearSystem::for_fluid).
         for (ci, g) in flux.iter().enumerate() {
             let r = n_f + n_m + ci;
             extra[r].push(r);
@@ -180,6 +184,7 @@ impl CoupledSystem for BorderedSystem {
             values[pattern.position(dof, r)] -= w;
             values[pattern.position(r, dof)] -= w;
         });
+        grad_div_terms(it, problem, f, d, |row, col, w| values[pattern.position(row, col)] += w);
         problem.free_residual_norm(f)
     }
 

@@ -249,7 +249,9 @@ impl Capsule {
 /// field may cross the polygon: fluid going in on one side and out on the other while the enclosed area stays
 /// what it was. Measured at 5 ms on the paper mesh: at most 0.5% of the flow rate for C4 (segments of an eighth
 /// of an element); 40% for a capsule with E = 1 N/m and segments of half an element stopped at the throat's
-/// entrance, the flow passing through it (docs/capsule.md).
+/// entrance without the grad-div term, the flow passing through it. There the net flux across the polygon is
+/// small and this reads the velocity's oscillation along the membrane, a symptom: the flow crosses through the
+/// divergence inside the elements the membrane cuts (`crate::coupling::step::grad_div_terms`).
 pub fn through_flow(problem: &FluidProblem, x: &[f64], points: &[[f64; 2]]) -> f64 {
     let n = points.len();
     let gauss = [0.5 - 0.5 / 3f64.sqrt(), 0.5 + 0.5 / 3f64.sqrt()];

@@ -30,7 +30,9 @@
 //! with the capsules' pressures last, so a change of pattern costs a symbolic factorisation but no new
 //! ordering.
 
-use super::step::{band, capsule_pressure_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep};
+use super::step::{
+    band, capsule_pressure_terms, grad_div_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep,
+};
 use crate::fem::element::Q2_NODES;
 use crate::fem::{SparsityPattern, SymmetricElimination};
 use crate::fluid::{FluidSolver, SolveError};
@@ -132,6 +134,11 @@ impl CoupledSystem for CondensedSystem {
         }
         // The upper triangle only: momentum row `dof`, column `p_c`.
         capsule_pressure_terms(it, f, n_f, d, |dof, col, w| values[upper.position(dof, col)] -= w);
+        grad_div_terms(it, problem, f, d, |row, col, w| {
+            if row <= col {
+                values[upper.position(row, col)] += w;
+            }
+        });
         let norm = problem.free_residual_norm(f);
         // The eliminated positions: f_u += B K f_x / c (f is negated before the solve), matrix -B K B^T / c.
         let mut pairs: BTreeMap<(Element, Element), Box<PairBlock>> = BTreeMap::new();
@@ -249,6 +256,10 @@ fn signature(step: &MembraneStep) -> Signature {
                     pairs.push((stencils[i].nodes, stencils[j].nodes));
                 }
             }
+        }
+        if step.grad_div_pa_s > 0.0 {
+            // The grad-div blocks couple both components within each element holding a point.
+            pairs.extend(stencils.iter().map(|s| (s.nodes, s.nodes)));
         }
         let mut elements: Vec<Element> = stencils.iter().map(|s| s.nodes).collect();
         elements.sort_unstable();

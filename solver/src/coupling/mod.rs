@@ -63,12 +63,14 @@ pub struct Stencil {
     pub nodes: [usize; Q2_NODES],
     /// `phi_a(X_k)` for each of them (dimensionless; they sum to 1).
     pub phi: [f64; Q2_NODES],
+    /// The element's index in the mesh.
+    pub element: usize,
 }
 
 impl Stencil {
     /// The stencil of a located point.
     pub fn new(mesh: &Mesh, loc: Location) -> Self {
-        Stencil { nodes: mesh.elements[loc.element], phi: q2_shape(loc.xi[0], loc.xi[1]).0 }
+        Stencil { nodes: mesh.elements[loc.element], phi: q2_shape(loc.xi[0], loc.xi[1]).0, element: loc.element }
     }
 
     /// The stencils of `points` (m).

@@ -66,7 +66,7 @@ use super::condensed::CondensedSystem;
 use super::contact::ContactFrame;
 use super::{Stencil, WallContact};
 use crate::fem::element::Q2_NODES;
-use crate::fluid::{FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
+use crate::fluid::{FluidProblem, FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
 use crate::membrane::{JacobianBlock, Membrane};
 use crate::scene::{CouplingKind, NonlinearScheme};
 use std::collections::BTreeMap;
@@ -95,6 +95,8 @@ pub struct MembraneStep<'a> {
     /// Each capsule's area at the end of the step (m^2), or `None` for the plain constraint `G . u = 0`
     /// (see [`crate::coupling::area`]).
     pub target_areas: &'a [Option<f64>],
+    /// The grad-div coefficient `gamma` (Pa s) in the elements holding points, 0 for none ([`grad_div_terms`]).
+    pub grad_div_pa_s: f64,
 }
 
 impl MembraneStep<'_> {
@@ -493,6 +495,84 @@ pub(crate) fn capsule_pressure_terms(
     }
 }
 
+/// The elements holding the step's points, each once.
+pub(crate) fn crossed_elements(step: &MembraneStep) -> Vec<usize> {
+    let mut e: Vec<usize> = step.stencils.iter().flatten().map(|s| s.element).collect();
+    e.sort_unstable();
+    e.dedup();
+    e
+}
+
+/// The grad-div stabilisation `gamma (div u, div v)` over the elements holding the step's points, for both linear
+/// systems: `gamma D_K u` added to the momentum rows of `f` (not the Dirichlet rows `d` names) and, when the
+/// iterate assembles, `entry(row, col, w)` called for each entry `w` of `gamma D_K` between free dofs.
+///
+/// Why: the element pressure is linear, and where a membrane crosses an element it cannot hold the Laplace jump
+/// across it. The discrete velocity is divergence-free only against that linear pressure, so the jump drives a
+/// divergence inside the element, a sink on one side of the membrane and a source on the other: fluid crosses
+/// the membrane without any velocity across the polygon. Measured on E = 1 N/m at the throat's entrance
+/// (`capflow run` of `c4.json` with the modulus replaced, t = 0.5 s): the flux of the interpolated velocity
+/// through the polygon is 0.005 mm^2/s, but a 0.05 mm box around the membrane loses 0.33 mm^2/s and the box
+/// beside it inside gains 0.29, and across a section through the stopped capsule 2.1 of the 2.08 mm^2/s pass
+/// inside it. The penalty on `div u` in those elements stops it (the capsule passes); a consistent term, zero
+/// for the exact solution. Applied everywhere instead, it locks the mapped elements of the throat: the
+/// no-capsule flow's dp rises 14% with `gamma = 1e4 mu`.
+pub(crate) fn grad_div_terms(
+    it: &Iterate,
+    problem: &FluidProblem,
+    f: &mut [f64],
+    d: impl Fn(usize) -> bool,
+    entry: impl FnMut(usize, usize, f64),
+) {
+    let gamma = it.step.grad_div_pa_s;
+    if gamma > 0.0 {
+        add_grad_div(problem, gamma, &crossed_elements(it.step), it.u, f, d, it.assemble.then_some(entry));
+    }
+}
+
+/// `gamma D_K u` added to the rows of `f` that `d` does not name, for the elements `elements`, `D_K` the matrix of
+/// `(div phi_i, div phi_j)` over element `K`; with `entry`, `entry(row, col, w)` for each entry `w` of `gamma D_K`
+/// between free dofs. `gamma` in Pa s, `u` the fluid dofs (SI).
+fn add_grad_div(
+    problem: &FluidProblem,
+    gamma: f64,
+    elements: &[usize],
+    u: &[f64],
+    f: &mut [f64],
+    d: impl Fn(usize) -> bool,
+    mut entry: Option<impl FnMut(usize, usize, f64)>,
+) {
+    const N: usize = 2 * Q2_NODES;
+    for &e in elements {
+        let nodes = problem.mesh.elements[e];
+        let dof = |i: usize| 2 * nodes[i / 2] + i % 2;
+        let mut k = [[0.0f64; N]; N];
+        for q in problem.element_qp(e) {
+            for (i, row) in k.iter_mut().enumerate() {
+                let gi = q.grad[i / 2][i % 2];
+                for (j, kij) in row.iter_mut().enumerate() {
+                    *kij += gamma * gi * q.grad[j / 2][j % 2] * q.jxw;
+                }
+            }
+        }
+        for (i, row) in k.iter().enumerate() {
+            let r = dof(i);
+            if d(r) {
+                continue;
+            }
+            for (j, &kij) in row.iter().enumerate() {
+                let c = dof(j);
+                f[r] += kij * u[c];
+                if let Some(entry) = entry.as_mut() {
+                    if !d(c) {
+                        entry(r, c, kij);
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Adds `-B F` to the momentum rows of `f` (not the Dirichlet rows `d` names).
 pub(crate) fn spread_forces(it: &Iterate, f: &mut [f64], d: impl Fn(usize) -> bool) {
     for (stencils, forces) in it.step.stencils.iter().zip(it.forces) {
@@ -580,5 +660,67 @@ fn meet_target_areas(
     }
     for (sj, z) in s.iter().zip(solutions) {
         x.iter_mut().zip(z).for_each(|(x, z)| *x += sj * z);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fluid::{BoundaryData, FluidParameters};
+    use crate::geometry::tests::paper;
+    use crate::mesh::Mesh;
+
+    fn problem() -> FluidProblem {
+        let mesh = Mesh::channel(&paper(), 52, 13);
+        let params = FluidParameters { density: 1000.0, viscosity: 1e-3, inertia: true };
+        FluidProblem::new(mesh, params, BoundaryData::Exact(Box::new(|_, _| [0.0, 0.0])))
+    }
+
+    /// `u . (gamma D u)` is `gamma` times the integral of `(div u)^2` over the elements: `gamma` times their area
+    /// for `u = (x, 0)`, whose divergence is 1, on the straight and on the mapped elements of the throat alike; a
+    /// divergence-free field gets nothing; and the entries given are the matrix of the residual's change.
+    #[test]
+    fn grad_div_is_gamma_times_the_squared_divergence_over_the_elements() {
+        let p = problem();
+        let n = p.n_dofs();
+        let (gamma, no_rows) = (2.5, |_: usize| false);
+        // Element 0 is straight; 17 (x = 1.47 to 1.56 mm, by the wall) and 17 + 6 x 52 (on the axis) lie in the
+        // throat, mapped.
+        let elements = [0, 17, 17 + 52 * 6];
+        let area: f64 = elements.iter().map(|&e| p.element_qp(e).iter().map(|q| q.jxw).sum::<f64>()).sum();
+        let field = |g: &dyn Fn([f64; 2]) -> [f64; 2]| {
+            let mut u = vec![0.0; n];
+            for (k, x) in p.mesh.nodes.iter().enumerate() {
+                let v = g(*x);
+                u[2 * k] = v[0];
+                u[2 * k + 1] = v[1];
+            }
+            u
+        };
+        let stretch = field(&|x| [x[0], 0.0]);
+        let mut f = vec![0.0; n];
+        let mut entries = Vec::new();
+        add_grad_div(&p, gamma, &elements, &stretch, &mut f, no_rows, Some(|r, c, w| entries.push((r, c, w))));
+        let power: f64 = stretch.iter().zip(&f).map(|(u, f)| u * f).sum();
+        assert!((power - gamma * area).abs() < 1e-12 * gamma * area, "{power} against {}", gamma * area);
+        // The matrix the entries make, times u, is the residual.
+        let mut ku = vec![0.0; n];
+        for &(r, c, w) in &entries {
+            ku[r] += w * stretch[c];
+        }
+        let gap = ku.iter().zip(&f).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(gap < 1e-12 * f.iter().map(|v| v.abs()).fold(0.0, f64::max), "{gap}");
+        // Symmetric: every entry has its transpose (to round-off of the largest entry).
+        let big = entries.iter().map(|e| e.2.abs()).fold(0.0, f64::max);
+        let lookup = |r: usize, c: usize| -> f64 { entries.iter().filter(|e| e.0 == r && e.1 == c).map(|e| e.2).sum() };
+        for &(r, c, _) in entries.iter().step_by(97) {
+            assert!((lookup(r, c) - lookup(c, r)).abs() < 1e-12 * big);
+        }
+        // A rotation (divergence-free, linear, exact in the Q2 space of every element) feels nothing.
+        let rotation = field(&|x| [-x[1], x[0]]);
+        let mut f = vec![0.0; n];
+        add_grad_div(&p, gamma, &elements, &rotation, &mut f, no_rows, None::<fn(usize, usize, f64)>);
+        let largest = f.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        assert!(largest < 1e-12 * gamma, "{largest}");
     }
 }

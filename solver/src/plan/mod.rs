@@ -52,6 +52,10 @@ pub struct Plan {
     pub linear_system: Option<LinearSystem>,
     /// The reach of the membrane-wall repulsion in element heights; `None` when off or without capsules.
     pub wall_contact_range_elements: Option<f64>,
+    /// The grad-div coefficient `gamma` (Pa s) in the elements the membranes cross, 0 when off
+    /// ([`scales::grad_div_pa_s`]).
+    #[serde(default)]
+    pub grad_div_pa_s: f64,
     /// One steady no-capsule solve of the same channel, for the extra pressure the capsules cost.
     pub reference_solve: bool,
     /// Simulated time between saved frames (s) and whether VTK files are written.
@@ -89,6 +93,12 @@ impl Plan {
             if inertia && timed && scales::relaxation_number(scene).is_some_and(|r| r > scales::SEMI_IMPLICIT_LIMIT) {
                 return NonlinearScheme::Newton;
             }
+            // A capsule stiff enough to spring back faster than the step as it leaves the throat needs the
+            // convection implicit too, once per step.
+            let stiffest = scales::stiffness_numbers(scene).into_iter().fold(0.0, f64::max);
+            if inertia && timed && stiffest >= scales::IMPLICIT_CONVECTION_STIFFNESS {
+                return NonlinearScheme::LinearlyImplicit;
+            }
             match scales::convection_number(scene) {
                 Some(c) if inertia && timed && c <= scales::SEMI_IMPLICIT_LIMIT => NonlinearScheme::SemiImplicit,
                 Some(_) if inertia && timed => NonlinearScheme::LinearlyImplicit,
@@ -106,6 +116,7 @@ impl Plan {
             linear_system: with_capsules.then(|| LinearSystem::for_fluid(inertia, scheme)),
             wall_contact_range_elements: (with_capsules && scene.numerics.wall_contact_range > 0.0)
                 .then_some(scene.numerics.wall_contact_range),
+            grad_div_pa_s: if with_capsules { scales::grad_div_pa_s(scene) } else { 0.0 },
             reference_solve: with_capsules,
             frame_interval_s: scene.output.frame_interval_s,
             vtk: scene.output.vtk,

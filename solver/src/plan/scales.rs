@@ -21,11 +21,34 @@
 //!   implicit one (convecting with the extrapolated velocity of a transient faster than the step) pushes it
 //!   through the inlet within 9 ms, Newton's method on the full convection runs it (measured with
 //!   `capflow run`, `assets/sweeps/stability.json`'s ellipse cases).
+//! - A stiff membrane needs the grad-div stabilisation in the elements it crosses (`crate::coupling::step`):
+//!   its stiffness number `E h / (mu U R)`, the Laplace pressure `E / R` over the viscous pressure `mu U / h`
+//!   of an element, is about 130 for C4, 1.3e4 for E = 1 N/m and 1.3e5 for E = 10 N/m. Without it those two
+//!   stop at the throat's entrance while the flow passes through them; with `gamma = mu` times that number
+//!   they pass ([`grad_div_pa_s`]).
 
 use crate::membrane::{Membrane, StretchLaw, TensionLaw};
 use crate::plan::Plan;
-use crate::scene::{CouplingKind, NonlinearScheme, Scene, ShapeSpec, TimeStepSpec};
+use crate::scene::{CouplingKind, GradDivChoice, NonlinearScheme, Scene, ShapeSpec, TimeStepSpec};
 use serde::Serialize;
+
+/// The stiffness number `E h / (mu U R)` from which the plan turns the grad-div stabilisation on: above the
+/// Table 1 capsules' (130 to 1520), below E = 1 N/m's (1.3e4).
+pub const GRAD_DIV_STIFFNESS: f64 = 3000.0;
+
+/// `gamma` of the `"auto"` grad-div over `mu` times the stiffness number: an order-one constant, measured
+/// (`capflow run` of `c4.json` with the modulus replaced). E = 1 N/m passes the throat with 0.75 and 1.0 of it
+/// (1000 mu, 0.08 of it, fails at 0.46 s), E = 10 N/m with 0.75 and the linearly implicit scheme. With the
+/// semi-implicit scheme E = 10's spring-back past the throat fails with 0.75 and 1.0 and passes with 0.77: that
+/// is the scheme's doing ([`IMPLICIT_CONVECTION_STIFFNESS`]), not this constant's.
+pub const GRAD_DIV_COEFFICIENT: f64 = 0.75;
+
+/// The stiffness number from which `"auto"` takes the linearly implicit scheme (the convection implicit, one solve
+/// a step): a capsule squeezed by the throat springs back as it leaves it, at the membrane's own speed. E = 10 N/m
+/// (1.3e5) with the semi-implicit scheme passes the throat and fails 0.03 s after leaving it (0.63 s at 5 ms);
+/// with the linearly implicit scheme it completes the second in 30 s of wall time, with Newton's method in 71 s
+/// (the same peak to 1%). E = 1 N/m (1.3e4) completes with the semi-implicit scheme (9 s).
+pub const IMPLICIT_CONVECTION_STIFFNESS: f64 = 5e4;
 
 /// The largest `dt U^2 / nu` accepted without a warning for the semi-implicit scheme.
 pub const SEMI_IMPLICIT_LIMIT: f64 = 2.0;
@@ -58,6 +81,8 @@ pub struct Scales {
     pub relaxation_speed_m_per_s: Vec<f64>,
     /// `dt U_r^2 / nu` of the fastest relaxation speed `U_r` (with inertia).
     pub relaxation_convection: Option<f64>,
+    /// Each capsule's stiffness number `E h / (mu U R)`: its Laplace pressure over an element's viscous pressure.
+    pub stiffness: Vec<f64>,
 }
 
 impl Scales {
@@ -66,10 +91,6 @@ impl Scales {
         let (velocity, element, q) = velocity_element_and_flow_rate(scene);
         let (mu, rho) = (scene.fluid.viscosity_pa_s, scene.fluid.density_kg_per_m3);
         let moduli: Vec<f64> = scene.capsules.iter().map(|c| c.membrane.modulus_n_per_m).collect();
-        let radius = |shape: &ShapeSpec| match *shape {
-            ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => 0.5e-3 * diameter_mm,
-            ShapeSpec::Ellipse { major_axis_mm, minor_axis_mm, .. } => 0.5e-3 * (major_axis_mm * minor_axis_mm).sqrt(),
-        };
         let dt = step(scene).filter(|_| !plan.is_steady());
         let stiffest = moduli.iter().copied().fold(0.0, f64::max);
         let relaxation = relaxation_speeds(scene);
@@ -86,6 +107,7 @@ impl Scales {
             ohnesorge: relaxation.iter().map(|r| r.0).collect(),
             relaxation_speed_m_per_s: relaxation.iter().map(|r| r.1).collect(),
             relaxation_convection: relaxation_convection(scene, &relaxation).filter(|_| plan.inertia && dt.is_some()),
+            stiffness: stiffness_numbers(scene),
         }
     }
 
@@ -128,6 +150,56 @@ impl Scales {
             }
         }
         w
+    }
+}
+
+/// Each capsule's stiffness number `E h / (mu U R)` (`U` the largest speed, `h` the smallest element side, `R`
+/// the capsule's equivalent radius); 0 in still fluid, where no flow squeezes the capsule.
+pub fn stiffness_numbers(scene: &Scene) -> Vec<f64> {
+    let (velocity, element, _) = velocity_element_and_flow_rate(scene);
+    let mu = scene.fluid.viscosity_pa_s;
+    scene
+        .capsules
+        .iter()
+        .map(|c| {
+            if velocity > 0.0 {
+                c.membrane.modulus_n_per_m * element / (mu * velocity * radius(&c.shape))
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// The grad-div coefficient `gamma` (Pa s) of the elements the membranes cross, 0 for none.
+///
+/// `"auto"`: [`GRAD_DIV_COEFFICIENT`] times the viscosity times the stiffest capsule's stiffness number
+/// `E h / (mu U R)` when that is at least [`GRAD_DIV_STIFFNESS`], else 0. The element pressure is linear and cannot hold the Laplace jump where a
+/// membrane crosses an element; the jump then drives a divergence in the element that takes fluid in on one
+/// side of the membrane and gives it back on the other, at a rate of about `(E / R) h / (mu + gamma)` per unit
+/// length. `gamma` of order `E h / (U R)` keeps it below the flow's own `U`. Below the threshold the leak is small
+/// against the flow and the stabilisation is left off, so that the Table 1 capsules keep the paper's method
+/// (C4 with it peaks 3% higher, 22.33 against 21.61 Pa, within the mesh error, docs/capsule.md).
+pub fn grad_div_pa_s(scene: &Scene) -> f64 {
+    let mu = scene.fluid.viscosity_pa_s;
+    match scene.numerics.grad_div {
+        GradDivChoice::Factor(g) => g * mu,
+        GradDivChoice::Auto => {
+            let s = stiffness_numbers(scene).into_iter().fold(0.0, f64::max);
+            if s >= GRAD_DIV_STIFFNESS {
+                GRAD_DIV_COEFFICIENT * s * mu
+            } else {
+                0.0
+            }
+        }
+    }
+}
+
+/// A capsule's equivalent radius (m).
+fn radius(shape: &ShapeSpec) -> f64 {
+    match *shape {
+        ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => 0.5e-3 * diameter_mm,
+        ShapeSpec::Ellipse { major_axis_mm, minor_axis_mm, .. } => 0.5e-3 * (major_axis_mm * minor_axis_mm).sqrt(),
     }
 }
 

@@ -160,7 +160,7 @@ pub fn through_flow_warnings(capsules: &[CapsuleSummary], flow_rate_m2_per_s: f6
             format!(
                 "up to {:.3} mm^2/s went through the membrane of capsule {} between its points, {:.0}% of the flow \
                  rate: the membrane leaked and the pressure across it is too low; use a smaller \
-                 capsules[{i}].points.max_segment_fraction",
+                 capsules[{i}].points.max_segment_fraction, or a numerics.grad_div (\"auto\" or a larger one)",
                 c.max_through_flow_mm2_per_s,
                 i + 1,
                 100.0 * c.max_through_flow_mm2_per_s * 1e-6 / flow_rate_m2_per_s.abs()

@@ -203,6 +203,7 @@ impl Simulation {
             stencils: &stencils,
             history: &history,
             target_areas: &target_areas,
+            grad_div_pa_s: self.plan.grad_div_pa_s,
             c: if explicit { 1.0 / h } else { a0 / h },
             coupling: self.plan.coupling,
             contact: self.plan.wall_contact_range_elements.map(|range_elements| WallContact {

@@ -64,7 +64,8 @@ pub use channel::{ChannelSpec, ThroatSpec};
 pub use error::{SceneError, SceneErrors};
 pub use flow::{FlowModel, FluidSpec, InflowSpec, RampKind, RampSpec, WallsSpec};
 pub use numerics::{
-    CouplingKind, MeshSpec, NonlinearScheme, NonlinearSpec, NumericsSpec, Resolution, SchemeChoice, TimeStepSpec,
+    CouplingKind, GradDivChoice, MeshSpec, NonlinearScheme, NonlinearSpec, NumericsSpec, Resolution, SchemeChoice,
+    TimeStepSpec,
 };
 pub use output::OutputSpec;
 pub use shape::ShapeSpec;
@@ -216,6 +217,7 @@ mod tests {
         assert_eq!(s.numerics.end_time_s, 1.0);
         assert_eq!(s.numerics.nonlinear, NonlinearSpec::default());
         assert_eq!(s.numerics.coupling, CouplingKind::Implicit);
+        assert_eq!(s.numerics.grad_div, GradDivChoice::Auto);
         assert_eq!(s.output, OutputSpec { frame_interval_s: 0.01, vtk: false });
         assert!((s.inflow.mean_velocity_m_per_s(1e-3) - 3e-3).abs() < 1e-15);
     }
@@ -227,6 +229,7 @@ mod tests {
         v["numerics"]["mesh"] = json!({ "elements_along": 80, "elements_across": 20, "refinement": 2 });
         v["numerics"]["nonlinear"]["scheme"] = json!("linearly-implicit");
         v["numerics"]["coupling"] = json!("explicit");
+        v["numerics"]["grad_div"] = json!(250.0);
         v["inflow"]["ramp"] = json!({ "kind": "tanh", "time_s": 0.1 });
         v["output"]["vtk"] = json!(true);
         let capsules = v["capsules"].as_array_mut().unwrap();
@@ -250,6 +253,7 @@ mod tests {
         let pretty = Scene::from_json_str(NO_CAPSULE).unwrap().to_json_pretty();
         assert!(pretty.contains("\n  \"channel\": {\n    \"height_mm\": 1.0,"), "{pretty}");
         assert!(pretty.contains("\"kind\": \"adaptive\""), "{pretty}");
+        assert!(pretty.contains("\"grad_div\": \"auto\""), "{pretty}");
     }
 
     #[test]
@@ -287,6 +291,8 @@ mod tests {
             (|v| v["numerics"]["mesh"]["elements_across"] = json!(20), "numerics.mesh.resolution", "not both"),
             (|v| v["numerics"]["mesh"] = json!({ "elements_along": 1 }), "numerics.mesh.elements_along", ">= 2"),
             (|v| v["numerics"]["mesh"] = json!({ "elements_across": 1 }), "numerics.mesh.elements_across", ">= 2"),
+            (|v| v["numerics"]["grad_div"] = json!(-1), "numerics.grad_div", "\"auto\" or in [0, 1e9]"),
+            (|v| v["numerics"]["grad_div"] = json!(2e9), "numerics.grad_div", "\"auto\" or in [0, 1e9]"),
             (|v| v["numerics"]["mesh"]["refinement"] = json!(0), "numerics.mesh.refinement", "[1, 16]"),
             (|v| v["numerics"]["mesh"]["refinement"] = json!(17), "numerics.mesh.refinement", "[1, 16]"),
             (|v| v["numerics"]["mesh"] = json!({ "elements_along": 10 }), "numerics.mesh", "at least 4"),

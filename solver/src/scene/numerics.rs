@@ -36,6 +36,58 @@ pub struct NumericsSpec {
     /// Range of the membrane-wall repulsion, in local element heights across the channel (dimensionless);
     /// 0.5 by default, 0 turns it off. See `coupling::contact`.
     pub wall_contact_range: f64,
+    /// Grad-div stabilisation in the elements the membranes cross, `gamma (div u, div v)` with `gamma` as a
+    /// multiple of the viscosity (dimensionless, >= 0; 0 turns it off), or `"auto"` (the default) for the plan's
+    /// choice, `crate::plan::grad_div_pa_s`. It keeps a stiff membrane impermeable: see `crate::coupling::step`.
+    pub grad_div: GradDivChoice,
+}
+
+/// The grad-div stabilisation asked for: the plan's choice, or `gamma / mu`. Written as `"auto"` or a number.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum GradDivChoice {
+    /// The plan chooses (`"auto"`).
+    #[default]
+    Auto,
+    /// `gamma / mu` (dimensionless).
+    Factor(f64),
+}
+
+impl Serialize for GradDivChoice {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            GradDivChoice::Auto => s.serialize_str("auto"),
+            GradDivChoice::Factor(g) => s.serialize_f64(*g),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for GradDivChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = GradDivChoice;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("\"auto\" or a number (gamma / mu)")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<GradDivChoice, E> {
+                if v == "auto" {
+                    Ok(GradDivChoice::Auto)
+                } else {
+                    Err(E::custom(format!("expected \"auto\" or a number (gamma / mu), got \"{v}\"")))
+                }
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<GradDivChoice, E> {
+                Ok(GradDivChoice::Factor(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<GradDivChoice, E> {
+                Ok(GradDivChoice::Factor(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<GradDivChoice, E> {
+                Ok(GradDivChoice::Factor(v as f64))
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
 }
 
 impl Default for NumericsSpec {
@@ -47,6 +99,7 @@ impl Default for NumericsSpec {
             nonlinear: NonlinearSpec::default(),
             coupling: CouplingKind::default(),
             wall_contact_range: 0.5,
+            grad_div: GradDivChoice::Auto,
         }
     }
 }
@@ -60,6 +113,14 @@ impl NumericsSpec {
             |v| (0.0..=4.0).contains(&v),
             "must be in [0, 4] (element heights; 0 turns the wall repulsion off)",
         );
+        if let GradDivChoice::Factor(g) = self.grad_div {
+            c.num(
+                "numerics.grad_div",
+                g,
+                |v| (0.0..=1e9).contains(&v),
+                "must be \"auto\" or in [0, 1e9] (gamma / mu; 0 turns the grad-div stabilisation off)",
+            );
+        }
         let end_time = c.num(
             "numerics.end_time_s",
             self.end_time_s,

@@ -145,6 +145,12 @@ mod tests {
         let e = parse_error(&v.to_string());
         assert_eq!(e.path, "fluid.model");
         assert!(e.message.contains("unknown variant `euler`"), "{e}");
+
+        let mut v = base();
+        v["numerics"]["grad_div"] = json!("on");
+        let e = parse_error(&v.to_string());
+        assert_eq!(e.path, "numerics.grad_div");
+        assert!(e.message.contains("expected \"auto\" or a number (gamma / mu), got \"on\""), "{e}");
     }
 
     #[test]
