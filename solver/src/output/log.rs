@@ -578,11 +578,14 @@ impl Observer for RunFolder {
             None => true,
             Some(t) => summary_due && Instant::now() >= t,
         };
-        if checkpoint_due {
-            self.write_checkpoint(sim)?;
-        }
+        // The summary first: a run killed between the two writes then has a summary at least as far as its
+        // checkpoint, never behind it (written the other way, a kill just after the first checkpoint left the
+        // summary at step 0: seen once in `tests/resume.rs` on a fresh clone).
         if summary_due || checkpoint_due {
             self.write_summary(sim, &sim.outcome(RunStatus::Running, "running"))?;
+        }
+        if checkpoint_due {
+            self.write_checkpoint(sim)?;
         }
         Ok(())
     }
