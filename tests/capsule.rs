@@ -361,7 +361,7 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
         let mut membranes = vec![capsule.membrane.clone()];
         let stencils = vec![capsule.stencils(mesh).unwrap()];
         let history = vec![capsule.history_term(a1, a2, h)];
-        let contact = Some(WallContact { geometry: mesh.geometry, range_elements: 0.5, ny: mesh.ny });
+        let contact = Some(WallContact { geometry: mesh.geometry, range_elements: 0.5, range_m: None, ny: mesh.ny });
         let step = MembraneStep {
             membranes: &mut membranes,
             stencils: &stencils,

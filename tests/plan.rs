@@ -112,6 +112,7 @@ fn the_plan_names_the_coupling_its_linear_system_and_what_is_written() {
     assert_eq!(plan.linear_system, Some(LinearSystem::Condensed));
     assert_eq!((plan.capsules, plan.coupling, plan.reference_solve), (1, CouplingKind::Implicit, true));
     assert_eq!(plan.wall_contact_range_elements, Some(0.5));
+    assert_eq!((plan.wall_contact_range_m, plan.grad_div_pa_s), (None, 0.0));
     assert_eq!(plan.end_time_s, c4["numerics"]["end_time_s"].as_f64().unwrap());
     // Newton on Navier-Stokes: an unsymmetric Jacobian, so the bordered LU.
     common::set(&mut c4, "numerics.nonlinear.scheme", json!("newton"));
@@ -154,4 +155,37 @@ fn the_auto_scheme_is_semi_implicit_within_its_limit_and_linearly_implicit_beyon
     // Stokes flow has no convection to treat: Newton, as a scheme that is not given.
     let (s, _) = scheme(&|v| common::set(v, "fluid.model", json!("stokes")));
     assert_eq!(s, NonlinearScheme::Newton);
+}
+
+#[test]
+fn a_stiff_membrane_gets_the_grad_div_term_and_the_implicit_convection() {
+    use capflow_solver::plan::{scales, Plan};
+    use capflow_solver::scene::NonlinearScheme;
+    let plan_for = |e: f64| {
+        let mut v = common::scene_json("c4.json");
+        v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(e);
+        let scene = common::scene(&v);
+        (Plan::from_scene(&scene), scales::stiffness_numbers(&scene)[0])
+    };
+    // The stiffness number E h / (mu U R) with C4's U = 7.2715 mm/s (the throat's centreline speed),
+    // h = 0.0331 mm (the smallest element side), R = 0.35 mm: 130 for E = 0.01 N/m, proportional to E.
+    let (c4, s) = plan_for(0.01);
+    assert!((s - 0.01 * 0.0331e-3 / (1e-3 * 7.2715e-3 * 0.35e-3)).abs() < 0.01 * s, "{s}");
+    assert_eq!((c4.grad_div_pa_s, c4.nonlinear.scheme), (0.0, NonlinearScheme::SemiImplicit));
+    let (e1, s1) = plan_for(1.0);
+    assert!((s1 / s - 100.0).abs() < 1e-9);
+    assert!((e1.grad_div_pa_s - scales::GRAD_DIV_COEFFICIENT * s1 * 1e-3).abs() < 1e-12 * e1.grad_div_pa_s);
+    assert_eq!(e1.nonlinear.scheme, NonlinearScheme::SemiImplicit);
+    let (e10, _) = plan_for(10.0);
+    assert_eq!(e10.nonlinear.scheme, NonlinearScheme::LinearlyImplicit);
+    // Set by hand, `gamma / mu`, or off; and the wall range in micrometres.
+    let mut v = common::scene_json("c4.json");
+    common::set(&mut v, "numerics.grad_div", json!(250.0));
+    common::set(&mut v, "numerics.wall_contact_range_um", json!(16.5));
+    let plan = Plan::from_scene(&common::scene(&v));
+    assert!((plan.grad_div_pa_s - 0.25).abs() < 1e-15);
+    assert!((plan.wall_contact_range_m.expect("a range in metres") - 16.5e-6).abs() < 1e-18);
+    v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(10.0);
+    common::set(&mut v, "numerics.grad_div", json!(0.0));
+    assert_eq!(Plan::from_scene(&common::scene(&v)).grad_div_pa_s, 0.0);
 }

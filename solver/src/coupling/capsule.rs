@@ -5,7 +5,7 @@
 //! the same operations to `X_{n-1}` ([`Membrane::refine_with`]) so that every point keeps its own history.
 
 use super::location::{confine, Outside};
-use super::Stencil;
+use super::{Stencil, WallContact};
 use crate::fem::element::P1_MODES;
 use crate::fluid::FluidProblem;
 use crate::membrane::{Membrane, MembraneDiagnostics};
@@ -163,8 +163,7 @@ impl Capsule {
     /// Accepts the positions `new` (m) at `t_n + h`, for which the area constraint made up `made_up_m2`:
     /// `X_n` becomes the previous positions, points too close to a wall are moved back (and counted), the
     /// stretch is projected element by element ([`Membrane::relax_within_elements`]) away from the walls (twice
-    /// the wall repulsion's range `wall_range_elements`, in element heights), and the membrane is refined for
-    /// the mesh.
+    /// the range of the wall repulsion `contact`), and the membrane is refined for the mesh.
     ///
     /// # Errors
     /// [`Outside`] when a point has left through the inlet or the outlet; the capsule is then unchanged.
@@ -174,7 +173,7 @@ impl Capsule {
         new: Vec<[f64; 2]>,
         h: f64,
         made_up_m2: f64,
-        wall_range_elements: Option<f64>,
+        contact: Option<&WallContact>,
     ) -> Result<(), Outside> {
         let mut confined = Vec::with_capacity(new.len());
         let mut contacts = 0;
@@ -189,10 +188,11 @@ impl Capsule {
         if self.tangential_relaxation {
             // Near a wall the repulsion acts on each point by itself, and the tension steps from segment to
             // segment are what balance its pull along the membrane: they are left as they are there.
-            let reach = wall_range_elements.map_or(0.0, |r| 2.0 * r);
+            // In element heights, as the distance below.
+            let reach = |x: [f64; 2]| contact.map_or(0.0, |c| 2.0 * c.range_in_element_heights(x[0]));
             let element = |x: [f64; 2]| {
                 let from_wall = (1.0 - super::location::relative_height(mesh, x).abs()) * 0.5 * mesh.ny as f64;
-                (from_wall >= reach).then(|| super::location::element_of(mesh, x))
+                (from_wall >= reach(x)).then(|| super::location::element_of(mesh, x))
             };
             self.membrane.relax_within_elements(&element);
         }

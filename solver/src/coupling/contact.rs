@@ -14,7 +14,8 @@
 //! ```
 //!
 //! `d` is the point's distance to the nearer wall (the vertical gap times the cosine of the wall's slope),
-//! `delta` the range, a number of local element heights across the channel (`numerics.wall_contact_range`),
+//! `delta` the range, a number of local element heights across the channel (`numerics.wall_contact_range`), or
+//! a length in micrometres, the same on every mesh (`numerics.wall_contact_range_um`),
 //! `E` the membrane modulus, so that the repulsion balances the membrane's own Laplace pressures `E / r` at a
 //! fraction of `delta`. The force acts along the wall's normal, on the point's share of the membrane length;
 //! its Jacobian enters the implicit coupling, so it does not limit the time step.
@@ -29,6 +30,8 @@ pub struct WallContact {
     pub geometry: ChannelGeometry,
     /// Range in element heights (dimensionless).
     pub range_elements: f64,
+    /// Range in metres, the same everywhere, replacing `range_elements` when given.
+    pub range_m: Option<f64>,
     /// Elements across the channel.
     pub ny: usize,
 }
@@ -72,6 +75,21 @@ fn distance(geometry: &ChannelGeometry, sigma: f64, x: [f64; 2]) -> (f64, [f64; 
 }
 
 impl WallContact {
+    /// The range `delta` (m) at abscissa `x` (m): `range_m`, or `range_elements` local element heights.
+    pub fn range_at(&self, x: f64) -> f64 {
+        self.range_m.unwrap_or_else(|| self.range_elements * 2.0 * self.geometry.half_height_m(x) / self.ny as f64)
+    }
+
+    /// The range at abscissa `x` (m) in local element heights: `range_elements`, or `range_m` over the height.
+    pub fn range_in_element_heights(&self, x: f64) -> f64 {
+        self.range_m.map_or(self.range_elements, |m| m / self.element_height_at(x))
+    }
+
+    /// The height of the elements across the channel at abscissa `x` (m).
+    pub fn element_height_at(&self, x: f64) -> f64 {
+        2.0 * self.geometry.half_height_m(x) / self.ny as f64
+    }
+
     /// The frame of each point of `membrane` for a step that starts at its current positions.
     pub fn frames(&self, membrane: &Membrane) -> Vec<ContactFrame> {
         let p = membrane.points();
@@ -81,7 +99,7 @@ impl WallContact {
                 let x = p[k];
                 ContactFrame {
                     sigma: if x[1] >= 0.0 { 1.0 } else { -1.0 },
-                    delta: self.range_elements * 2.0 * self.geometry.half_height_m(x[0]) / self.ny as f64,
+                    delta: self.range_at(x[0]),
                     length: 0.5 * (dist(p[(k + n - 1) % n], x) + dist(x, p[(k + 1) % n])),
                 }
             })
@@ -142,7 +160,7 @@ mod tests {
     #[test]
     fn pushes_points_off_the_walls_only_within_range() {
         let g = paper();
-        let c = WallContact { geometry: g, range_elements: 1.0, ny: 13 };
+        let c = WallContact { geometry: g, range_elements: 1.0, range_m: None, ny: 13 };
         let h = 0.5e-3;
         let delta = 2.0 * h / 13.0;
         // A square whose top edge is half a range below the upper wall, away from the throat.
@@ -171,6 +189,14 @@ mod tests {
         let floor = 0.01 / delta * (1.0 / 0.02 - 1.0) * 0.2e-3;
         assert!((f3[2][1] + floor).abs() < 1e-12 * floor, "{:?}", f3[2]);
         assert_eq!(j3.iter().find(|b| b.0 == 2).map(|b| b.2), Some([[0.0; 2]; 2]));
+        // A range in metres is the same anywhere, whatever the elements: here a third of the one above.
+        let c_m = WallContact { range_m: Some(delta / 3.0), ..c };
+        let frames_m = c_m.frames(&m);
+        assert!(frames_m.iter().all(|f| (f.delta - delta / 3.0).abs() < 1e-18));
+        let mut f_m = vec![[0.0; 2]; 4];
+        // Point 2 is half the old range from the wall: beyond the new one, no force.
+        assert_eq!(c_m.add(&m, &frames_m, &mut f_m, None), 0);
+        assert_eq!(f_m[2], [0.0, 0.0]);
     }
 
     /// `d F_k / d X_k,c` of the points' forces by central differences, the frames held.
@@ -193,7 +219,7 @@ mod tests {
         // A point in the converging part of the throat, where the wall slopes and curves, a third of a range
         // below the upper wall; a triangle of membrane around it.
         let g = paper();
-        let c = WallContact { geometry: g, range_elements: 0.5, ny: 13 };
+        let c = WallContact { geometry: g, range_elements: 0.5, range_m: None, ny: 13 };
         let x = 1.37e-3;
         let (h, slope) = (g.half_height_m(x), g.half_height_slope(x));
         let delta = 0.5 * 2.0 * h / 13.0;

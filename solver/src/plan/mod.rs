@@ -52,6 +52,10 @@ pub struct Plan {
     pub linear_system: Option<LinearSystem>,
     /// The reach of the membrane-wall repulsion in element heights; `None` when off or without capsules.
     pub wall_contact_range_elements: Option<f64>,
+    /// The reach of the repulsion in metres when the scene gives it so (`numerics.wall_contact_range_um`); it then
+    /// replaces `wall_contact_range_elements`.
+    #[serde(default)]
+    pub wall_contact_range_m: Option<f64>,
     /// The grad-div coefficient `gamma` (Pa s) in the elements the membranes cross, 0 when off
     /// ([`scales::grad_div_pa_s`]).
     #[serde(default)]
@@ -117,6 +121,7 @@ impl Plan {
             wall_contact_range_elements: (with_capsules && scene.numerics.wall_contact_range > 0.0)
                 .then_some(scene.numerics.wall_contact_range),
             grad_div_pa_s: if with_capsules { scales::grad_div_pa_s(scene) } else { 0.0 },
+            wall_contact_range_m: scene.numerics.wall_contact_range_um.filter(|_| with_capsules).map(|um| um * 1e-6),
             reference_solve: with_capsules,
             frame_interval_s: scene.output.frame_interval_s,
             vtk: scene.output.vtk,

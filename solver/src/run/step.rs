@@ -206,11 +206,7 @@ impl Simulation {
             grad_div_pa_s: self.plan.grad_div_pa_s,
             c: if explicit { 1.0 / h } else { a0 / h },
             coupling: self.plan.coupling,
-            contact: self.plan.wall_contact_range_elements.map(|range_elements| WallContact {
-                geometry: mesh.geometry,
-                range_elements,
-                ny: mesh.ny,
-            }),
+            contact: self.wall_contact(),
         };
         let kind = self.plan.linear_system.expect("a plan with capsules names its linear system");
         let system = trial.system(self.velocity_scale);
@@ -372,10 +368,22 @@ impl Simulation {
         Ok(())
     }
 
+    /// The membrane-wall repulsion the plan asks for, if any.
+    fn wall_contact(&self) -> Option<WallContact> {
+        let mesh = &self.fluid.problem.mesh;
+        self.plan.wall_contact_range_elements.map(|range_elements| WallContact {
+            geometry: mesh.geometry,
+            range_elements,
+            range_m: self.plan.wall_contact_range_m,
+            ny: mesh.ny,
+        })
+    }
+
     /// Stage 5: each capsule in the channel takes its new positions and pressure, or leaves the flow when it
     /// has reached the outlet. All or none: when one capsule cannot take its positions, none has moved.
     fn move_capsules(&mut self, trial: &Trial, solution: &Solution) -> Result<(), RunError> {
         let t = trial.t + trial.h;
+        let contact = self.wall_contact();
         let mesh = &self.fluid.problem.mesh;
         let made_up = solution.report.area_made_up_m2.iter().copied().chain(std::iter::repeat(0.0));
         let mut capsules = self.capsules.clone();
@@ -390,7 +398,7 @@ impl Simulation {
                 continue;
             }
             capsule
-                .accept(mesh, new.clone(), trial.h, made_up, self.plan.wall_contact_range_elements)
+                .accept(mesh, new.clone(), trial.h, made_up, contact.as_ref())
                 .map_err(|cause| RunError::CapsuleLeft { t_s: t, capsule: i + 1, cause })?;
             *slot = p;
         }

@@ -230,6 +230,7 @@ mod tests {
         v["numerics"]["nonlinear"]["scheme"] = json!("linearly-implicit");
         v["numerics"]["coupling"] = json!("explicit");
         v["numerics"]["grad_div"] = json!(250.0);
+        v["numerics"]["wall_contact_range_um"] = json!(12.5);
         v["inflow"]["ramp"] = json!({ "kind": "tanh", "time_s": 0.1 });
         v["output"]["vtk"] = json!(true);
         let capsules = v["capsules"].as_array_mut().unwrap();
@@ -292,6 +293,15 @@ mod tests {
             (|v| v["numerics"]["mesh"] = json!({ "elements_along": 1 }), "numerics.mesh.elements_along", ">= 2"),
             (|v| v["numerics"]["mesh"] = json!({ "elements_across": 1 }), "numerics.mesh.elements_across", ">= 2"),
             (|v| v["numerics"]["grad_div"] = json!(-1), "numerics.grad_div", "\"auto\" or in [0, 1e9]"),
+            (|v| v["numerics"]["wall_contact_range_um"] = json!(0), "numerics.wall_contact_range_um", "(0, 100]"),
+            (
+                |v| {
+                    v["numerics"]["wall_contact_range_um"] = json!(10);
+                    v["numerics"]["wall_contact_range"] = json!(1.0);
+                },
+                "numerics.wall_contact_range_um",
+                "not both (numerics.wall_contact_range = 1)",
+            ),
             (|v| v["numerics"]["grad_div"] = json!(2e9), "numerics.grad_div", "\"auto\" or in [0, 1e9]"),
             (|v| v["numerics"]["mesh"]["refinement"] = json!(0), "numerics.mesh.refinement", "[1, 16]"),
             (|v| v["numerics"]["mesh"]["refinement"] = json!(17), "numerics.mesh.refinement", "[1, 16]"),

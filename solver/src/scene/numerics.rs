@@ -36,6 +36,10 @@ pub struct NumericsSpec {
     /// Range of the membrane-wall repulsion, in local element heights across the channel (dimensionless);
     /// 0.5 by default, 0 turns it off. See `coupling::contact`.
     pub wall_contact_range: f64,
+    /// Range of the membrane-wall repulsion in micrometres, the same along the whole channel and on every mesh;
+    /// when given it replaces `wall_contact_range` (which must then be left at its default). None by default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_contact_range_um: Option<f64>,
     /// Grad-div stabilisation in the elements the membranes cross, `gamma (div u, div v)` with `gamma` as a
     /// multiple of the viscosity (dimensionless, >= 0; 0 turns it off), or `"auto"` (the default) for the plan's
     /// choice, `crate::plan::grad_div_pa_s`. It keeps a stiff membrane impermeable: see `crate::coupling::step`.
@@ -90,6 +94,10 @@ impl<'de> Deserialize<'de> for GradDivChoice {
     }
 }
 
+/// The largest membrane-wall repulsion range in micrometres: a tenth of a millimetre, beyond any film a capsule
+/// slides on in these channels.
+pub const MAX_WALL_CONTACT_RANGE_UM: f64 = 100.0;
+
 impl Default for NumericsSpec {
     fn default() -> Self {
         NumericsSpec {
@@ -99,6 +107,7 @@ impl Default for NumericsSpec {
             nonlinear: NonlinearSpec::default(),
             coupling: CouplingKind::default(),
             wall_contact_range: 0.5,
+            wall_contact_range_um: None,
             grad_div: GradDivChoice::Auto,
         }
     }
@@ -113,6 +122,24 @@ impl NumericsSpec {
             |v| (0.0..=4.0).contains(&v),
             "must be in [0, 4] (element heights; 0 turns the wall repulsion off)",
         );
+        if let Some(um) = self.wall_contact_range_um {
+            if c.num(
+                "numerics.wall_contact_range_um",
+                um,
+                |v| v > 0.0 && v <= MAX_WALL_CONTACT_RANGE_UM,
+                format!("must be in (0, {}] (micrometres)", num(MAX_WALL_CONTACT_RANGE_UM)),
+            ) && self.wall_contact_range != NumericsSpec::default().wall_contact_range
+            {
+                c.push(
+                    "numerics.wall_contact_range_um",
+                    num(um),
+                    format!(
+                        "give the range either in micrometres or in element heights, not both (numerics.wall_contact_range = {})",
+                        num(self.wall_contact_range)
+                    ),
+                );
+            }
+        }
         if let GradDivChoice::Factor(g) = self.grad_div {
             c.num(
                 "numerics.grad_div",
