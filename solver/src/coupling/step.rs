@@ -510,13 +510,14 @@ pub(crate) fn crossed_elements(step: &MembraneStep) -> Vec<usize> {
 /// Why: the element pressure is linear, and where a membrane crosses an element it cannot hold the Laplace jump
 /// across it. The discrete velocity is divergence-free only against that linear pressure, so the jump drives a
 /// divergence inside the element, a sink on one side of the membrane and a source on the other: fluid crosses
-/// the membrane without any velocity across the polygon. Measured on E = 1 N/m at the throat's entrance
-/// (`capflow run` of `c4.json` with the modulus replaced, t = 0.5 s): the flux of the interpolated velocity
-/// through the polygon is 0.005 mm^2/s, but a 0.05 mm box around the membrane loses 0.33 mm^2/s and the box
-/// beside it inside gains 0.29, and across a section through the stopped capsule 2.1 of the 2.08 mm^2/s pass
-/// inside it. The penalty on `div u` in those elements stops it (the capsule passes); a consistent term, zero
-/// for the exact solution. Applied everywhere instead, it locks the mapped elements of the throat: the
-/// no-capsule flow's dp rises 14% with `gamma = 1e4 mu`.
+/// the membrane without a velocity across the polygon. Measured on E = 1 N/m stopped at the throat's entrance
+/// (`capflow run` of `c4.json` with the modulus replaced, segments of half an element, t = 0.5 s): across a
+/// section through the capsule 2.21 of the 2.08 mm^2/s pass inside it, while the net flux of the interpolated
+/// velocity out through the polygon is 0.30 mm^2/s; a 0.05 mm box around the membrane loses 0.34 mm^2/s and the
+/// box beside it inside gains 0.31. The penalty on `div u` in those elements stops it (the capsule passes); a
+/// consistent term, zero for the exact solution. Applied everywhere instead (a temporary change to the fluid's
+/// assembly, not kept), it locks the mapped elements of the throat: the no-capsule flow's dp rises 14% with
+/// `gamma = 1e4 mu`.
 pub(crate) fn grad_div_terms(
     it: &Iterate,
     problem: &FluidProblem,

@@ -24,8 +24,8 @@
 //! - A stiff membrane needs the grad-div stabilisation in the elements it crosses (`crate::coupling::step`):
 //!   its stiffness number `E h / (mu U R)`, the Laplace pressure `E / R` over the viscous pressure `mu U / h`
 //!   of an element, is about 130 for C4, 1.3e4 for E = 1 N/m and 1.3e5 for E = 10 N/m. Without it those two
-//!   stop at the throat's entrance while the flow passes through them; with `gamma = mu` times that number
-//!   they pass ([`grad_div_pa_s`]).
+//!   stop or break up at the throat's entrance while the flow passes through them; with `gamma` of the order of
+//!   `mu` times that number they pass ([`grad_div_pa_s`]).
 
 use crate::membrane::{Membrane, StretchLaw, TensionLaw};
 use crate::plan::Plan;
@@ -38,7 +38,7 @@ pub const GRAD_DIV_STIFFNESS: f64 = 3000.0;
 
 /// `gamma` of the `"auto"` grad-div over `mu` times the stiffness number: an order-one constant, measured
 /// (`capflow run` of `c4.json` with the modulus replaced). E = 1 N/m passes the throat with 0.75 and 1.0 of it
-/// (1000 mu, 0.08 of it, fails at 0.46 s), E = 10 N/m with 0.75 and the linearly implicit scheme. With the
+/// (1000 mu, 0.08 of it, fails at 0.41 s), E = 10 N/m with 0.75 and the linearly implicit scheme. With the
 /// semi-implicit scheme E = 10's spring-back past the throat fails with 0.75 and 1.0 and passes with 0.77: that
 /// is the scheme's doing ([`IMPLICIT_CONVECTION_STIFFNESS`]), not this constant's.
 pub const GRAD_DIV_COEFFICIENT: f64 = 0.75;
