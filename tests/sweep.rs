@@ -293,12 +293,17 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
             assert!(line.contains("numerics."), "{line}");
         }
     }
-    // What must hold: the Table 1 case and the stiff E = 0.1 one complete with their area held, and so do both
-    // ellipses relaxing in still water; the paper's
-    // explicit coupling at 5 ms fails naming its limit; ten times the flow rate completes with the scheme the
-    // plan chooses, and with the semi-implicit one forced fails naming the scheme to use.
-    for case in ["C4", "E0.1", "Re20", "ellipse-in-water", "relaxed-ellipse"] {
+    // What must hold: the Table 1 case and the stiffer E = 0.1, 1 and 10 N/m ones complete with their area held
+    // (the two stiffest squeezed through the throat's narrowest part by 0.5 s, with the grad-div term the plan
+    // puts in the elements they cross), and so do both ellipses relaxing in still water; the paper's explicit
+    // coupling at 5 ms fails naming its limit; ten times the flow rate completes with the scheme the plan
+    // chooses, and with the semi-implicit one forced fails naming the scheme to use.
+    for case in ["C4", "E0.1", "E1", "E10", "Re20", "ellipse-in-water", "relaxed-ellipse"] {
         assert_eq!(status(case), "completed", "{case}");
+    }
+    for case in ["E1", "E10"] {
+        let row = rows.iter().find(|r| cell(&header, r, "case") == case).unwrap();
+        assert!(number(&header, row, "max_abs_area_change_pct") < 1e-2, "{case}");
     }
     let c4 = rows.iter().find(|r| cell(&header, r, "case") == "C4").unwrap();
     assert!(number(&header, c4, "max_abs_area_change_pct") < 1e-3);
