@@ -77,6 +77,8 @@ fn distance(geometry: &ChannelGeometry, sigma: f64, x: [f64; 2]) -> (f64, [f64; 
 impl WallContact {
     /// The range `delta` (m) at abscissa `x` (m): `range_m`, or `range_elements` local element heights.
     pub fn range_at(&self, x: f64) -> f64 {
+        // Not `range_elements * element_height_at(x)`: this order of operations is the one the runs measured
+        // before a range in metres existed, kept so that they repeat to the last bit.
         self.range_m.unwrap_or_else(|| self.range_elements * 2.0 * self.geometry.half_height_m(x) / self.ny as f64)
     }
 

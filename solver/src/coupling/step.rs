@@ -95,7 +95,7 @@ pub struct MembraneStep<'a> {
     /// Each capsule's area at the end of the step (m^2), or `None` for the plain constraint `G . u = 0`
     /// (see [`crate::coupling::area`]).
     pub target_areas: &'a [Option<f64>],
-    /// The grad-div coefficient `gamma` (Pa s) in the elements holding points, 0 for none ([`grad_div_terms`]).
+    /// The grad-div coefficient `gamma` (Pa s) in the elements holding points, 0 for none (`grad_div_terms` below).
     pub grad_div_pa_s: f64,
 }
 

@@ -174,12 +174,13 @@ pub fn stiffness_numbers(scene: &Scene) -> Vec<f64> {
 /// The grad-div coefficient `gamma` (Pa s) of the elements the membranes cross, 0 for none.
 ///
 /// `"auto"`: [`GRAD_DIV_COEFFICIENT`] times the viscosity times the stiffest capsule's stiffness number
-/// `E h / (mu U R)` when that is at least [`GRAD_DIV_STIFFNESS`], else 0. The element pressure is linear and cannot hold the Laplace jump where a
-/// membrane crosses an element; the jump then drives a divergence in the element that takes fluid in on one
-/// side of the membrane and gives it back on the other, at a rate of about `(E / R) h / (mu + gamma)` per unit
-/// length. `gamma` of order `E h / (U R)` keeps it below the flow's own `U`. Below the threshold the leak is small
-/// against the flow and the stabilisation is left off, so that the Table 1 capsules keep the paper's method
-/// (C4 with it peaks 3% higher, 22.33 against 21.61 Pa, within the mesh error, docs/capsule.md).
+/// `E h / (mu U R)` when that is at least [`GRAD_DIV_STIFFNESS`], else 0. The element pressure is linear and
+/// cannot hold the Laplace jump where a membrane crosses an element; the jump then drives a divergence in the
+/// element that takes fluid in on one side of the membrane and gives it back on the other, at a rate of about
+/// `(E / R) h / (mu + gamma)` per unit length. `gamma` of order `E h / (U R)` keeps it below the flow's own `U`.
+/// Below the threshold the leak is small against the flow and the stabilisation is left off, so that the
+/// Table 1 capsules keep the paper's method: with it their peaks rise away from the finer meshes' (C4 22.33
+/// against 21.61 Pa on the paper mesh, 20.81 on x2 without it; docs/capsule.md).
 pub fn grad_div_pa_s(scene: &Scene) -> f64 {
     let mu = scene.fluid.viscosity_pa_s;
     match scene.numerics.grad_div {

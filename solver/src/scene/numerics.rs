@@ -42,7 +42,7 @@ pub struct NumericsSpec {
     pub wall_contact_range_um: Option<f64>,
     /// Grad-div stabilisation in the elements the membranes cross, `gamma (div u, div v)` with `gamma` as a
     /// multiple of the viscosity (dimensionless, >= 0; 0 turns it off), or `"auto"` (the default) for the plan's
-    /// choice, `crate::plan::grad_div_pa_s`. It keeps a stiff membrane impermeable: see `crate::coupling::step`.
+    /// choice, `crate::plan::scales::grad_div_pa_s`. It keeps a stiff membrane impermeable: see `crate::coupling::step`.
     pub grad_div: GradDivChoice,
 }
 
