@@ -223,6 +223,10 @@ impl CoupledStep {
     /// [`CoupledStep::solve`] by the given linear system (the bordered one works for any fluid; the condensed
     /// one needs a symmetric fluid part). Public so the two can be compared.
     ///
+    /// One exception: a Stokes fluid with the grad-div term is always solved by the condensed system. The
+    /// bordered system keeps the fluid's own pattern, which without inertia has no entries between the two
+    /// velocity components, and the grad-div term couples them.
+    ///
     /// # Errors
     /// As [`CoupledStep::solve`].
     pub fn solve_by(
@@ -233,6 +237,8 @@ impl CoupledStep {
         settings: &NonlinearSettings,
         step: MembraneStep,
     ) -> Result<(Vec<f64>, Vec<f64>, SolveReport), SolveError> {
+        let kind =
+            if !fluid.problem.params.inertia && step.grad_div_pa_s > 0.0 { LinearSystem::Condensed } else { kind };
         match kind {
             LinearSystem::Bordered => drive(&mut self.bordered, fluid, system, settings, step),
             LinearSystem::Condensed => drive(&mut self.condensed, fluid, system, settings, step),
