@@ -299,10 +299,11 @@ fn a_membrane_ten_times_stiffer_than_c5_runs_at_c1s_step() {
 #[test]
 fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
     // C5 (E = 0.1 N/m) at its 5 ms step, some 6000 times the explicit limit ~ mu h / E = 1e-3 * 7.7e-5 / 0.1 s
-    // (0.8 us; h = H/13 on the paper mesh). Measured with this test's command: the first 5 ms step is refused
-    // (its membrane points jump by more than an element), one 2.5 ms half is accepted, and the next fails at
-    // every halving down to 78 us, its largest speed growing tenfold in one step; the run fails naming the
-    // explicit coupling's limit and the setting to change.
+    // (0.8 us; h = H/13 on the paper mesh). Measured with this test's command: the first 5 ms step is accepted
+    // (the flow has barely started), and the next fails at every halving down to 78 us, its largest speed
+    // growing beyond a hundred times the scene's speed scale; the run fails naming the explicit coupling's limit
+    // and the setting to change. (Without the plan's grad-div term the first step was refused and one 2.5 ms
+    // half accepted.)
     let mut v = scene_json("c5.json");
     set(&mut v, "numerics.coupling", json!("explicit"));
     set(&mut v, "numerics.end_time_s", json!(0.1));
@@ -310,7 +311,7 @@ fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
     let outcome = sim.run(&mut [], None);
     println!("explicit C5 at 5 ms: {:?} after {} steps: {}", outcome.status, outcome.steps, outcome.reason);
     assert_eq!(outcome.status, capflow_solver::run::RunStatus::Failed, "{outcome:?}");
-    assert!(outcome.steps <= 1 && outcome.time_s <= 0.0025, "it fails within the first 5 ms step: {outcome:?}");
+    assert!(outcome.steps <= 1 && outcome.time_s <= 0.005, "it fails by the second 5 ms step: {outcome:?}");
     for words in
         ["the fixed step dt = 5.000e-3 s failed", "explicit coupling's step limit", "mu h / E", "numerics.coupling"]
     {
@@ -423,10 +424,13 @@ fn a_slack_membrane_that_crumples_says_so_and_bending_rigidity_holds_it() {
     // That is the paper's method as it is: with the stretch projected element by element away from the walls
     // (the default `points.tangential_relaxation`, crate::membrane::relax) the compression does not gather at
     // the point spacing, and the same capsule passes the throat at 5 ms (measured with `capflow run`: tension
-    // down to -0.029 N/m, the centroid at 2.12 mm at 0.59 s). The failure path is tested without it.
+    // down to -0.029 N/m, the centroid at 2.12 mm at 0.59 s). So does the plan's small grad-div term in the
+    // elements the membrane crosses (30 mu): with it and without the projection the capsule reaches 0.4 s. The
+    // failure path is tested without either.
     let mut v = scene_json("c2.json");
     v["capsules"][0]["membrane"]["law"] = json!("hookean");
     v["capsules"][0]["points"]["tangential_relaxation"] = json!(false);
+    set(&mut v, "numerics.grad_div", json!(0.0));
     set(&mut v, "numerics.end_time_s", json!(0.4));
     let mut sim = Simulation::new(scene(&v));
     let error = loop {

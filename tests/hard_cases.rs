@@ -60,9 +60,9 @@ fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
     assert!(outcome.counters.steps_rejected > 0, "the 5 ms step was expected to need halving here");
     // The capsule's extra pressure grows at most in proportion to the flow rate (the viscous stresses that
     // squeeze it do; a capsule that deforms more relative to its stiffness costs less), so the peak is below
-    // ten times C4's (21.6 Pa at its flow rate, docs/capsule.md) and above the no-capsule drop.
+    // ten times C4's (21.8 Pa at its flow rate, docs/capsule.md) and above the no-capsule drop.
     let peak = outcome.peak_pressure_drop_pa;
-    assert!(peak > outcome.reference_pressure_drop_pa.unwrap() && peak < 10.0 * 21.6, "peak {peak} Pa");
+    assert!(peak > outcome.reference_pressure_drop_pa.unwrap() && peak < 10.0 * 21.8, "peak {peak} Pa");
     // It leaves through the outlet when it can have got there: 3.7 mm from its front to the outlet's column
     // at most twice the mean speed (21 mm/s at full flow) takes at least 0.09 s.
     let left = outcome.capsules[0].left_through_outlet_s.expect("the capsule leaves through the outlet");
@@ -285,4 +285,44 @@ fn a_porous_membrane_and_a_stopped_capsule_are_reported() {
     let leak = outcome.capsules[0].max_through_flow_mm2_per_s;
     assert!(leak < 0.01 * q_mm2_per_s, "C4's through-flow {leak} mm^2/s");
     assert!(outcome.warnings.is_empty(), "{:?}", outcome.warnings);
+}
+
+#[test]
+fn the_adaptive_step_follows_the_capsule_not_the_currents_at_its_membrane() {
+    // C4 through the throat with the adaptive step (tolerance 1e-3, up to 10 ms). When the error estimate
+    // included the velocity at the membrane, which is kinked in time as points cross element edges, the steps
+    // in the throat fell to 20-400 us (2583 steps to 0.6 s). Without the membranes' elements and their
+    // neighbours it takes 1.3-5.7 ms there.
+    let adaptive = |v: &mut serde_json::Value| {
+        set(v, "numerics.time_step", json!({ "kind": "adaptive", "tolerance": 1e-3, "max_dt_s": 0.01 }));
+        set(v, "numerics.end_time_s", json!(0.45));
+    };
+    let mut v = scene_json("c4.json");
+    adaptive(&mut v);
+    let (outcome, records) = run(&v);
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    assert!(all_finite(&records));
+    // The reference: a fixed step of 1.25 ms, whose peak is within 0.3% of the step ladder's limit
+    // (20.30 against about 20.25 Pa, docs/capsule.md).
+    let mut fine = scene_json("c4.json");
+    set(&mut fine, "numerics.time_step.dt_s", json!(1.25e-3));
+    set(&mut fine, "numerics.end_time_s", json!(0.45));
+    let (reference, _) = run(&fine);
+    let (p, p_ref) = (outcome.peak_pressure_drop_pa, reference.peak_pressure_drop_pa);
+    let in_throat: Vec<f64> = records.iter().filter(|r| r.time_s > 0.33 && r.time_s < 0.45).map(|r| r.dt_s).collect();
+    let mean_dt = in_throat.iter().sum::<f64>() / in_throat.len() as f64;
+    println!(
+        "adaptive: {} steps, peak {p:.3} Pa at {:.4} s, mean step in the throat {mean_dt:.2e} s; fixed 1.25 ms: \
+         {} steps, peak {p_ref:.3} Pa",
+        records.len(),
+        outcome.peak_time_s,
+        reference.counters.steps_accepted
+    );
+    // Tolerance 1e-3 on the local error leaves the peak 1.4% above the 1.25 ms one (measured 20.89 against
+    // 20.59 Pa); 3% is twice that, half the 5.8% of the fixed 5 ms step (21.78 Pa).
+    assert!((p / p_ref - 1.0).abs() < 0.03, "adaptive peak {p} Pa against {p_ref} Pa at 1.25 ms");
+    assert!((outcome.peak_time_s - reference.peak_time_s).abs() < 0.01);
+    // Measured 2.7 ms on average; a step chasing the membrane's currents is ten times shorter.
+    assert!(mean_dt > 5e-4, "mean step in the throat {mean_dt} s");
+    assert!(records.len() < 250, "{} steps to 0.45 s", records.len());
 }

@@ -112,7 +112,10 @@ fn the_plan_names_the_coupling_its_linear_system_and_what_is_written() {
     assert_eq!(plan.linear_system, Some(LinearSystem::Condensed));
     assert_eq!((plan.capsules, plan.coupling, plan.reference_solve), (1, CouplingKind::Implicit, true));
     assert_eq!(plan.wall_contact_range_elements, Some(0.5));
-    assert_eq!((plan.wall_contact_range_m, plan.grad_div_pa_s), (None, 0.0));
+    assert_eq!(
+        (plan.wall_contact_range_m, plan.grad_div_pa_s),
+        (None, capflow_solver::plan::scales::GRAD_DIV_FLOOR * 1e-3)
+    );
     assert_eq!(plan.end_time_s, c4["numerics"]["end_time_s"].as_f64().unwrap());
     // Newton on Navier-Stokes: an unsymmetric Jacobian, so the bordered LU.
     common::set(&mut c4, "numerics.nonlinear.scheme", json!("newton"));
@@ -171,7 +174,8 @@ fn a_stiff_membrane_gets_the_grad_div_term_and_the_implicit_convection() {
     // h = 0.0331 mm (the smallest element side), R = 0.35 mm: 130 for E = 0.01 N/m, proportional to E.
     let (c4, s) = plan_for(0.01);
     assert!((s - 0.01 * 0.0331e-3 / (1e-3 * 7.2715e-3 * 0.35e-3)).abs() < 0.01 * s, "{s}");
-    assert_eq!((c4.grad_div_pa_s, c4.nonlinear.scheme), (0.0, NonlinearScheme::SemiImplicit));
+    // Below the stiffness threshold the plan's small fixed penalty, 30 mu.
+    assert_eq!((c4.grad_div_pa_s, c4.nonlinear.scheme), (scales::GRAD_DIV_FLOOR * 1e-3, NonlinearScheme::SemiImplicit));
     let (e1, s1) = plan_for(1.0);
     assert!((s1 / s - 100.0).abs() < 1e-9);
     assert!((e1.grad_div_pa_s - scales::GRAD_DIV_COEFFICIENT * s1 * 1e-3).abs() < 1e-12 * e1.grad_div_pa_s);

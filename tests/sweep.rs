@@ -307,7 +307,8 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
     }
     let c4 = rows.iter().find(|r| cell(&header, r, "case") == "C4").unwrap();
     assert!(number(&header, c4, "max_abs_area_change_pct") < 1e-3);
-    assert!((number(&header, c4, "peak_dp_pa") - 21.61).abs() < 0.01, "C4's peak as in the Table 1 sweep");
+    // The study's C4 is the Table 1 case itself: its peak is the one docs/capsule.md lists (21.78 Pa).
+    assert!((number(&header, c4, "peak_dp_pa") - 21.78).abs() < 0.01, "C4's peak as in the Table 1 sweep");
     assert_eq!(status("explicit-coupling"), "failed");
     assert!(report.lines().any(|l| l.starts_with("- explicit-coupling (failed)") && l.contains("mu h / E")));
     assert_eq!(status("Re20-semi-implicit"), "failed");

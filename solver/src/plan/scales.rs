@@ -25,16 +25,27 @@
 //!   its stiffness number `E h / (mu U R)`, the Laplace pressure `E / R` over the viscous pressure `mu U / h`
 //!   of an element, is about 130 for C4, 1.3e4 for E = 1 N/m and 1.3e5 for E = 10 N/m. Without it those two
 //!   stop or break up at the throat's entrance while the flow passes through them; with `gamma` of the order of
-//!   `mu` times that number they pass ([`grad_div_pa_s`]).
+//!   `mu` times that number they pass. The softer capsules take a small fixed `gamma` ([`grad_div_pa_s`]).
 
 use crate::membrane::{Membrane, StretchLaw, TensionLaw};
 use crate::plan::Plan;
 use crate::scene::{CouplingKind, GradDivChoice, NonlinearScheme, Scene, ShapeSpec, TimeStepSpec};
 use serde::Serialize;
 
-/// The stiffness number `E h / (mu U R)` from which the plan turns the grad-div stabilisation on: above the
+/// The stiffness number `E h / (mu U R)` from which the plan's grad-div coefficient grows with it: above the
 /// Table 1 capsules' (130 to 1520), below E = 1 N/m's (1.3e4).
 pub const GRAD_DIV_STIFFNESS: f64 = 3000.0;
+
+/// `gamma / mu` of the `"auto"` grad-div below [`GRAD_DIV_STIFFNESS`]. Without any, C5 (stiffness number 1300)
+/// passes at the Table 1 step of 5 ms but stops in the throat at 1.25 ms (its largest dp, 201 Pa, logged at
+/// 0.536 s while it sits there) and folds there with an adaptive step (tolerance 1e-3), 5 to 7 mm^2/s passing
+/// through its membrane against a flow rate of 2.08; C2 (1520) folds with the adaptive step too. With 30 both
+/// pass at every step tried, and the peaks move by less than the step's own error: at 1.25 ms C4 20.59 against
+/// 20.30 Pa, C2 133.9 against 135.6 Pa; at 5 ms C4 21.78 / 21.61, C2 141.1 / 137.4, C5 206.7 / 200.1 Pa (the
+/// 5 ms step is 5-6% high either way). `gamma / mu` of 100, 300 and 1000 also let C5 pass with the adaptive step
+/// (peaks 200.7, 197.5, 198.6 Pa against 197.4 with 30), but at 5 ms 0.75 times the stiffness number raised
+/// C4's peak to 22.33 and C5's to 213.4 Pa: the larger the penalty, the larger the step's error.
+pub const GRAD_DIV_FLOOR: f64 = 30.0;
 
 /// `gamma` of the `"auto"` grad-div over `mu` times the stiffness number: an order-one constant, measured
 /// (`capflow run` of `c4.json` with the modulus replaced). E = 1 N/m passes the throat with 0.75 and 1.0 of it
@@ -174,13 +185,13 @@ pub fn stiffness_numbers(scene: &Scene) -> Vec<f64> {
 /// The grad-div coefficient `gamma` (Pa s) of the elements the membranes cross, 0 for none.
 ///
 /// `"auto"`: [`GRAD_DIV_COEFFICIENT`] times the viscosity times the stiffest capsule's stiffness number
-/// `E h / (mu U R)` when that is at least [`GRAD_DIV_STIFFNESS`], else 0. The element pressure is linear and
-/// cannot hold the Laplace jump where a membrane crosses an element; the jump then drives a divergence in the
-/// element that takes fluid in on one side of the membrane and gives it back on the other, at a rate of about
-/// `(E / R) h / (mu + gamma)` per unit length. `gamma` of order `E h / (U R)` keeps it below the flow's own `U`.
-/// Below the threshold the leak is small against the flow and the stabilisation is left off, so that the
-/// Table 1 capsules keep the paper's method: with it their peaks rise away from the finer meshes' (C4 22.33
-/// against 21.61 Pa on the paper mesh, 20.81 on x2 without it; docs/capsule.md).
+/// `E h / (mu U R)` when that is at least [`GRAD_DIV_STIFFNESS`], else [`GRAD_DIV_FLOOR`] times the viscosity.
+/// The element pressure is linear and cannot hold the Laplace jump where a membrane crosses an element; the jump
+/// then drives a divergence in the element that takes fluid in on one side of the membrane and gives it back on
+/// the other, at a rate of about `(E / R) h / (mu + gamma)` per unit length. `gamma` of order `E h / (U R)` keeps
+/// it below the flow's own `U` for the stiff capsules. The softer ones take a fixed small penalty: enough to
+/// keep C2 and C5 impermeable at small steps, small enough that the 5 ms step's error is not enlarged (both
+/// measured, [`GRAD_DIV_FLOOR`]). Both constants are measured, not derived.
 pub fn grad_div_pa_s(scene: &Scene) -> f64 {
     let mu = scene.fluid.viscosity_pa_s;
     match scene.numerics.grad_div {
@@ -190,7 +201,7 @@ pub fn grad_div_pa_s(scene: &Scene) -> f64 {
             if s >= GRAD_DIV_STIFFNESS {
                 GRAD_DIV_COEFFICIENT * s * mu
             } else {
-                0.0
+                GRAD_DIV_FLOOR * mu
             }
         }
     }

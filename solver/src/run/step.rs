@@ -12,6 +12,7 @@
 //!    and the step's record is returned for the observers.
 
 use super::{RunError, Simulation, StepRecord};
+use crate::coupling::location::element_of;
 use crate::coupling::{Capsule, CapsuleDiagnostics, MembraneStep, Stencil, WallContact};
 use crate::fluid::time::History;
 use crate::fluid::{BoundaryData, SolveError, SolveReport, StepSystem};
@@ -109,7 +110,7 @@ impl Simulation {
                     continue;
                 }
             };
-            let error = self.error_estimate(&trial, &solution.u);
+            let error = self.error_estimate(&trial, &solution.u, &solution.positions);
             if !self.controller_accepts(&trial, error)? {
                 rejected += 1;
                 continue;
@@ -248,22 +249,69 @@ impl Simulation {
 
     /// Stage 4b: the estimated relative local error of the velocity (Milne's device: the difference between
     /// the solution and the predictor, scaled by the history's error factor), when the history allows one: its
-    /// root mean square over the velocity dofs, over the larger of the velocity scale and the largest speed.
+    /// root mean square over the velocity dofs away from the membranes, over the larger of the velocity scale
+    /// and the largest speed.
     ///
-    /// The mean, not the largest: at a membrane the velocity changes within an element as the points move
-    /// through it, and the largest difference there is the step's whole error by the max norm. Measured on C4
-    /// with an adaptive step (tolerance 1e-3, up to 10 ms, `capflow run` of `c4.json` with
-    /// `numerics.time_step` replaced): with the largest difference the step fell to the 1e-7 s floor at
-    /// 0.318 s after 3855 steps; with the root mean square the run reaches 0.5 s in 1507 steps (91 s), its peak
-    /// 20.25 Pa against 20.30 Pa at a fixed 1.25 ms, though its steps in the throat are still 30-300 us. The
-    /// no-capsule flow takes 115 steps instead of 124, its peak the same to 1e-4.
-    fn error_estimate(&self, trial: &Trial, u: &[f64]) -> Option<f64> {
-        let n_vel = self.fluid.problem.n_velocity_dofs();
-        let scale = self.velocity_scale.max(self.fluid.problem.max_speed(u));
-        self.history.error_factor(trial.h).map(|f| {
-            let squares: f64 = u[..n_vel].iter().zip(&trial.predicted[..n_vel]).map(|(a, b)| (a - b) * (a - b)).sum();
-            (f * (squares / n_vel as f64).sqrt()).abs() / scale
-        })
+    /// *Away from the membranes*: the dofs of the elements that hold a membrane point at `t_n` or `t_n + h`, and
+    /// of their neighbours, are left out. A point's force enters through the basis functions of its element, whose
+    /// gradients jump at the element's edges; as points cross edges the velocity there is continuous in time but
+    /// kinked, and the predictor's quadratic extrapolation misses each kink by the step's whole change, whatever
+    /// the step. One element further the discrete response to a point force is smooth in its position, and the
+    /// flow there carries the capsule's motion. Measured on C4 to 0.6 s with an adaptive step up to 10 ms, without
+    /// the grad-div term (`capflow run` of `c4.json` with `numerics.time_step` replaced and
+    /// `numerics.grad_div = 0`; about 20.25 Pa at vanishing steps then):
+    /// - all dofs, tolerance 1e-3: 2583 steps (112 s), steps of 20-400 us in the throat, peak 20.252 Pa;
+    /// - without the membranes' elements only: 652 steps (28 s), 200-950 us;
+    /// - without them and their neighbours, tolerance 1e-3: 195 steps (10 s), 0.7-3 ms, peak 20.67 Pa;
+    ///   tolerance 1e-4: 883 steps (34 s), peak 20.264 Pa. At a fixed 5 ms (120 steps) the peak is 21.61 Pa.
+    ///
+    /// With the plan's default grad-div term, tolerance 1e-3 is about as accurate as a fixed 2.5 ms step for the
+    /// Table 1 cases, at 0.7-1.2 times its cost (`assets/sweeps/timestep.json`, docs/capsule.md).
+    ///
+    /// The mean, not the largest: with the largest difference over all dofs the step fell to the 1e-7 s floor
+    /// at 0.318 s.
+    fn error_estimate(&self, trial: &Trial, u: &[f64], positions: &[Vec<[f64; 2]>]) -> Option<f64> {
+        let problem = &self.fluid.problem;
+        let n_vel = problem.n_velocity_dofs();
+        let scale = self.velocity_scale.max(problem.max_speed(u));
+        let factor = self.history.error_factor(trial.h)?;
+        let near = self.near_membranes(positions);
+        let (mut squares, mut count) = (0.0, 0usize);
+        for ((a, b), skip) in u[..n_vel].iter().zip(&trial.predicted[..n_vel]).zip(&near) {
+            if !skip {
+                squares += (a - b) * (a - b);
+                count += 1;
+            }
+        }
+        if count == 0 {
+            // A mesh the membranes cover entirely: judge every dof rather than none.
+            squares = u[..n_vel].iter().zip(&trial.predicted[..n_vel]).map(|(a, b)| (a - b) * (a - b)).sum();
+            count = n_vel;
+        }
+        Some((factor * (squares / count as f64).sqrt()).abs() / scale)
+    }
+
+    /// Which velocity dofs lie in an element holding a membrane point, now or at `positions`, or in one of its
+    /// eight neighbours (see [`Simulation::error_estimate`]).
+    fn near_membranes(&self, positions: &[Vec<[f64; 2]>]) -> Vec<bool> {
+        let problem = &self.fluid.problem;
+        let mesh = &problem.mesh;
+        let n_vel = problem.n_velocity_dofs();
+        let mut near = vec![false; n_vel];
+        let mut marked = vec![false; mesh.elements.len()];
+        let now = self.capsules.iter().filter(|c| c.in_channel()).flat_map(|c| c.membrane.points().iter().copied());
+        for x in now.chain(positions.iter().flatten().copied()) {
+            let (ex, ey) = mesh.element_position(element_of(mesh, x));
+            for jx in ex.saturating_sub(1)..=(ex + 1).min(mesh.nx - 1) {
+                for jy in ey.saturating_sub(1)..=(ey + 1).min(mesh.ny - 1) {
+                    let e = mesh.element_index(jx, jy);
+                    if !std::mem::replace(&mut marked[e], true) {
+                        problem.element_dofs(e).into_iter().filter(|&d| d < n_vel).for_each(|d| near[d] = true);
+                    }
+                }
+            }
+        }
+        near
     }
 
     /// Stage 4c: the controller's verdict on the error (always yes for a fixed step, or without an estimate).
