@@ -316,3 +316,65 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
         .lines()
         .any(|l| l.starts_with("- Re20-semi-implicit (failed)") && l.contains("\"linearly-implicit\"")));
 }
+
+#[test]
+fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
+    // `capflow study accuracy --quick`: C4 to 0.45 s, past its peak, with the step (10 / 5 / 2.5 ms), the
+    // membrane's point spacing (0.5 / 0.25 / 0.125 of an element) and the mesh (24 x 6 / 48 x 12 / 96 x 24, the
+    // wall range in micrometres) each halved. Measured 35 s on two cores.
+    let dir = temp_dir("accuracy");
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_capflow"))
+        .current_dir(root())
+        .args(["study", "accuracy", "--quick", "--jobs", "2", "--out", out.to_str().unwrap()])
+        .output()
+        .expect("run capflow");
+    assert!(o.status.success(), "exit {:?}\n{}", o.status.code(), String::from_utf8_lossy(&o.stderr));
+    let (header, rows) = read_csv(&out.join("accuracy.csv"));
+    assert_eq!(rows.len(), 9, "three ladders of three levels");
+    let report = std::fs::read_to_string(out.join("accuracy.md")).unwrap();
+    for ladder in ["step", "points", "mesh"] {
+        let these: Vec<&Vec<String>> = rows.iter().filter(|r| cell(&header, r, "ladder") == ladder).collect();
+        assert_eq!(these.len(), 3, "{ladder}");
+        let errors: Vec<f64> = these
+            .iter()
+            .map(|r| {
+                assert_eq!(cell(&header, r, "status"), "completed", "{ladder}");
+                for column in ["peak_dp_pa", "peak_time_s", "final_centroid_x_mm", "dp_at_0.3_s_pa", "wall_time_s"] {
+                    assert!(number(&header, r, column).is_finite(), "{ladder}: {column}");
+                }
+                number(&header, r, "peak_error_pct")
+            })
+            .collect();
+        // Each halving brings the peak closer to the ladder's Richardson estimate (measured: step 20.4 / 6.5 /
+        // 2.1%, points 4.0 / 0.8 / 0.16%, mesh 55 / 16 / 4.8%).
+        assert!(errors[0] > errors[1] && errors[1] > errors[2], "{ladder}: errors {errors:?}");
+    }
+    // Every ladder converges, at an observed order between 1 and 3 (measured 1.64, 2.31, 1.76): the step and
+    // the mesh at the methods' first-to-second order, the point spacing at the trapezoidal rule's second.
+    let orders: Vec<f64> = report
+        .lines()
+        .filter_map(|l| l.split("observed order ").nth(1))
+        .map(|rest| rest.split(')').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(orders.len(), 3, "{report}");
+    assert!(orders.iter().all(|p| (1.0..3.0).contains(p)), "orders {orders:?}");
+    // The step ladder's estimate agrees with the time-step study's, 20.46 Pa extrapolated from 5 / 2.5 /
+    // 1.25 ms over 1 s (docs/capsule.md): the peak comes at 0.36 s, before this study's end.
+    let step_estimate: f64 = report
+        .lines()
+        .find(|l| l.starts_with("Richardson's estimate of the peak"))
+        .and_then(|l| l.split(": ").nth(1))
+        .and_then(|v| v.split(' ').next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((step_estimate / 20.46 - 1.0).abs() < 0.01, "{step_estimate}");
+    assert!(report.contains("step 6.5") && report.contains("points 0.16"), "{report}");
+    let svg = std::fs::read_to_string(out.join("accuracy.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    for label in ["step", "points", "mesh", "Pareto front"] {
+        assert!(svg.lines().any(|l| l.trim() == label), "{label} is not in the legend");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

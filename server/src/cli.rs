@@ -26,7 +26,8 @@ pub enum Command {
         /// The scene file (JSON).
         scene: PathBuf,
     },
-    /// Run a study: a sweep of the repository's (`study stability`: the hard cases, assets/sweeps/stability.json).
+    /// Run a study: `study stability`, the hard cases (assets/sweeps/stability.json); `study accuracy`, the
+    /// refinement ladders of a Table 1 case.
     Study {
         /// Which study.
         #[command(subcommand)]
@@ -53,6 +54,28 @@ pub enum StudyCommand {
         #[arg(long, short)]
         out: Option<PathBuf>,
         /// Cases run at once, each on one core. Default: the number of cores.
+        #[arg(long, short)]
+        jobs: Option<usize>,
+    },
+    /// What the peak dp's accuracy costs: ladders of the time step, the membrane's point spacing and the mesh
+    /// for one Table 1 case, each level's peak, peak time, final centroid and dp at 0.3 s, its error against the
+    /// ladder's Richardson estimate with the observed order, wall time, steps and factorisations; accuracy.md,
+    /// accuracy.csv and accuracy.svg (error against wall time, log-log, the Pareto front marked).
+    Accuracy {
+        /// The case: a scene of assets/scenes (c1, c2, c4, c5).
+        #[arg(long, default_value = "c4")]
+        case: String,
+        /// Coarser ladders, each run to 0.45 s (past C4's peak): under two minutes on two cores. Without it the
+        /// mesh ladder's finest level, the paper mesh x4, takes most of an hour for 1 s of flow on this machine.
+        #[arg(long)]
+        quick: bool,
+        /// Every run to this time (s) instead of the scene's end time (or --quick's 0.45 s).
+        #[arg(long)]
+        end_time_s: Option<f64>,
+        /// The folder of the run folders and the report; default `runs/study-accuracy-<case>`.
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+        /// Runs at once, each on one core. Default: the number of cores.
         #[arg(long, short)]
         jobs: Option<usize>,
     },

@@ -1,5 +1,6 @@
 //! The subcommands.
 
+mod accuracy;
 mod bench;
 mod bench_serve;
 mod run;
@@ -28,6 +29,9 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             // complete, is success here; a bad sweep file or an I/O error is not.
             let code = sweep::sweep(SweepArgs { sweep, out, jobs, end_time_s, report_only: false })?;
             Ok(if code == ExitCode::from(3) { ExitCode::SUCCESS } else { code })
+        }
+        Some(Command::Study { what: StudyCommand::Accuracy { case, quick, end_time_s, out, jobs } }) => {
+            accuracy::accuracy(&case, quick, end_time_s, out, jobs)
         }
         Some(Command::Bench { what: BenchCommand::Fluid { max_refinement, max_run_refinement } }) => {
             bench::fluid(max_refinement, max_run_refinement)

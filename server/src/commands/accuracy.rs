@@ -1,0 +1,466 @@
+//! `capflow study accuracy`: what the peak dp's accuracy costs, ladder by ladder.
+//!
+//! Three ladders of one Table 1 case, each refined by halves from its coarsest setting while the others stay at
+//! the scene's: the time step, the membrane's point spacing (`points.max_segment_fraction`), and the mesh (with
+//! the wall repulsion's range in micrometres, 16.5 um, so that the contact model is the same on every mesh;
+//! in element heights it shrinks with the elements and the peak does not converge, `docs/capsule.md`).
+//!
+//! The cases run as a sweep (`DIR/accuracy-sweep.json`, then the sweep's own `results.md` and run folders).
+//! For each ladder the finest three levels `f1, f2, f3` give the observed order `p = log2((f1 - f2) / (f2 -
+//! f3))` and Richardson's estimate `f3 + (f3 - f2) / (2^p - 1)` of the converged value, when the differences
+//! shrink; each level's error is against that estimate (against the finest level when there is none, and the
+//! report says so). Written: `accuracy.csv` (one row per run), `accuracy.md` (a table per ladder, the
+//! estimates and orders, the Pareto front of error against wall time) and `accuracy.svg` (the same, log-log).
+//! Peak memory is not measured here.
+
+use crate::cli::SweepArgs;
+use anyhow::Context;
+use plotters::prelude::*;
+use serde_json::{json, Value};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// The time at which each run's pressure drop is also compared (s): C4's capsule entering the throat.
+const DP_PROBE_TIME_S: f64 = 0.3;
+
+/// The wall repulsion's range of the mesh ladder (um): half the paper mesh's element height at the throat.
+const MESH_LADDER_RANGE_UM: f64 = 16.5;
+
+/// The end time of `--quick` (s): past C4's peak at the throat (about 0.36 s).
+const QUICK_END_TIME_S: f64 = 0.45;
+
+/// One ladder: its name, what it varies, and its levels from the coarsest (label, overrides).
+struct Ladder {
+    name: &'static str,
+    varies: &'static str,
+    levels: Vec<(String, Value)>,
+    /// The level that is the scene's own setting, if the ladder has it.
+    base: Option<usize>,
+}
+
+/// The ladders, coarsest level first, for a scene whose own step is `dt_s` (fixed, if it is), point spacing `fraction` and mesh
+/// `elements`.
+fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usize)) -> Vec<Ladder> {
+    let steps: &[f64] = if quick { &[0.01, 0.005, 0.0025] } else { &[0.01, 0.005, 0.0025, 0.00125] };
+    let fractions: &[f64] = if quick { &[0.5, 0.25, 0.125] } else { &[0.5, 0.25, 0.125, 0.0625] };
+    // The quick mesh ladder is coarser than the paper's (52 x 13), so that its finest level is affordable.
+    let meshes: &[(usize, usize)] =
+        if quick { &[(24, 6), (48, 12), (96, 24)] } else { &[(52, 13), (104, 26), (208, 52)] };
+    vec![
+        Ladder {
+            name: "step",
+            varies: "numerics.time_step.dt_s (fixed step)",
+            levels: steps
+                .iter()
+                .map(|&dt| {
+                    (format!("{} ms", dt * 1e3), json!({ "numerics.time_step": { "kind": "fixed", "dt_s": dt } }))
+                })
+                .collect(),
+            base: steps.iter().position(|&dt| Some(dt) == dt_s),
+        },
+        Ladder {
+            name: "points",
+            varies: "capsules.0.points.max_segment_fraction (longest segment / element size)",
+            levels: fractions
+                .iter()
+                .map(|&f| (format!("{f}"), json!({ "capsules.0.points.max_segment_fraction": f })))
+                .collect(),
+            base: fractions.iter().position(|&f| f == fraction),
+        },
+        Ladder {
+            name: "mesh",
+            varies: "numerics.mesh elements (along x across), wall contact range 16.5 um",
+            levels: meshes
+                .iter()
+                .map(|&(nx, ny)| {
+                    (
+                        format!("{nx} x {ny}"),
+                        json!({
+                            "numerics.mesh": { "elements_along": nx, "elements_across": ny, "refinement": 1 },
+                            "numerics.wall_contact_range_um": MESH_LADDER_RANGE_UM
+                        }),
+                    )
+                })
+                .collect(),
+            // The scene's contact range is in element heights; on the paper mesh 16.5 um is that range at the
+            // throat's centre, so the paper mesh stands for the scene's own.
+            base: meshes.iter().position(|&m| m == elements),
+        },
+    ]
+}
+
+/// What one run gave.
+struct Run {
+    ladder: &'static str,
+    level: String,
+    case: String,
+    status: String,
+    peak_dp_pa: f64,
+    peak_time_s: f64,
+    centroid_x_mm: f64,
+    dp_probe_pa: f64,
+    wall_time_s: f64,
+    steps: u64,
+    factorisations: u64,
+    error_pct: f64,
+}
+
+/// A ladder's estimate of the converged peak: Richardson's from its finest three levels (with the observed
+/// order), or the finest level's value when the differences do not shrink.
+struct Estimate {
+    peak_dp_pa: f64,
+    order: Option<f64>,
+    centroid_x_mm: f64,
+}
+
+/// Richardson's extrapolation of `f1, f2, f3` (coarse to fine, ratio 2): the estimate and the observed order,
+/// or `None` when the differences do not shrink monotonically.
+pub fn richardson(f1: f64, f2: f64, f3: f64) -> Option<(f64, f64)> {
+    let r = (f1 - f2) / (f2 - f3);
+    (r.is_finite() && r > 1.0).then(|| (f3 + (f3 - f2) / (r - 1.0), r.log2()))
+}
+
+/// Runs the study of `assets/scenes/<case>.json` into `out` (default `runs/study-accuracy-<case>`), `jobs` runs at
+/// once, each to `end_time_s` (or 0.45 s with `quick`, or the scene's end time), and writes its report. Exit code 0 when the report is written, whatever the runs did (a failed run is
+/// listed as such); 1 or 2 when the sweep could not be read or written.
+pub fn accuracy(
+    case: &str,
+    quick: bool,
+    end_time_s: Option<f64>,
+    out: Option<PathBuf>,
+    jobs: Option<usize>,
+) -> anyhow::Result<ExitCode> {
+    let scene = super::find_asset(&Path::new("assets/scenes").join(format!("{case}.json")))?;
+    let out = out.unwrap_or_else(|| Path::new("runs").join(format!("study-accuracy-{case}")));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let own = capflow_solver::scene::Scene::from_json_str(&std::fs::read_to_string(&scene)?)
+        .map_err(|e| anyhow::anyhow!("{} is not a valid scene: {e}", scene.display()))?;
+    let dt_s = match own.numerics.time_step {
+        capflow_solver::scene::TimeStepSpec::Fixed { dt_s } => Some(dt_s),
+        capflow_solver::scene::TimeStepSpec::Adaptive { .. } => None,
+    };
+    let fraction = own.capsules.first().map_or(f64::NAN, |c| c.points.max_segment_fraction);
+    let ladders = ladders(quick, dt_s, fraction, own.numerics.mesh.elements());
+    let mut cases = Vec::new();
+    for l in &ladders {
+        for (k, (_, overrides)) in l.levels.iter().enumerate() {
+            cases.push(json!({ "name": format!("{}-{}", l.name, k + 1), "scene": scene, "overrides": overrides }));
+        }
+    }
+    let sweep = json!({
+        "version": 1,
+        "name": format!("accuracy-{case}"),
+        "description": format!(
+            "What accuracy costs for {case}: ladders of the time step, the membrane's point spacing and the mesh, \
+             each halved from its coarsest level{}.",
+            end_time_s.or(quick.then_some(QUICK_END_TIME_S)).map_or(String::new(), |t| format!(", to {t} s"))
+        ),
+        "cases": cases,
+    });
+    let sweep_path = out.join("accuracy-sweep.json");
+    std::fs::write(&sweep_path, serde_json::to_string_pretty(&sweep)?)?;
+    let end_time_s = end_time_s.or(quick.then_some(QUICK_END_TIME_S));
+    let code = super::sweep::sweep(SweepArgs {
+        sweep: sweep_path,
+        out: Some(out.clone()),
+        jobs,
+        end_time_s,
+        report_only: false,
+    })?;
+    if code == ExitCode::from(2) || code == ExitCode::from(1) {
+        return Ok(code);
+    }
+
+    let mut runs = Vec::new();
+    let mut estimates = Vec::new();
+    for l in &ladders {
+        let mut these = Vec::new();
+        for (k, (label, _)) in l.levels.iter().enumerate() {
+            these.push(read_run(&out, l.name, label, &format!("{}-{}", l.name, k + 1))?);
+        }
+        let estimate = estimate(&these);
+        for r in &mut these {
+            r.error_pct = 100.0 * (r.peak_dp_pa / estimate.peak_dp_pa - 1.0).abs();
+        }
+        runs.extend(these);
+        estimates.push(estimate);
+    }
+    write_csv(&out.join("accuracy.csv"), &runs)?;
+    std::fs::write(out.join("accuracy.md"), report(case, quick, end_time_s, &ladders, &runs, &estimates))?;
+    std::fs::write(out.join("accuracy.svg"), figure(case, &ladders, &runs)?)?;
+    eprintln!("written to {}: accuracy.md, accuracy.csv, accuracy.svg", out.display());
+    // A study reports the runs that fail (that is what it is for); its own files are what it must write.
+    Ok(ExitCode::SUCCESS)
+}
+
+fn estimate(runs: &[Run]) -> Estimate {
+    let n = runs.len();
+    let ok = runs.iter().all(|r| r.status == "completed");
+    let last3 = &runs[n.saturating_sub(3)..];
+    let peak = (ok && last3.len() == 3)
+        .then(|| richardson(last3[0].peak_dp_pa, last3[1].peak_dp_pa, last3[2].peak_dp_pa))
+        .flatten();
+    let centroid = (ok && last3.len() == 3)
+        .then(|| richardson(last3[0].centroid_x_mm, last3[1].centroid_x_mm, last3[2].centroid_x_mm))
+        .flatten();
+    let finest = &runs[n - 1];
+    Estimate {
+        peak_dp_pa: peak.map_or(finest.peak_dp_pa, |p| p.0),
+        order: peak.map(|p| p.1),
+        centroid_x_mm: centroid.map_or(finest.centroid_x_mm, |c| c.0),
+    }
+}
+
+/// Reads a run folder's summary and log.
+fn read_run(out: &Path, ladder: &'static str, level: &str, case: &str) -> anyhow::Result<Run> {
+    let dir = out.join(case);
+    let summary: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("summary.json"))
+            .with_context(|| format!("no summary in {}", dir.display()))?,
+    )?;
+    let num = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    let mut reader = csv_rows(&dir.join("log.csv"))?;
+    let (header, rows) = (reader.remove(0), reader);
+    let column = |name: &str| header.iter().position(|h| h == name);
+    let (t, dp, x) = (column("time_s"), column("pressure_drop_pa"), column("capsule1_centroid_x_mm"));
+    let value = |row: &Vec<String>, c: Option<usize>| c.and_then(|c| row.get(c)).and_then(|v| v.parse::<f64>().ok());
+    let series: Vec<(f64, f64)> = rows.iter().filter_map(|r| Some((value(r, t)?, value(r, dp)?))).collect();
+    let dp_probe_pa = series
+        .windows(2)
+        .find(|w| w[0].0 <= DP_PROBE_TIME_S && w[1].0 >= DP_PROBE_TIME_S)
+        .map_or(f64::NAN, |w| w[0].1 + (w[1].1 - w[0].1) * (DP_PROBE_TIME_S - w[0].0) / (w[1].0 - w[0].0));
+    let centroid_x_mm = rows.iter().rev().find_map(|r| value(r, x)).unwrap_or(f64::NAN);
+    Ok(Run {
+        ladder,
+        level: level.to_string(),
+        case: case.to_string(),
+        status: summary["status"].as_str().unwrap_or("unknown").to_string(),
+        peak_dp_pa: num(&summary["peak_pressure_drop_pa"]),
+        peak_time_s: num(&summary["peak_time_s"]),
+        centroid_x_mm,
+        dp_probe_pa,
+        wall_time_s: num(&summary["wall_time_s"]),
+        steps: summary["steps"].as_u64().unwrap_or(0),
+        factorisations: summary["counters"]["numeric_factorisations"].as_u64().unwrap_or(0),
+        error_pct: f64::NAN,
+    })
+}
+
+/// The rows of a CSV file without quoted fields (the run log's), the header first.
+fn csv_rows(path: &Path) -> anyhow::Result<Vec<Vec<String>>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(text.lines().map(|l| l.split(',').map(str::to_string).collect()).collect())
+}
+
+fn write_csv(path: &Path, runs: &[Run]) -> anyhow::Result<()> {
+    let mut s = String::from(
+        "ladder,level,case,status,peak_dp_pa,peak_time_s,final_centroid_x_mm,dp_at_0.3_s_pa,peak_error_pct,\
+         wall_time_s,steps,numeric_factorisations\n",
+    );
+    for r in runs {
+        writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.ladder,
+            r.level,
+            r.case,
+            r.status,
+            r.peak_dp_pa,
+            r.peak_time_s,
+            r.centroid_x_mm,
+            r.dp_probe_pa,
+            r.error_pct,
+            r.wall_time_s,
+            r.steps,
+            r.factorisations
+        )?;
+    }
+    std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The runs no other run beats in both wall time and error, fastest first.
+fn pareto_front(runs: &[Run]) -> Vec<&Run> {
+    let mut ok: Vec<&Run> = runs.iter().filter(|r| r.error_pct.is_finite() && r.wall_time_s > 0.0).collect();
+    ok.sort_by(|a, b| a.wall_time_s.total_cmp(&b.wall_time_s));
+    let mut front: Vec<&Run> = Vec::new();
+    for r in ok {
+        if front.last().is_none_or(|f| r.error_pct < f.error_pct) {
+            front.push(r);
+        }
+    }
+    front
+}
+
+fn report(
+    case: &str,
+    quick: bool,
+    end_time_s: Option<f64>,
+    ladders: &[Ladder],
+    runs: &[Run],
+    estimates: &[Estimate],
+) -> String {
+    let mut s = format!("# Accuracy study of {case}\n\n");
+    let _ = writeln!(
+        s,
+        "Each ladder halves one setting from its coarsest level, the others at the scene's{}. The error of each \
+         run's peak dp is against its ladder's Richardson estimate from the finest three levels (or, where the \
+         differences do not shrink, against the finest level). Wall times are of one core each, with the runs \
+         sharing the machine. Command: `capflow study accuracy --case {case}{}`.\n",
+        end_time_s.map_or(String::new(), |t| format!("; every run to {t} s")),
+        match (quick, end_time_s) {
+            (true, _) => " --quick".to_string(),
+            (false, Some(t)) => format!(" --end-time-s {t}"),
+            (false, None) => String::new(),
+        }
+    );
+    for (l, e) in ladders.iter().zip(estimates) {
+        let _ = writeln!(s, "## {} ({})\n", l.name, l.varies);
+        let _ = writeln!(
+            s,
+            "| level | status | peak dp (Pa) | at t (s) | final centroid x (mm) | dp at {DP_PROBE_TIME_S} s (Pa) | \
+             peak error (%) | wall (s) | steps | factorisations |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+        for r in runs.iter().filter(|r| r.ladder == l.name) {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.2} | {:.1} | {} | {} |",
+                r.level,
+                r.status,
+                r.peak_dp_pa,
+                r.peak_time_s,
+                r.centroid_x_mm,
+                r.dp_probe_pa,
+                r.error_pct,
+                r.wall_time_s,
+                r.steps,
+                r.factorisations
+            );
+        }
+        match e.order {
+            Some(p) => {
+                let _ = writeln!(
+                    s,
+                    "\nRichardson's estimate of the peak: {:.4} Pa (observed order {p:.2}); of the final centroid x: \
+                     {:.4} mm.\n",
+                    e.peak_dp_pa, e.centroid_x_mm
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "\nThe differences of the finest three levels do not shrink (or a run failed): no estimate; \
+                     errors are against the finest level, {:.4} Pa.\n",
+                    e.peak_dp_pa
+                );
+            }
+        }
+    }
+    // With errors that add up, the scene's own settings are off by the sum of each ladder's error at them.
+    let at_base: Vec<(&str, &Run)> = ladders
+        .iter()
+        .filter_map(|l| {
+            let run = runs.iter().filter(|r| r.ladder == l.name).nth(l.base?)?;
+            Some((l.name, run))
+        })
+        .collect();
+    let _ = writeln!(s, "## The scene's own settings\n");
+    if at_base.is_empty() {
+        let _ = writeln!(s, "No ladder has the scene's own setting as a level.\n");
+    } else {
+        let parts: Vec<String> =
+            at_base.iter().map(|(l, r)| format!("{l} {:.2}% ({})", r.error_pct, r.level)).collect();
+        let missing: Vec<&str> = ladders.iter().filter(|l| l.base.is_none()).map(|l| l.name).collect();
+        let _ = writeln!(
+            s,
+            "Errors of the peak at the scene's own settings, ladder by ladder: {}; together about {:.2}%{}.\n",
+            parts.join(", "),
+            at_base.iter().map(|(_, r)| r.error_pct).sum::<f64>(),
+            if missing.is_empty() {
+                String::new()
+            } else {
+                format!(", without the {} ladder's (its levels do not include the scene's setting)", missing.join(", "))
+            }
+        );
+    }
+    let _ = writeln!(
+        s,
+        "## Pareto front (no other run is both faster and closer)\n\nEach run's error is that of the setting its \
+         ladder varies, the others at the scene's.\n"
+    );
+    let _ = writeln!(s, "| ladder | level | wall (s) | peak error (%) |\n|---|---|---|---|");
+    for r in pareto_front(runs) {
+        let _ = writeln!(s, "| {} | {} | {:.1} | {:.2} |", r.ladder, r.level, r.wall_time_s, r.error_pct);
+    }
+    s.push_str("\nFigure: [accuracy.svg](accuracy.svg).\n");
+    s
+}
+
+/// Error against wall time, log-log: one line per ladder, the Pareto front dashed.
+fn figure(case: &str, ladders: &[Ladder], runs: &[Run]) -> anyhow::Result<String> {
+    const SIZE: (u32, u32) = (1000, 620);
+    const COLOURS: [RGBColor; 3] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44)];
+    // A run at the estimate itself has no error to draw on a log axis.
+    let drawn = |r: &&Run| r.error_pct.is_finite() && r.error_pct > 0.0 && r.wall_time_s > 0.0;
+    let points: Vec<&Run> = runs.iter().filter(drawn).collect();
+    let (x_lo, x_hi) =
+        points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r.wall_time_s), hi.max(r.wall_time_s)));
+    let (y_lo, y_hi) =
+        points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r.error_pct), hi.max(r.error_pct)));
+    let (x_lo, x_hi) = if x_hi > 0.0 { (x_lo / 1.5, x_hi * 1.5) } else { (0.1, 100.0) };
+    let (y_lo, y_hi) = if y_hi > 0.0 { (y_lo / 2.0, y_hi * 2.0) } else { (0.01, 100.0) };
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{case}: peak dp error against wall time"), ("sans-serif", 22))
+            .margin(14)
+            .x_label_area_size(52)
+            .y_label_area_size(80)
+            .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
+        chart
+            .configure_mesh()
+            .x_desc("wall time of the run (s, one core)")
+            .y_desc("error of the peak dp against the ladder's estimate (%)")
+            .label_style(("sans-serif", 15))
+            .axis_desc_style(("sans-serif", 17))
+            .draw()?;
+        for (k, l) in ladders.iter().enumerate() {
+            let colour = COLOURS[k % COLOURS.len()];
+            let series: Vec<(f64, f64)> =
+                points.iter().filter(|r| r.ladder == l.name).map(|r| (r.wall_time_s, r.error_pct)).collect();
+            chart
+                .draw_series(LineSeries::new(series.clone(), colour.stroke_width(3)))?
+                .label(l.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3)));
+            chart.draw_series(series.iter().map(|&p| Circle::new(p, 5, colour.filled())))?;
+        }
+        let front: Vec<(f64, f64)> =
+            pareto_front(runs).iter().filter(|r| drawn(r)).map(|r| (r.wall_time_s, r.error_pct)).collect();
+        chart
+            .draw_series(DashedLineSeries::new(front.clone(), 6, 4, BLACK.stroke_width(1)))?
+            .label("Pareto front")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(1)));
+        chart.draw_series(front.iter().map(|&p| Circle::new(p, 9, BLACK.stroke_width(1))))?;
+        chart.configure_series_labels().background_style(WHITE).border_style(BLACK).draw()?;
+        root.present()?;
+    }
+    Ok(svg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::richardson;
+
+    #[test]
+    fn richardson_recovers_a_second_order_sequence() {
+        // f(h) = 3 + 5 h^2 at h = 1, 1/2, 1/4.
+        let f = |h: f64| 3.0 + 5.0 * h * h;
+        let (limit, order) = richardson(f(1.0), f(0.5), f(0.25)).unwrap();
+        assert!((limit - 3.0).abs() < 1e-12 && (order - 2.0).abs() < 1e-12, "{limit} {order}");
+        // Differences that grow give no estimate.
+        assert!(richardson(1.0, 1.1, 1.3).is_none());
+    }
+}
