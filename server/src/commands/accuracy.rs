@@ -404,29 +404,16 @@ fn figure(case: &str, ladders: &[Ladder], runs: &[Run]) -> anyhow::Result<String
     // A run at the estimate itself has no error to draw on a log axis.
     let drawn = |r: &&Run| r.error_pct.is_finite() && r.error_pct > 0.0 && r.wall_time_s > 0.0;
     let points: Vec<&Run> = runs.iter().filter(drawn).collect();
-    let (x_lo, x_hi) =
-        points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r.wall_time_s), hi.max(r.wall_time_s)));
-    let (y_lo, y_hi) =
-        points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r.error_pct), hi.max(r.error_pct)));
-    let (x_lo, x_hi) = if x_hi > 0.0 { (x_lo / 1.5, x_hi * 1.5) } else { (0.1, 100.0) };
-    let (y_lo, y_hi) = if y_hi > 0.0 { (y_lo / 2.0, y_hi * 2.0) } else { (0.01, 100.0) };
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
         root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{case}: peak dp error against wall time"), ("sans-serif", 22))
-            .margin(14)
-            .x_label_area_size(52)
-            .y_label_area_size(80)
-            .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
-        chart
-            .configure_mesh()
-            .x_desc("wall time of the run (s, one core)")
-            .y_desc("error of the peak dp against the ladder's estimate (%)")
-            .label_style(("sans-serif", 15))
-            .axis_desc_style(("sans-serif", 17))
-            .draw()?;
+        let mut chart = super::sweep::plot::error_against_wall_time(
+            &root,
+            &format!("{case}: peak dp error against wall time"),
+            points.iter().map(|r| (r.wall_time_s, r.error_pct)),
+            "error of the peak dp against the ladder's estimate (%)",
+        )?;
         for (k, l) in ladders.iter().enumerate() {
             let colour = COLOURS[k % COLOURS.len()];
             let series: Vec<(f64, f64)> =

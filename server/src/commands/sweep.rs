@@ -10,7 +10,7 @@
 //! complete (the report is still written).
 
 mod file;
-mod plot;
+pub(super) mod plot;
 mod results;
 
 use crate::cli::SweepArgs;

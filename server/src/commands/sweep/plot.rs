@@ -220,6 +220,45 @@ fn log_tick(v: f64) -> String {
     }
 }
 
+/// A chart of an SVG drawing on log-log axes.
+pub(crate) type LogLogChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// The log-log chart of the cost figures, error (%) against wall time (s), sized to hold `points` (wall time,
+/// error), its mesh drawn.
+pub(crate) fn error_against_wall_time<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    points: impl Iterator<Item = (f64, f64)>,
+    y_desc: &str,
+) -> anyhow::Result<LogLogChart<'a, 'b>> {
+    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
+    for (x, y) in points {
+        (x_lo, x_hi, y_lo, y_hi) = (x_lo.min(x), x_hi.max(x), y_lo.min(y), y_hi.max(y));
+    }
+    let (x_lo, x_hi) = if x_hi > 0.0 { (x_lo / 1.5, x_hi * 1.5) } else { (0.1, 100.0) };
+    let (y_lo, y_hi) = if y_hi > 0.0 { (y_lo / 2.0, y_hi * 2.0) } else { (0.01, 100.0) };
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, 22))
+        .margin(14)
+        .x_label_area_size(52)
+        .y_label_area_size(80)
+        .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("wall time of the run (s, one core)")
+        .y_desc(y_desc)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(RGBColor(244, 244, 244))
+        .bold_line_style(RGBColor(210, 210, 210))
+        .x_label_formatter(&|v| log_tick(*v))
+        .y_label_formatter(&|v| log_tick(*v))
+        .x_labels(12)
+        .y_labels(12)
+        .draw()?;
+    Ok(chart)
+}
+
 /// One series of the cost figure: the cases of one scene file, coarsest first, and its reference (the last).
 struct Series<'a> {
     reference: &'a str,
@@ -264,36 +303,19 @@ fn cost_figure(spec: &FigureSpec, cases: &[Case], data: &[CaseData]) -> anyhow::
             Some(Series { reference: &cases[last].name, reference_peak, points })
         })
         .collect();
-    let all = || series.iter().flat_map(|s| s.points.iter());
-    let (x_lo, x_hi) = all().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
-    let (y_lo, y_hi) = all().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
-    let (x_lo, x_hi) = if x_hi > 0.0 { (x_lo / 1.5, x_hi * 1.5) } else { (0.1, 100.0) };
-    let (y_lo, y_hi) = if y_hi > 0.0 { (y_lo / 2.0, y_hi * 2.0) } else { (0.01, 100.0) };
 
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
         root.fill(&WHITE)?;
         let (chart_area, legend_area) = root.split_horizontally(SIZE.0 - LEGEND_PX);
-        let mut chart = ChartBuilder::on(&chart_area)
-            .caption(&spec.title, (FONT, 22))
-            .margin(14)
-            .x_label_area_size(52)
-            .y_label_area_size(80)
-            .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
-        chart
-            .configure_mesh()
-            .x_desc("wall time of the run (s, one core)")
-            .y_desc("error of the peak dp against the finest run (%)")
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 17))
-            .light_line_style(RGBColor(244, 244, 244))
-            .bold_line_style(RGBColor(210, 210, 210))
-            .x_label_formatter(&|v| log_tick(*v))
-            .y_label_formatter(&|v| log_tick(*v))
-            .x_labels(12)
-            .y_labels(12)
-            .draw()?;
+        let points = series.iter().flat_map(|s| s.points.iter().map(|p| (p.0, p.1)));
+        let mut chart = error_against_wall_time(
+            &chart_area,
+            &spec.title,
+            points,
+            "error of the peak dp against the finest run (%)",
+        )?;
         let label_style = TextStyle::from((FONT, 13).into_font()).color(&RGBColor(60, 60, 60));
         for (k, s) in series.iter().enumerate() {
             let colour = COLOURS[k % COLOURS.len()];
