@@ -210,6 +210,14 @@ async fn bad_inputs_are_refused_with_the_field_and_the_limit() {
         ("capsule too large", r#"{"diameter_mm": 1.2}"#.into(), 422, "diameter_mm", &["does not fit"]),
         ("unknown resolution", r#"{"resolution": "paper-x64"}"#.into(), 422, "resolution", &["unknown variant"]),
         ("resolution beyond the server's limit", r#"{"resolution": "paper-x8"}"#.into(), 422, "resolution", &["10816"]),
+        ("unknown preset", r#"{"preset": "x4"}"#.into(), 422, "preset", &["unknown variant"]),
+        (
+            "a preset and a resolution",
+            r#"{"preset": "fine", "resolution": "paper-x2"}"#.into(),
+            422,
+            "preset",
+            &["give either a preset or a resolution (resolution = paper-x2)"],
+        ),
         (
             "absurd mesh in a scene",
             with(&|v| v["numerics"]["mesh"] = json!({"elements_along": 5000, "elements_across": 1000})),
@@ -506,7 +514,8 @@ async fn defaults_are_c4s_values_and_their_upper_limits_are_enforced() {
         ("modulus_n_per_m", &c4["capsules"][0]["membrane"]["modulus_n_per_m"]),
         ("diameter_mm", &c4["capsules"][0]["shape"]["diameter_mm"]),
         ("ramp", &c4["inflow"]["ramp"]["kind"]),
-        ("resolution", &c4["numerics"]["mesh"]["resolution"]),
+        // C4's paper mesh and 5 ms step are the `paper` preset.
+        ("preset", &serde_json::Value::from("paper")),
         ("end_time_s", &c4["numerics"]["end_time_s"]),
         ("coupling", &c4["numerics"]["coupling"]),
     ];

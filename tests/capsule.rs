@@ -207,12 +207,13 @@ fn the_papers_findings_hold() {
         }
         // The area change stays below 0.5% in every case. The capsule pressure holds the
         // end-of-step area exactly (crate::coupling::area); what is left is refinement between steps (points
-        // inserted on the smooth outline), made up at the next step: measured below 3e-4%.
+        // inserted on the smooth outline), made up at the next step: measured below 1.3e-3% (C1; 3e-4% with the
+        // wall range in element heights), so 5e-3% is four times the worst.
         let worst =
             records.iter().flat_map(|r| r.capsules.first()).map(|d| d.area_change_pct.abs()).fold(0.0, f64::max);
         let made_up = records.iter().flat_map(|r| r.capsules.first()).map(|d| d.restored_area_pct).fold(0.0, f64::max);
         println!("{name}: largest |area change| {worst:.1e}%, area the exact constraint made up over the passage {made_up:.2}%");
-        assert!(worst < 1e-3, "{name}: area changed by {worst}% (the bound asked of the method is 0.5%)");
+        assert!(worst < 5e-3, "{name}: area changed by {worst}% (the bound asked of the method is 0.5%)");
         let (p, t) = peak(records);
         // The extra peak comes while the capsule is in the throat (which spans 1.0-2.0 mm), after the ramp.
         let at_peak = records.iter().find(|r| r.time_s == t).unwrap();
@@ -362,7 +363,11 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
         let mut membranes = vec![capsule.membrane.clone()];
         let stencils = vec![capsule.stencils(mesh).unwrap()];
         let history = vec![capsule.history_term(a1, a2, h)];
-        let contact = Some(WallContact { geometry: mesh.geometry, range_elements: 0.5, range_m: None, ny: mesh.ny });
+        let contact = Some(WallContact {
+            geometry: mesh.geometry,
+            range: capflow_solver::scene::ContactRange::ElementHeights(0.5),
+            wall_rows: mesh.wall_rows(),
+        });
         let step = MembraneStep {
             membranes: &mut membranes,
             stencils: &stencils,

@@ -400,3 +400,36 @@ fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
     let out = check(&ellipse);
     assert!(out.contains("warning: a capsule relaxes from its initial shape") && out.contains("\"newton\""), "{out}");
 }
+
+#[test]
+fn a_preset_by_name_replaces_the_mesh_and_the_step() {
+    // `--preset draft` on C4: 26 x 7 elements graded 3:1 towards the walls and 5 ms steps, as the run folder's
+    // scene records; four steps to 0.02 s.
+    let dir = temp_dir("preset");
+    let out = dir.join("run");
+    let c4 = root().join("assets/scenes/c4.json");
+    let o = capflow(&[
+        "run",
+        c4.to_str().unwrap(),
+        "--preset",
+        "draft",
+        "--end-time-s",
+        "0.02",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("preset draft: 26 x 7 elements, rows 3:1 towards the walls"));
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let mesh = &summary["scene"]["numerics"]["mesh"];
+    assert_eq!((mesh["elements_along"].as_u64(), mesh["elements_across"].as_u64()), (Some(26), Some(7)));
+    assert_eq!(mesh["grading"]["wall_ratio"].as_f64(), Some(3.0));
+    assert_eq!(summary["scene"]["numerics"]["time_step"]["dt_s"].as_f64(), Some(0.005));
+    assert_eq!(summary["steps"].as_u64(), Some(4));
+    // An unknown name is refused with the names there are.
+    let o = capflow(&["run", c4.to_str().unwrap(), "--preset", "x4"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("unknown preset \"x4\": one of draft, paper, standard, fine, reference"), "{err}");
+}

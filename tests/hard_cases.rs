@@ -258,7 +258,7 @@ fn a_porous_membrane_and_a_stopped_capsule_are_reported() {
     // the capsule stops at the throat's entrance at about 0.35 s, and the flow goes through it, between its
     // points, instead of pushing it: dp stays near 68 Pa where the membrane's entry pressure is 2.65 kPa.
     // Every step is accepted, so the run completes; what it must say is that the membrane leaked and that the
-    // capsule is held. Measured 0.82 mm^2/s through the membrane, 40% of the flow rate q = 2.0845 mm^2/s.
+    // capsule is held. Measured 1.14 mm^2/s through the membrane, 54% of the flow rate q = 2.0845 mm^2/s.
     let mut v = scene_json("c4.json");
     v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(1.0);
     v["capsules"][0]["points"]["max_segment_fraction"] = json!(0.5);
@@ -276,7 +276,7 @@ fn a_porous_membrane_and_a_stopped_capsule_are_reported() {
         warnings.contains("went through the membrane of capsule 1") && warnings.contains("max_segment_fraction"),
         "{warnings}"
     );
-    assert!(warnings.contains("capsule 1 is at rest at x = 1.09"), "{warnings}");
+    assert!(warnings.contains("capsule 1 is at rest at x = 1.11"), "{warnings}");
     // C4 itself, to past its peak: a tight membrane (below 1% of q; measured 0.47%) and nothing to warn of.
     let mut c4 = scene_json("c4.json");
     set(&mut c4, "numerics.end_time_s", json!(0.45));
@@ -302,25 +302,35 @@ fn the_adaptive_step_follows_the_capsule_not_the_currents_at_its_membrane() {
     let (outcome, records) = run(&v);
     assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
     assert!(all_finite(&records));
-    // The reference: a fixed step of 1.25 ms, whose peak is within 0.3% of the step ladder's limit
-    // (20.30 against about 20.25 Pa, docs/capsule.md).
-    let mut fine = scene_json("c4.json");
-    set(&mut fine, "numerics.time_step.dt_s", json!(1.25e-3));
-    set(&mut fine, "numerics.end_time_s", json!(0.45));
-    let (reference, _) = run(&fine);
+    // The reference: a fixed step of 1.25 ms, whose peak is within 0.7% of the step ladder's limit
+    // (19.54 against 19.42 Pa, `capflow study accuracy --quick`); and the scene's own fixed 5 ms.
+    let fixed = |dt_s: f64| {
+        let mut v = scene_json("c4.json");
+        set(&mut v, "numerics.time_step.dt_s", json!(dt_s));
+        set(&mut v, "numerics.end_time_s", json!(0.45));
+        run(&v).0
+    };
+    let (reference, coarse) = (fixed(1.25e-3), fixed(5e-3));
     let (p, p_ref) = (outcome.peak_pressure_drop_pa, reference.peak_pressure_drop_pa);
     let in_throat: Vec<f64> = records.iter().filter(|r| r.time_s > 0.33 && r.time_s < 0.45).map(|r| r.dt_s).collect();
     let mean_dt = in_throat.iter().sum::<f64>() / in_throat.len() as f64;
     println!(
         "adaptive: {} steps, peak {p:.3} Pa at {:.4} s, mean step in the throat {mean_dt:.2e} s; fixed 1.25 ms: \
-         {} steps, peak {p_ref:.3} Pa",
+         {} steps, peak {p_ref:.3} Pa; fixed 5 ms: peak {:.3} Pa",
         records.len(),
         outcome.peak_time_s,
-        reference.counters.steps_accepted
+        reference.counters.steps_accepted,
+        coarse.peak_pressure_drop_pa
     );
-    // Tolerance 1e-3 on the local error leaves the peak 1.4% above the 1.25 ms one (measured 20.89 against
-    // 20.59 Pa); 3% is twice that, half the 5.8% of the fixed 5 ms step (21.78 Pa).
-    assert!((p / p_ref - 1.0).abs() < 0.03, "adaptive peak {p} Pa against {p_ref} Pa at 1.25 ms");
+    // Tolerance 1e-3 on the local error leaves the peak 3.1% above the 1.25 ms one (measured 20.16 against
+    // 19.54 Pa) in about the 5 ms step's number of steps, where the fixed 5 ms step is 8.8% above it (21.27 Pa):
+    // the adaptive step must be at most half as far off.
+    let error = |q: f64| (q / p_ref - 1.0).abs();
+    assert!(
+        error(p) < 0.5 * error(coarse.peak_pressure_drop_pa),
+        "adaptive peak {p} Pa, fixed 5 ms {} Pa, against {p_ref} Pa at 1.25 ms",
+        coarse.peak_pressure_drop_pa
+    );
     assert!((outcome.peak_time_s - reference.peak_time_s).abs() < 0.01);
     // Measured 2.7 ms on average; a step chasing the membrane's currents is ten times shorter.
     assert!(mean_dt > 5e-4, "mean step in the throat {mean_dt} s");

@@ -451,13 +451,16 @@ async fn the_short_form_keeps_the_same_limits() {
     assert_eq!(e["value"].as_str().unwrap().parse::<f64>().unwrap(), 1e300);
     // Every field null: each is named.
     let nulls = r#"{"name": null, "modulus_n_per_m": null, "diameter_mm": null, "ramp": null, "resolution": null,
-                    "end_time_s": null, "coupling": null}"#;
+                    "preset": null, "end_time_s": null, "coupling": null}"#;
     let a = curl(addr, "POST", "/api/runs", Some(nulls)).await;
     assert_eq!(a.status, 422);
     let mut paths: Vec<String> =
         a.json()["errors"].as_array().unwrap().iter().map(|e| e["path"].as_str().unwrap().to_string()).collect();
     paths.sort();
-    assert_eq!(paths, ["coupling", "diameter_mm", "end_time_s", "modulus_n_per_m", "name", "ramp", "resolution"]);
+    assert_eq!(
+        paths,
+        ["coupling", "diameter_mm", "end_time_s", "modulus_n_per_m", "name", "preset", "ramp", "resolution"]
+    );
     assert_eq!(run_ids(addr).await, Vec::<String>::new());
     assert_eq!(run_folders(&dir), 0);
     // At the bounds: E = 1000 N/m, d just above one element height (1 mm / 13 = 0.0769 mm).

@@ -105,17 +105,18 @@ fn the_semi_implicit_scheme_at_a_fixed_step_factorises_once_per_step_size() {
 fn the_plan_names_the_coupling_its_linear_system_and_what_is_written() {
     use capflow_solver::coupling::LinearSystem;
     use capflow_solver::plan::Plan;
-    use capflow_solver::scene::CouplingKind;
+    use capflow_solver::scene::{ContactRange, CouplingKind};
     // C4 (semi-implicit Navier-Stokes): the fluid's part is symmetric, so the condensed system.
     let mut c4 = common::scene_json("c4.json");
     let plan = Plan::from_scene(&common::scene(&c4));
     assert_eq!(plan.linear_system, Some(LinearSystem::Condensed));
     assert_eq!((plan.capsules, plan.coupling, plan.reference_solve), (1, CouplingKind::Implicit, true));
-    assert_eq!(plan.wall_contact_range_elements, Some(0.5));
-    assert_eq!(
-        (plan.wall_contact_range_m, plan.grad_div_pa_s),
-        (None, capflow_solver::plan::scales::GRAD_DIV_FLOOR * 1e-3)
-    );
+    // The wall repulsion's default range is 1/26 of the throat's gap: 0.43 mm / 26 = 16.54 um.
+    match plan.wall_contact {
+        Some(ContactRange::Metres(m)) => assert!((m - 0.43e-3 / 26.0).abs() < 1e-18, "range {m} m"),
+        other => panic!("a range in metres by default, not {other:?}"),
+    }
+    assert_eq!(plan.grad_div_pa_s, capflow_solver::plan::scales::GRAD_DIV_FLOOR * 1e-3);
     assert_eq!(plan.end_time_s, c4["numerics"]["end_time_s"].as_f64().unwrap());
     // Newton on Navier-Stokes: an unsymmetric Jacobian, so the bordered LU.
     common::set(&mut c4, "numerics.nonlinear.scheme", json!("newton"));
@@ -123,7 +124,7 @@ fn the_plan_names_the_coupling_its_linear_system_and_what_is_written() {
     common::set(&mut c4, "output.vtk", json!(true));
     let plan = Plan::from_scene(&common::scene(&c4));
     assert_eq!(plan.linear_system, Some(LinearSystem::Bordered));
-    assert_eq!(plan.wall_contact_range_elements, None);
+    assert_eq!(plan.wall_contact, None);
     assert!(plan.vtk);
     // Without a capsule: no coupled system, no reference solve.
     let plan = Plan::from_scene(&common::scene(&common::scene_json("no-capsule.json")));
@@ -188,7 +189,16 @@ fn a_stiff_membrane_gets_the_grad_div_term_and_the_implicit_convection() {
     common::set(&mut v, "numerics.wall_contact_range_um", json!(16.5));
     let plan = Plan::from_scene(&common::scene(&v));
     assert!((plan.grad_div_pa_s - 0.25).abs() < 1e-15);
-    assert!((plan.wall_contact_range_m.expect("a range in metres") - 16.5e-6).abs() < 1e-18);
+    match plan.wall_contact {
+        Some(capflow_solver::scene::ContactRange::Metres(m)) => assert!((m - 16.5e-6).abs() < 1e-18, "{m} m"),
+        other => panic!("16.5 um asked, got {other:?}"),
+    }
+    common::set(&mut v, "numerics.wall_contact_range", json!(0.5));
+    common::set(&mut v, "numerics.wall_contact_range_um", json!(null));
+    assert_eq!(
+        Plan::from_scene(&common::scene(&v)).wall_contact,
+        Some(capflow_solver::scene::ContactRange::ElementHeights(0.5))
+    );
     v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(10.0);
     common::set(&mut v, "numerics.grad_div", json!(0.0));
     assert_eq!(Plan::from_scene(&common::scene(&v)).grad_div_pa_s, 0.0);

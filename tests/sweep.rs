@@ -307,8 +307,8 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
     }
     let c4 = rows.iter().find(|r| cell(&header, r, "case") == "C4").unwrap();
     assert!(number(&header, c4, "max_abs_area_change_pct") < 1e-3);
-    // The study's C4 is the Table 1 case itself: its peak is the one docs/capsule.md lists (21.78 Pa).
-    assert!((number(&header, c4, "peak_dp_pa") - 21.78).abs() < 0.01, "C4's peak as in the Table 1 sweep");
+    // The study's C4 is the Table 1 case itself: its peak is the one docs/capsule.md lists (21.27 Pa).
+    assert!((number(&header, c4, "peak_dp_pa") - 21.27).abs() < 0.01, "C4's peak as in the Table 1 sweep");
     assert_eq!(status("explicit-coupling"), "failed");
     assert!(report.lines().any(|l| l.starts_with("- explicit-coupling (failed)") && l.contains("mu h / E")));
     assert_eq!(status("Re20-semi-implicit"), "failed");
@@ -319,9 +319,9 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
 
 #[test]
 fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
-    // `capflow study accuracy --quick`: C4 to 0.45 s, past its peak, with the step (10 / 5 / 2.5 ms), the
-    // membrane's point spacing (0.5 / 0.25 / 0.125 of an element) and the mesh (24 x 6 / 48 x 12 / 96 x 24, the
-    // wall range in micrometres) each halved. Measured 35 s on two cores.
+    // `capflow study accuracy --quick`: C4 to 0.45 s, past its peak, with the step (5 / 2.5 / 1.25 ms), the
+    // membrane's point spacing (0.5 / 0.25 / 0.125 of an element) and the mesh (24 x 6 / 48 x 12 / 96 x 24,
+    // uniform and graded towards the walls) each halved. Measured 83 s on two cores.
     let dir = temp_dir("accuracy");
     let out = dir.join("out");
     let o = Command::new(env!("CARGO_BIN_EXE_capflow"))
@@ -331,12 +331,12 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
         .expect("run capflow");
     assert!(o.status.success(), "exit {:?}\n{}", o.status.code(), String::from_utf8_lossy(&o.stderr));
     let (header, rows) = read_csv(&out.join("accuracy.csv"));
-    assert_eq!(rows.len(), 9, "three ladders of three levels");
+    assert_eq!(rows.len(), 16, "four ladders of three levels and four presets");
     let report = std::fs::read_to_string(out.join("accuracy.md")).unwrap();
-    for ladder in ["step", "points", "mesh"] {
+    let errors = |ladder: &str| -> Vec<f64> {
         let these: Vec<&Vec<String>> = rows.iter().filter(|r| cell(&header, r, "ladder") == ladder).collect();
         assert_eq!(these.len(), 3, "{ladder}");
-        let errors: Vec<f64> = these
+        these
             .iter()
             .map(|r| {
                 assert_eq!(cell(&header, r, "status"), "completed", "{ladder}");
@@ -345,22 +345,33 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
                 }
                 number(&header, r, "peak_error_pct")
             })
-            .collect();
-        // Each halving brings the peak closer to the ladder's Richardson estimate (measured: step 20.4 / 6.5 /
-        // 2.1%, points 4.0 / 0.8 / 0.16%, mesh 55 / 16 / 4.8%).
-        assert!(errors[0] > errors[1] && errors[1] > errors[2], "{ladder}: errors {errors:?}");
+            .collect()
+    };
+    for ladder in ["step", "points", "mesh", "graded"] {
+        // Each halving brings the peak closer to the converged estimate (measured: step 9.6 / 2.5 / 0.66%,
+        // points 4.4 / 0.31 / 0.02%, mesh 55 / 16 / 4.9%, graded 15 / 7.5 / 1.4% against the uniform meshes'
+        // estimate).
+        let e = errors(ladder);
+        assert!(e[0] > e[1] && e[1] > e[2], "{ladder}: errors {e:?}");
     }
-    // Every ladder converges, at an observed order between 1 and 3 (measured 1.64, 2.31, 1.76): the step and
-    // the mesh at the methods' first-to-second order, the point spacing at the trapezoidal rule's second.
+    // Rows graded 3:1 towards the walls, where the capsule's films are, beat the uniform mesh of the same
+    // element count at every level: the wall grading's whole point.
+    let (uniform, graded) = (errors("mesh"), errors("graded"));
+    for k in 0..3 {
+        assert!(graded[k] < 0.6 * uniform[k], "level {k}: graded {}% against uniform {}%", graded[k], uniform[k]);
+    }
+    // The step, the spacing and the uniform mesh converge at an observed order between 1 and 3 (measured 1.93,
+    // 3.84 and 1.74): the step and the mesh at the methods' first-to-second order, the spacing faster. The graded
+    // ladder's errors are against the uniform meshes' estimate, without an order of its own.
     let orders: Vec<f64> = report
         .lines()
         .filter_map(|l| l.split("observed order ").nth(1))
         .map(|rest| rest.split(')').next().unwrap().parse().unwrap())
         .collect();
     assert_eq!(orders.len(), 3, "{report}");
-    assert!(orders.iter().all(|p| (1.0..3.0).contains(p)), "orders {orders:?}");
-    // The step ladder's estimate agrees with the time-step study's, 20.46 Pa extrapolated from 5 / 2.5 /
-    // 1.25 ms over 1 s (docs/capsule.md): the peak comes at 0.36 s, before this study's end.
+    assert!(orders.iter().all(|p| (1.0..4.0).contains(p)), "orders {orders:?}");
+    // The step ladder's estimate (from 5 / 2.5 / 1.25 ms) agrees with a run at 0.625 ms, 19.477 Pa
+    // (`capflow run` of c4.json with numerics.time_step.dt_s = 0.000625, to 0.45 s).
     let step_estimate: f64 = report
         .lines()
         .find(|l| l.starts_with("Richardson's estimate of the peak"))
@@ -369,8 +380,28 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
         .unwrap()
         .parse()
         .unwrap();
-    assert!((step_estimate / 20.46 - 1.0).abs() < 0.01, "{step_estimate}");
-    assert!(report.contains("step 6.5") && report.contains("points 0.16"), "{report}");
+    assert!((step_estimate / 19.477 - 1.0).abs() < 0.01, "{step_estimate}");
+    assert!(report.contains("step 9.5") && report.contains("points 0.02"), "{report}");
+    // The presets (all but `reference`, which --quick leaves out) against the quick study's finest graded
+    // mesh: fine is the closest, then standard, draft and the paper's set-up (measured 1.3%, 3.7%, 8.1% and
+    // 16.5%); each row names its settings and cost.
+    let presets: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("presets.json")).unwrap()).unwrap();
+    let rows = presets["presets"].as_array().unwrap();
+    let error = |name: &str| {
+        let row = rows.iter().find(|r| r["name"] == name).unwrap_or_else(|| panic!("no {name}: {presets}"));
+        assert_eq!(row["status"], "completed", "{name}");
+        assert!(row["wall_s_per_simulated_s"].as_f64().unwrap() > 0.0, "{name}");
+        assert!(row["settings"].as_str().unwrap().contains("elements"), "{name}");
+        row["peak_error_pct"].as_f64().unwrap()
+    };
+    let (draft, paper, standard, fine) = (error("draft"), error("paper"), error("standard"), error("fine"));
+    assert!(
+        fine < standard && standard < draft && draft < paper,
+        "preset errors: draft {draft}%, paper {paper}%, standard {standard}%, fine {fine}%"
+    );
+    assert_eq!(rows.len(), 4, "{presets}");
+    assert!(report.contains("## Presets"), "{report}");
     let svg = std::fs::read_to_string(out.join("accuracy.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     for label in ["step", "points", "mesh", "Pareto front"] {

@@ -10,7 +10,7 @@ use capflow_solver::fluid::problem::{BodyForce, FluidParameters, FluidProblem};
 use capflow_solver::fluid::{BoundaryData, FluidSolver, NonlinearSettings, StepSystem};
 use capflow_solver::geometry::{ChannelGeometry, ThroatShape};
 use capflow_solver::linalg::SparseLu;
-use capflow_solver::mesh::Mesh;
+use capflow_solver::mesh::{Grading, Mesh};
 use capflow_solver::plan::WorkCounters;
 use capflow_solver::run::Simulation;
 use capflow_solver::scene::NonlinearScheme;
@@ -54,9 +54,42 @@ fn steady(problem: FluidProblem, tolerance: f64) -> (FluidSolver, Vec<f64>, Vec<
 
 #[test]
 fn poiseuille_pressure_drop_and_profile_are_exact() {
+    poiseuille(json!({ "wall_ratio": 1.0, "throat_ratio": 1.0 }));
+}
+
+#[test]
+fn poiseuille_is_exact_on_columns_graded_along_the_channel() {
+    // Graded along x only, each element's map is affine in y and the columns are vertical lines: the parabola
+    // in y and the pressure linear in x are still in the discrete spaces.
+    poiseuille(json!({ "wall_ratio": 1.0, "throat_ratio": 3.0 }));
+}
+
+#[test]
+fn poiseuille_converges_at_fourth_order_on_rows_graded_towards_the_walls() {
+    // Graded across, each element's map is quadratic in its row coordinate (the rows are the image of a cubic
+    // map of the uniform grid), so the parabola in y is no longer in the discrete space: not exact, but the
+    // pressure drop, a functional of the solution, converges at twice the velocity's H1 order, 2 k = 4.
+    let dp_error = |refinement: usize| {
+        let mut s = common::scene_json("straight.json");
+        common::set(&mut s, "numerics.mesh.grading", json!({ "wall_ratio": 3.0 }));
+        common::set(&mut s, "numerics.mesh.refinement", json!(refinement));
+        let scene = common::scene(&s);
+        let q = scene.inflow.flow_rate_mm2_per_s.unwrap() * 1e-6;
+        let rec = Simulation::new(scene).step().expect("steady solve");
+        let exact = 12.0 * MU * q * L / (H * H * H);
+        (rec.pressure_drop_pa - exact).abs() / exact
+    };
+    let (e1, e2, e4) = (dp_error(1), dp_error(2), dp_error(4));
+    eprintln!("graded Poiseuille dp errors {e1:e} {e2:e} {e4:e}, orders {} {}", (e1 / e2).log2(), (e2 / e4).log2());
+    assert!(e1 < 1e-4, "relative dp error {e1:e} on the coarsest graded mesh");
+    assert!((e2 / e4).log2() > 3.5, "dp order {} on graded rows", (e2 / e4).log2());
+}
+
+fn poiseuille(grading: serde_json::Value) {
     for model in ["stokes", "navier-stokes"] {
         let mut s = common::scene_json("straight.json");
         common::set(&mut s, "fluid.model", json!(model));
+        common::set(&mut s, "numerics.mesh.grading", grading.clone());
         let scene = common::scene(&s);
         let q = scene.inflow.flow_rate_mm2_per_s.unwrap() * 1e-6;
         let mut sim = Simulation::new(scene);
@@ -122,8 +155,12 @@ impl ExactSolution for Manufactured {
 }
 
 fn manufactured_problem(n: usize, inertia: bool) -> FluidProblem {
+    manufactured_problem_on(n, inertia, Grading::UNIFORM)
+}
+
+fn manufactured_problem_on(n: usize, inertia: bool, grading: Grading) -> FluidProblem {
     let exact = Manufactured { u0: 1e-3, p0: 20.0 * MU * 1e-3 / H };
-    let mesh = Mesh::channel(&paper_geometry(), 13 * n, 4 * n);
+    let mesh = Mesh::graded(&paper_geometry(), 13 * n, 4 * n, grading);
     let params = FluidParameters { density: RHO, viscosity: MU, inertia };
     let e2 = Manufactured { ..exact };
     let mut problem = FluidProblem::new(mesh, params, BoundaryData::Exact(Box::new(move |x, _| e2.velocity(x))));
@@ -149,12 +186,23 @@ fn manufactured_problem(n: usize, inertia: bool) -> FluidProblem {
 
 #[test]
 fn manufactured_solution_converges_at_the_optimal_orders_on_the_mapped_mesh() {
+    optimal_orders(Grading::UNIFORM);
+}
+
+#[test]
+fn manufactured_solution_converges_at_the_optimal_orders_on_a_graded_mesh() {
+    // Rows three times thinner at the walls, columns twice as narrow in the throat: a smooth map of the uniform
+    // grid, so the orders are those of the uniform mesh.
+    optimal_orders(Grading { wall_ratio: 3.0, throat_ratio: 2.0 });
+}
+
+fn optimal_orders(grading: Grading) {
     for inertia in [false, true] {
         let exact = Manufactured { u0: 1e-3, p0: 20.0 * MU * 1e-3 / H };
         let norms: Vec<_> = [1, 2, 4, 8]
             .iter()
             .map(|&n| {
-                let (solver, x, _) = steady(manufactured_problem(n, inertia), 1e-12);
+                let (solver, x, _) = steady(manufactured_problem_on(n, inertia, grading), 1e-12);
                 error_norms(&solver.problem, &x, &exact)
             })
             .collect();
@@ -165,7 +213,10 @@ fn manufactured_solution_converges_at_the_optimal_orders_on_the_mapped_mesh() {
                 order(&|i| norms[i].velocity_h1, k),
                 order(&|i| norms[i].pressure_l2, k),
             );
-            eprintln!("inertia {inertia}, refinement {k}->{}: orders u L2 {ou:.3}, u H1 {og:.3}, p L2 {op:.3}", k + 1);
+            eprintln!(
+                "{grading:?}, inertia {inertia}, refinement {k}->{}: orders u L2 {ou:.3}, u H1 {og:.3}, p L2 {op:.3}",
+                k + 1
+            );
             // The last two refinements are in the asymptotic range; the first is allowed to be pre-asymptotic.
             if k >= 1 {
                 assert!(ou > 2.8, "velocity L2 order {ou}");

@@ -140,7 +140,17 @@ function formField(field) {
   error.id = `err-${field.name}`;
   error.className = "field-error";
   error.setAttribute("aria-live", "polite");
-  box.append(label, input, error);
+  box.append(label, input);
+  // A choice whose labels say more than the select can show (the presets' cost and error): the chosen one in full.
+  if (field.type === "choice" && field.choices.some((c) => c.label.length > 30)) {
+    const full = document.createElement("p");
+    full.className = "hint choice-detail";
+    const show = () => { full.textContent = input.selectedOptions[0]?.label ?? ""; };
+    input.addEventListener("change", show);
+    show();
+    box.append(full);
+  }
+  box.append(error);
   return box;
 }
 
@@ -735,7 +745,8 @@ class App {
     if (info.reason) badge.title = info.reason;
     q("c-e").textContent = info.modulus_n_per_m ?? "—";
     q("c-d").textContent = info.diameter_mm ?? "—";
-    q("c-setup").textContent = `${info.ramp ?? "?"} · ${info.resolution ?? "?"}`;
+    const mesh = info.preset && info.preset !== info.resolution ? `${info.preset} (${info.resolution ?? "?"})` : info.resolution;
+    q("c-setup").textContent = `${info.ramp ?? "?"} · ${mesh ?? "?"}`;
     q("c-time").textContent = `${fmt(info.time_s, 3)} / ${fmt(info.end_time_s, 2)}`;
     q("c-peak").textContent = info.peak_pressure_drop_pa === null ? "—" : sig(info.peak_pressure_drop_pa, 4);
     const overlay = row.querySelector("input.overlay");

@@ -1,9 +1,10 @@
 // The channel drawn to scale on a Canvas2D: the pressure on the FE nodes as a colour map, the walls, velocity
 // arrows, the capsules as smooth closed curves, mm axes, and a probe that reads p and |u| under the cursor.
 //
-// The mesh is structured: node (i, j) has index i + columns * j, columns are uniform in x and, within a column,
-// the nodes sit at y = s_j h(x). Every quad of the 9-node grid (an element's four sub-quads) is therefore bounded
-// by two vertical lines, and a point is located by its column index (from x) and a short walk up the column.
+// The mesh is structured: node (i, j) has index i + columns * j, each node column is a vertical line x = x_i
+// (uniform, or packed towards the throat on a graded mesh) and, within a column, the nodes sit at y = s_j h(x).
+// Every quad of the 9-node grid (an element's four sub-quads) is therefore bounded by two vertical lines, and a
+// point is located by its column (a bisection over the x_i) and a short walk up the column.
 // Inside a sub-quad, fields are interpolated bilinearly, which is what the colour map and the probe both use.
 
 import { niceTicks, formatTick } from "./chart.js";
@@ -240,9 +241,18 @@ export class ChannelView {
   locate(x, y) {
     const m = this.mesh;
     if (!m || x < m.xMin || x > m.xMax) return null;
-    const fi = ((x - m.xMin) / (m.xMax - m.xMin)) * (m.cols - 1);
-    const i0 = Math.min(m.cols - 2, Math.max(0, Math.floor(fi)));
-    const t = fi - i0;
+    // The last column line at or left of x, by bisection over the lower wall's nodes.
+    let lo = 0;
+    let hi = m.cols - 1;
+    while (hi - lo > 1) {
+      const mid = (lo + hi) >> 1;
+      if (m.nodes[2 * mid] <= x) lo = mid;
+      else hi = mid;
+    }
+    const i0 = lo;
+    const xa = m.nodes[2 * i0];
+    const xb = m.nodes[2 * (i0 + 1)];
+    const t = xb > xa ? (x - xa) / (xb - xa) : 0;
     const yAt = (j) => (1 - t) * m.nodes[2 * (i0 + m.cols * j) + 1] + t * m.nodes[2 * (i0 + 1 + m.cols * j) + 1];
     if (y < yAt(0) || y > yAt(m.rows - 1)) return null;
     let j0 = 0;
@@ -337,11 +347,14 @@ export class ChannelView {
     const scale = this.scale * dpr;
     const ys = new Float64Array(m.rows);
     const ps = new Float64Array(m.rows);
+    // Pixels go left to right, so the column pair only ever moves right (node columns may be unevenly spaced).
+    let i0 = 0;
     for (let px = 0; px < width; px++) {
       const x = m.xMin + (left + px + 0.5 - MARGIN.left * dpr) / scale;
-      const fi = Math.min(m.cols - 1, Math.max(0, ((x - m.xMin) / (m.xMax - m.xMin)) * (m.cols - 1)));
-      const i0 = Math.min(m.cols - 2, Math.floor(fi));
-      const t = fi - i0;
+      while (i0 < m.cols - 2 && x > m.nodes[2 * (i0 + 1)]) i0 += 1;
+      const xa = m.nodes[2 * i0];
+      const xb = m.nodes[2 * (i0 + 1)];
+      const t = Math.min(1, Math.max(0, (x - xa) / (xb - xa)));
       for (let j = 0; j < m.rows; j++) {
         const a = i0 + m.cols * j;
         ys[j] = (1 - t) * m.nodes[2 * a + 1] + t * m.nodes[2 * a + 3];

@@ -2,7 +2,7 @@
 //! scenes the server starts from, and the no-capsule reference curves.
 
 use rust_embed::RustEmbed;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The browser page: plain HTML, CSS and ES modules, no build step. `allow_missing` lets the server build
 /// before the page exists; `GET /` then says so.
@@ -16,6 +16,56 @@ pub const C4_SCENE: &str = include_str!("../../assets/scenes/c4.json");
 
 /// The paper's channel without a capsule.
 pub const NO_CAPSULE_SCENE: &str = include_str!("../../assets/scenes/no-capsule.json");
+
+/// The resolution presets as `capflow study accuracy` measured them (`assets/presets.json`).
+const PRESETS: &str = include_str!("../../assets/presets.json");
+
+/// The measured presets, as `assets/presets.json` holds them.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct PresetTable {
+    /// The file's format version.
+    pub version: u32,
+    /// The case measured (`c4`).
+    pub case: String,
+    /// The command that wrote the file.
+    pub command: String,
+    /// Simulated time of every run (s).
+    pub simulated_s: f64,
+    /// The converged peak dp the errors are against (Pa), and how it was obtained.
+    pub converged_peak_dp_pa: f64,
+    /// How the converged value was estimated.
+    pub converged_from: String,
+    /// One row per preset run, from the cheapest.
+    pub presets: Vec<PresetRow>,
+}
+
+/// One preset's measurement.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct PresetRow {
+    /// The preset's name (`fine`).
+    pub name: String,
+    /// Its settings in words.
+    pub settings: String,
+    /// The run's status.
+    pub status: String,
+    /// Its peak dp (Pa).
+    pub peak_dp_pa: f64,
+    /// |peak / converged - 1| (%).
+    pub peak_error_pct: f64,
+    /// Its wall time (s), one core, the study's runs sharing the machine.
+    pub wall_time_s: f64,
+    /// Wall time per simulated second (s).
+    pub wall_s_per_simulated_s: f64,
+    /// The most heap the run held at once (MiB).
+    #[serde(default)]
+    pub peak_heap_mib: Option<f64>,
+}
+
+/// The presets' measurements the binary carries, or `None` if the embedded file does not parse (a test checks
+/// it does).
+pub fn presets() -> Option<PresetTable> {
+    serde_json::from_str(PRESETS).ok()
+}
 
 const REFERENCE_PARABOLIC: &str = include_str!("../../assets/reference/no-capsule-parabolic.csv");
 const REFERENCE_TANH: &str = include_str!("../../assets/reference/no-capsule-tanh.csv");

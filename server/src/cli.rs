@@ -57,7 +57,8 @@ pub enum StudyCommand {
         #[arg(long, short)]
         jobs: Option<usize>,
     },
-    /// What the peak dp's accuracy costs: ladders of the time step, the membrane's point spacing and the mesh
+    /// What the peak dp's accuracy costs: ladders of the time step, the membrane's point spacing, the uniform
+    /// mesh and the mesh graded towards the walls
     /// for one Table 1 case, each level's peak, peak time, final centroid and dp at 0.3 s, its error against the
     /// ladder's Richardson estimate with the observed order, wall time, steps and factorisations; accuracy.md,
     /// accuracy.csv and accuracy.svg (error against wall time, log-log, the Pareto front marked).
@@ -78,6 +79,9 @@ pub enum StudyCommand {
         /// Runs at once, each on one core. Default: the number of cores.
         #[arg(long, short)]
         jobs: Option<usize>,
+        /// Run nothing: rebuild the report, the CSV, the figure and presets.json from the run folders in --out.
+        #[arg(long)]
+        report_only: bool,
     },
 }
 
@@ -132,6 +136,14 @@ pub struct ServeArgs {
     pub no_default_run: bool,
 }
 
+/// A preset by name, for `--preset`.
+fn parse_preset(name: &str) -> Result<capflow_solver::scene::Preset, String> {
+    capflow_solver::scene::Preset::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = capflow_solver::scene::Preset::ALL.iter().map(|p| p.name()).collect();
+        format!("unknown preset {name:?}: one of {}", names.join(", "))
+    })
+}
+
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
     /// The scene file (JSON). Without it, the paper's channel without a capsule (assets/scenes/no-capsule.json,
@@ -149,6 +161,10 @@ pub struct RunArgs {
     /// No progress: neither the bar (stderr a terminal) nor the plain line every 3 s (stderr a pipe or file).
     #[arg(long, short)]
     pub quiet: bool,
+    /// Replace the scene's mesh and time step by a resolution preset's: draft, paper, standard, fine or reference (their
+    /// measured cost and error are in assets/presets.json and the README).
+    #[arg(long, value_name = "NAME", value_parser = parse_preset, conflicts_with = "resume")]
+    pub preset: Option<capflow_solver::scene::Preset>,
     /// Continue the run in this folder from its checkpoint (DIR/checkpoint.json) with its scene
     /// (DIR/scene.json), to the scene's end time or --end-time-s: the log is cut back to the checkpoint's step
     /// and goes on, the summary rewritten.

@@ -213,7 +213,7 @@ async function main() {
     await page.getByLabel(/membrane modulus E/).fill(String(MODULUS));
     await page.getByLabel(/capsule diameter d/).fill(String(DIAMETER));
     await page.getByLabel(/inflow ramp/).selectOption(spec("ramp").default);
-    await page.getByLabel(/mesh resolution/).selectOption(spec("resolution").default);
+    await page.getByLabel(/resolution preset/).selectOption(spec("preset").default);
     await page.getByLabel(/end time/).fill(String(END_TIME_S));
     await page.getByRole("button", { name: "Start" }).click();
     check(!(await page.locator("#err-modulus_n_per_m").textContent())?.trim(), "the modulus error stayed after a valid start");

@@ -306,7 +306,7 @@ const DEFAULTS = {
     { name: "modulus_n_per_m", label: "membrane modulus E", unit: "N/m", ...positive(C4.capsules[0].membrane.modulus_n_per_m, null, false) },
     { name: "diameter_mm", label: "capsule diameter d", unit: "mm", ...positive(C4.capsules[0].shape.diameter_mm, 2 * C4.capsules[0].centre_mm[0], true) },
     { name: "ramp", label: "inflow ramp", unit: null, ...choice(C4.inflow.ramp.kind, ["parabolic", "tanh", "none"]) },
-    { name: "resolution", label: "mesh resolution", unit: null, ...choice(C4.numerics.mesh.resolution, ["paper", "paper-x2", "paper-x4"]) },
+    { name: "preset", label: "resolution preset", unit: null, ...choice("paper", ["draft", "paper", "standard", "fine", "reference"]) },
     { name: "end_time_s", label: "end time", unit: "s", ...positive(C4.numerics.end_time_s, 60, false, C4.numerics.time_step.dt_s ?? null) },
     { name: "coupling", label: "membrane coupling", unit: null, ...choice(C4.numerics.coupling, ["explicit", "implicit"]) },
     { name: "name", label: "name", unit: null, type: "text", default: "", max_chars: 200 },
@@ -325,7 +325,7 @@ class Run {
     runCounter += 1;
     this.id = `r-${String(runCounter).padStart(6, "0")}`;
     this.name = name || `E = ${params.modulus_n_per_m} N/m, d = ${params.diameter_mm} mm, ${params.ramp} ramp, ` +
-      `${params.resolution} mesh, ${params.end_time_s} s`;
+      `${params.preset ?? params.resolution} mesh, ${params.end_time_s} s`;
     this.params = params;
     this.status = "queued";
     this.reason = null;
@@ -356,7 +356,7 @@ class Run {
       version: 1, name: this.name, description: "mock scene",
       channel: { height_mm: 1, length_mm: 4.5, constriction_ratio: 0.43, throat: { shape: "cosine", centre_mm: 1.5, length_mm: 1 } },
       inflow: { flow_rate_mm2_per_s: FLOW_RATE_MM2_PER_S, ramp: { kind: this.params.ramp, time_s: RAMP_TIME_S } },
-      numerics: { mesh: { resolution: this.params.resolution, refinement: 1 }, end_time_s: this.params.end_time_s },
+      numerics: { mesh: { resolution: this.params.resolution ?? "paper", refinement: 1 }, end_time_s: this.params.end_time_s },
       capsules: [{ shape: { kind: "circle", diameter_mm: this.params.diameter_mm }, centre_mm: [0.45, 0],
         membrane: { law: "paper", modulus_n_per_m: this.params.modulus_n_per_m } }],
     };
@@ -498,7 +498,8 @@ function paramsFromScene(scene) {
     modulus_n_per_m: capsule.membrane?.modulus_n_per_m ?? SHORT_FORM_DEFAULTS.modulus_n_per_m,
     diameter_mm: capsule.shape?.diameter_mm ?? SHORT_FORM_DEFAULTS.diameter_mm,
     ramp: scene.inflow?.ramp?.kind ?? SHORT_FORM_DEFAULTS.ramp,
-    resolution: scene.numerics?.mesh?.resolution ?? SHORT_FORM_DEFAULTS.resolution,
+    resolution: scene.numerics?.mesh?.resolution ?? "paper",
+    preset: SHORT_FORM_DEFAULTS.preset,
     end_time_s: scene.numerics?.end_time_s ?? SHORT_FORM_DEFAULTS.end_time_s,
     coupling: scene.numerics?.coupling ?? SHORT_FORM_DEFAULTS.coupling,
   };

@@ -5,7 +5,7 @@ mod bench;
 mod bench_serve;
 mod run;
 mod serve;
-mod sweep;
+pub(crate) mod sweep;
 
 use crate::cli::{BenchCommand, Cli, Command, StudyCommand, SweepArgs};
 use anyhow::Context;
@@ -30,8 +30,8 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             let code = sweep::sweep(SweepArgs { sweep, out, jobs, end_time_s, report_only: false })?;
             Ok(if code == ExitCode::from(3) { ExitCode::SUCCESS } else { code })
         }
-        Some(Command::Study { what: StudyCommand::Accuracy { case, quick, end_time_s, out, jobs } }) => {
-            accuracy::accuracy(&case, quick, end_time_s, out, jobs)
+        Some(Command::Study { what: StudyCommand::Accuracy { case, quick, end_time_s, out, jobs, report_only } }) => {
+            accuracy::accuracy(&case, quick, end_time_s, out, jobs, report_only)
         }
         Some(Command::Bench { what: BenchCommand::Fluid { max_refinement, max_run_refinement } }) => {
             bench::fluid(max_refinement, max_run_refinement)

@@ -90,6 +90,14 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         Ok(s) => s,
         Err(code) => return Ok(code),
     };
+    if let Some(preset) = args.preset {
+        preset.apply(&mut scene);
+        if let Err(errors) = scene.validate() {
+            eprintln!("error: --preset {} makes the scene invalid:\n{errors}", preset.name());
+            return Ok(ExitCode::from(2));
+        }
+        eprintln!("capflow run: preset {}: {}", preset.name(), preset.describe());
+    }
     if let Err(code) = set_end_time(&mut scene, args.end_time_s) {
         return Ok(code);
     }

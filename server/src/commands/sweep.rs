@@ -11,7 +11,7 @@
 
 mod file;
 pub(super) mod plot;
-mod results;
+pub(crate) mod results;
 
 use crate::cli::SweepArgs;
 use anyhow::Context;
@@ -121,7 +121,13 @@ fn run_case(case: &Case, dir: &Path, bar: &ProgressBar) -> String {
     let mut sim = Simulation::new(scene);
     let mut folder = RunFolder::new(dir, sim.plan.vtk, sim.plan.frame_interval_s);
     let mut progress = Progress(bar.clone());
+    let base = crate::alloc::thread_reset_peak();
     let o = sim.run(&mut [&mut folder, &mut progress], None);
+    // The case's own heap peak, beside its summary, for the sweep's table and the studies.
+    let memory = serde_json::json!({ "peak_heap_bytes": crate::alloc::thread_peak_bytes(base) });
+    if let Err(e) = std::fs::write(dir.join(results::MEMORY_FILE), memory.to_string()) {
+        bar.println(format!("{}: cannot write {}: {e}", case.name, results::MEMORY_FILE));
+    }
     let status = match o.status {
         RunStatus::Completed => "completed".to_string(),
         _ => format!("{:?}: {}", o.status, o.reason).to_lowercase(),

@@ -36,7 +36,6 @@ pub mod restore;
 pub mod trash;
 
 use bytes::Bytes;
-use capflow_solver::mesh::Mesh;
 use capflow_solver::output::RunFolder;
 use capflow_solver::run::{Checkpoint, CheckpointError, RunOutcome, RunStatus, Simulation, CHECKPOINT_FILE};
 use capflow_solver::scene::Scene;
@@ -142,6 +141,9 @@ pub struct RunInfo {
     pub ramp: String,
     /// Mesh resolution.
     pub resolution: String,
+    /// The resolution preset whose mesh and step the run has, if any (`paper` for case C4).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub preset: Option<String>,
 }
 
 /// What a stream watches to send status messages: the state and the place in the queue.
@@ -300,6 +302,7 @@ impl Run {
             diameter_mm: p.form.diameter_mm,
             ramp: p.ramp(),
             resolution: p.resolution(),
+            preset: p.form.preset.map(|p| p.name().to_string()),
         }
     }
 
@@ -324,8 +327,7 @@ impl Run {
         self.mesh
             .get_or_init(|| {
                 let scene = self.scene.as_ref()?;
-                let (nx, ny) = scene.numerics.mesh.elements();
-                let mesh = Mesh::channel(&scene.channel.geometry(), nx, ny);
+                let mesh = scene.numerics.mesh.build(&scene.channel.geometry());
                 serde_json::to_vec(&crate::stream::MeshMessage::new(&self.id, &mesh)).ok().map(Bytes::from)
             })
             .clone()

@@ -75,6 +75,9 @@ impl Parameters {
         }
         parts.push(format!("{} ramp", self.ramp()));
         parts.push(format!("{} mesh", self.resolution()));
+        if let Some(p) = self.form.preset.filter(|_| self.form.resolution.is_none()) {
+            parts.push(format!("{} preset", p.name()));
+        }
         parts.push(format!("{} s", self.end_time_s()));
         parts.join(", ")
     }

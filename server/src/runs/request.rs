@@ -8,7 +8,7 @@ use super::persist::Parameters;
 use crate::assets;
 use crate::error::{ApiError, FieldError};
 use axum::http::StatusCode;
-use capflow_solver::scene::{CouplingKind, RampKind, Resolution, Scene, ShapeSpec, TimeStepSpec};
+use capflow_solver::scene::{CouplingKind, Preset, RampKind, Resolution, Scene, ShapeSpec, TimeStepSpec};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
@@ -29,6 +29,9 @@ pub struct ShortForm {
     pub ramp: Option<RampKind>,
     /// Mesh: paper, paper-x2, paper-x4.
     pub resolution: Option<Resolution>,
+    /// Mesh and time step together: a resolution preset (draft, paper, standard, fine, reference); excludes `resolution`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<Preset>,
     /// Simulated time (s).
     pub end_time_s: Option<f64>,
     /// Fluid-membrane coupling: implicit or explicit.
@@ -52,6 +55,7 @@ impl ShortForm {
             }),
             ramp: Some(scene.inflow.ramp.kind),
             resolution: mesh.resolution.filter(|_| mesh.refinement == 1),
+            preset: Preset::of(scene),
             end_time_s: Some(scene.numerics.end_time_s),
             coupling: Some(scene.numerics.coupling),
             name: None,
@@ -72,7 +76,19 @@ impl ShortForm {
         if let Some(ramp) = self.ramp {
             scene.inflow.ramp.kind = ramp;
         }
-        if let Some(r) = self.resolution {
+        if let Some(p) = self.preset {
+            if let Some(r) = self.resolution {
+                return Err(invalid(vec![FieldError::new(
+                    "preset",
+                    p.name(),
+                    format!(
+                        "give either a preset or a resolution (resolution = {}): the preset sets the mesh itself",
+                        kebab(&r)
+                    ),
+                )]));
+            }
+            p.apply(scene);
+        } else if let Some(r) = self.resolution {
             scene.numerics.mesh.resolution = Some(r);
             scene.numerics.mesh.elements_along = None;
             scene.numerics.mesh.elements_across = None;
@@ -219,20 +235,27 @@ pub fn defaults() -> Result<Defaults, ApiError> {
     let c4 = c4_scene()?;
     let missing = |what: &str| ApiError::internal("the C4 scene", format!("has no {what}"));
     // Every field of the short form, so that a new one cannot be left out of the answer.
-    let ShortForm { modulus_n_per_m, diameter_mm, ramp, resolution, end_time_s, coupling, name: _ } =
+    // `resolution` is the API's older way to set the mesh; the form offers the presets, which set the step too.
+    let ShortForm { modulus_n_per_m, diameter_mm, ramp, resolution: _, preset, end_time_s, coupling, name: _ } =
         ShortForm::of(&c4);
     let ramp_time_s = c4.inflow.ramp.time_s;
     let ramp_label = |kind: RampKind, name: &str| match kind {
         RampKind::None => format!("{name} (impulsive start)"),
         _ => format!("{name} ({ramp_time_s} s)"),
     };
-    // The resolutions a short-form run may use: those the server's limits accept on C4's channel.
-    let resolutions = choices::<Resolution>(|r, name| {
-        let mut scene = c4.clone();
-        ShortForm { resolution: Some(r), ..ShortForm::default() }.apply(&mut scene).ok()?;
-        let (nx, ny) = r.elements();
-        limits::validate(&scene).is_empty().then(|| format!("{name} ({nx} × {ny} elements)"))
-    });
+    // The presets a short-form run may use (those the server's limits accept on C4's channel), each with what
+    // the accuracy study measured of it on C4 (`assets/presets.json`).
+    let measured = assets::presets();
+    let presets: Vec<Choice> = Preset::ALL
+        .into_iter()
+        .filter_map(|p| {
+            let mut scene = c4.clone();
+            ShortForm { preset: Some(p), ..ShortForm::default() }.apply(&mut scene).ok()?;
+            limits::validate(&scene)
+                .is_empty()
+                .then(|| Choice { value: p.name().to_string(), label: preset_label(p, measured.as_ref()) })
+        })
+        .collect();
     let coupling_label = |kind: CouplingKind, name: &str| match kind {
         CouplingKind::Implicit => name.to_string(),
         CouplingKind::Explicit => format!("{name} (the paper's)"),
@@ -258,10 +281,10 @@ pub fn defaults() -> Result<Defaults, ApiError> {
         .with_max(largest_diameter_mm(&c4).map(|d| (d, true))),
         FieldSpec::choice("ramp", "inflow ramp", &ramp, choices::<RampKind>(|k, name| Some(ramp_label(k, name)))),
         FieldSpec::choice(
-            "resolution",
-            "mesh resolution",
-            &resolution.ok_or_else(|| missing("named mesh resolution"))?,
-            resolutions,
+            "preset",
+            "resolution preset",
+            &preset.ok_or_else(|| missing("preset's mesh and step"))?,
+            presets,
         ),
         FieldSpec::positive("end_time_s", "end time", "s", end_time_s.unwrap_or_default())
             .with_max(Some((MAX_END_TIME_S.min(capflow_solver::scene::MAX_END_TIME_S), false)))
@@ -288,6 +311,37 @@ pub fn defaults() -> Result<Defaults, ApiError> {
         viscosity_pa_s: c4.fluid.viscosity_pa_s,
     };
     Ok(Defaults { base, fields })
+}
+
+/// How the form names preset `p`: its settings and, when the study measured it, its cost and error on C4, e.g.
+/// "fine: 52 x 16 elements, rows 3:1 towards the walls, 2.5 ms steps (C4: about 40 s per simulated second,
+/// peak within 2.5%)".
+pub fn preset_label(p: Preset, measured: Option<&assets::PresetTable>) -> String {
+    let row =
+        measured.and_then(|t| Some((t, t.presets.iter().find(|r| r.name == p.name() && r.status == "completed")?)));
+    match row {
+        Some((t, r)) => format!(
+            "{}: {} ({}: about {} s per simulated second, peak within {}%)",
+            p.name(),
+            p.describe(),
+            t.case.to_uppercase(),
+            significant(r.wall_s_per_simulated_s, false),
+            significant(r.peak_error_pct.max(0.1), true)
+        ),
+        None => format!("{}: {} (not measured)", p.name(), p.describe()),
+    }
+}
+
+/// Two significant digits (at most; whole numbers stay whole), for figures a person reads at a glance; rounded
+/// up with `up`, so that "within" stays a bound.
+fn significant(v: f64, up: bool) -> String {
+    if !v.is_finite() || v <= 0.0 {
+        return format!("{v}");
+    }
+    let digits = (1 - v.log10().floor() as i32).max(0);
+    let scale = 10f64.powi(digits);
+    let r = if up { (v * scale).ceil() / scale } else { (v * scale).round() / scale };
+    format!("{r:.*}", digits as usize)
 }
 
 /// The embedded case C4.
@@ -476,6 +530,8 @@ fn to_short_form(e: &mut FieldError, scene: &Scene) {
         ("diameter_mm", diameter)
     } else if e.path == "numerics.end_time_s" {
         ("end_time_s", Some(scene.numerics.end_time_s.to_string()))
+    } else if e.path.starts_with("numerics.mesh") && scene.numerics.mesh.resolution.is_none() {
+        ("preset", Preset::of(scene).map(|p| p.name().to_string()))
     } else if e.path.starts_with("numerics.mesh") {
         ("resolution", scene.numerics.mesh.resolution.map(|r| kebab(&r)))
     } else if e.path.starts_with("inflow.ramp") {
@@ -574,7 +630,9 @@ mod tests {
     fn the_defaults_describe_every_short_form_field_with_the_limits_the_checks_apply() {
         let d = defaults().unwrap();
         let names: Vec<&str> = d.fields.iter().map(|f| f.name).collect();
-        assert_eq!(names, serde_names::<ShortForm>());
+        // Every field but `resolution`, the mesh alone, which the form leaves to the presets.
+        let all: Vec<&str> = serde_names::<ShortForm>().iter().copied().filter(|n| *n != "resolution").collect();
+        assert_eq!(names, all);
         let field = |name: &str| &d.fields.iter().find(|f| f.name == name).unwrap().kind;
         // C4's capsule is centred 0.45 mm from the inlet, where the channel is 1 mm high: the inlet bounds it.
         let FieldKind::Number { max: Some(max), max_exclusive: true, .. } = field("diameter_mm") else { panic!() };
@@ -582,13 +640,28 @@ mod tests {
         assert!(parse_submission(r#"{"diameter_mm": 0.8999}"#).is_ok());
         let e = parse_submission(r#"{"diameter_mm": 0.9}"#).unwrap_err();
         assert!(e.errors.iter().any(|e| e.message.starts_with("must be less than 0.9 mm")), "{e:?}");
-        // paper-x8 (416 x 104) is over the server's mesh limit, the three others are not.
-        let FieldKind::Choice { choices, .. } = field("resolution") else { panic!() };
+        // Every preset is within the server's mesh limit; each names its settings and, as assets/presets.json
+        // measured it, its cost and error on C4.
+        let FieldKind::Choice { choices, default } = field("preset") else { panic!() };
         let values: Vec<&str> = choices.iter().map(|c| c.value.as_str()).collect();
-        assert_eq!(values, ["paper", "paper-x2", "paper-x4"]);
-        assert_eq!(choices[2].label, "paper-x4 (208 × 52 elements)");
+        assert_eq!((values, default.as_str()), (vec!["draft", "paper", "standard", "fine", "reference"], "paper"));
+        let fine = &choices[3].label;
+        assert!(
+            fine.starts_with("fine: 52 x 16 elements, rows 3:1 towards the walls, 2.5 ms steps (C4: about "),
+            "{fine}"
+        );
+        assert!(fine.contains(" s per simulated second, peak within ") && fine.ends_with("%)"), "{fine}");
         let FieldKind::Choice { choices, .. } = field("ramp") else { panic!() };
         assert_eq!(choices.iter().map(|c| c.value.as_str()).collect::<Vec<_>>(), ["parabolic", "tanh", "none"]);
+    }
+
+    #[test]
+    fn figures_for_the_page_keep_two_significant_digits_and_within_stays_a_bound() {
+        assert_eq!(significant(0.5141, true), "0.52");
+        assert_eq!(significant(20.058, false), "20");
+        assert_eq!(significant(1.7549, false), "1.8");
+        assert_eq!(significant(180.55, false), "181");
+        assert_eq!(significant(6.1317, true), "6.2");
     }
 
     #[test]

@@ -138,7 +138,7 @@ impl Capsule {
     /// outlet's zero traction would not hold the membrane's force), so the capsule is taken out of the flow
     /// there, a whole element before any point could leave.
     pub fn reaches_outlet(mesh: &Mesh, new: &[[f64; 2]]) -> bool {
-        let last_column = mesh.geometry.length_m / mesh.nx as f64;
+        let last_column = mesh.last_column_width();
         new.iter().any(|x| x[0] > mesh.geometry.length_m - last_column)
     }
 
@@ -191,7 +191,7 @@ impl Capsule {
             // In element heights, as the distance below.
             let reach = |x: [f64; 2]| contact.map_or(0.0, |c| 2.0 * c.range_in_element_heights(x[0]));
             let element = |x: [f64; 2]| {
-                let from_wall = (1.0 - super::location::relative_height(mesh, x).abs()) * 0.5 * mesh.ny as f64;
+                let from_wall = (1.0 - super::location::relative_height(mesh, x).abs()) * 0.5 * mesh.wall_rows();
                 (from_wall >= reach(x)).then(|| super::location::element_of(mesh, x))
             };
             self.membrane.relax_within_elements(&element);

@@ -14,26 +14,27 @@
 //! ```
 //!
 //! `d` is the point's distance to the nearer wall (the vertical gap times the cosine of the wall's slope),
-//! `delta` the range, a number of local element heights across the channel (`numerics.wall_contact_range`), or
-//! a length in micrometres, the same on every mesh (`numerics.wall_contact_range_um`),
+//! `delta` the range, a length the same on every mesh (`numerics.wall_contact_range_um`; by default 1/26 of the
+//! throat's gap, 16.5 um in the paper's channel), or a number of local element heights
+//! (`numerics.wall_contact_range`),
 //! `E` the membrane modulus, so that the repulsion balances the membrane's own Laplace pressures `E / r` at a
 //! fraction of `delta`. The force acts along the wall's normal, on the point's share of the membrane length;
 //! its Jacobian enters the implicit coupling, so it does not limit the time step.
 
 use crate::geometry::ChannelGeometry;
 use crate::membrane::{JacobianBlock, Membrane};
+use crate::scene::ContactRange;
 
 /// The membrane-wall repulsion of one scene.
 #[derive(Clone, Copy, Debug)]
 pub struct WallContact {
     /// The channel's walls.
     pub geometry: ChannelGeometry,
-    /// Range in element heights (dimensionless).
-    pub range_elements: f64,
-    /// Range in metres, the same everywhere, replacing `range_elements` when given.
-    pub range_m: Option<f64>,
-    /// Elements across the channel.
-    pub ny: usize,
+    /// The range: a length, or a number of heights of the wall row of elements.
+    pub range: ContactRange,
+    /// The channel's height in heights of the row of elements at the wall ([`crate::mesh::Mesh::wall_rows`]:
+    /// the elements across the channel on a uniform mesh).
+    pub wall_rows: f64,
 }
 
 /// What the repulsion of one membrane point holds over a step, taken where the step starts: the nearer wall,
@@ -75,21 +76,27 @@ fn distance(geometry: &ChannelGeometry, sigma: f64, x: [f64; 2]) -> (f64, [f64; 
 }
 
 impl WallContact {
-    /// The range `delta` (m) at abscissa `x` (m): `range_m`, or `range_elements` local element heights.
+    /// The range `delta` (m) at abscissa `x` (m).
     pub fn range_at(&self, x: f64) -> f64 {
-        // Not `range_elements * element_height_at(x)`: this order of operations is the one the runs measured
-        // before a range in metres existed, kept so that they repeat to the last bit.
-        self.range_m.unwrap_or_else(|| self.range_elements * 2.0 * self.geometry.half_height_m(x) / self.ny as f64)
+        match self.range {
+            ContactRange::Metres(m) => m,
+            // Not `r * element_height_at(x)`: this order of operations is the one the runs measured before a
+            // range in metres existed, kept so that they repeat to the last bit.
+            ContactRange::ElementHeights(r) => r * 2.0 * self.geometry.half_height_m(x) / self.wall_rows,
+        }
     }
 
-    /// The range at abscissa `x` (m) in local element heights: `range_elements`, or `range_m` over the height.
+    /// The range at abscissa `x` (m) in heights of the local wall row of elements.
     pub fn range_in_element_heights(&self, x: f64) -> f64 {
-        self.range_m.map_or(self.range_elements, |m| m / self.element_height_at(x))
+        match self.range {
+            ContactRange::Metres(m) => m / self.element_height_at(x),
+            ContactRange::ElementHeights(r) => r,
+        }
     }
 
     /// The height of the elements across the channel at abscissa `x` (m).
     pub fn element_height_at(&self, x: f64) -> f64 {
-        2.0 * self.geometry.half_height_m(x) / self.ny as f64
+        2.0 * self.geometry.half_height_m(x) / self.wall_rows
     }
 
     /// The frame of each point of `membrane` for a step that starts at its current positions.
@@ -162,7 +169,7 @@ mod tests {
     #[test]
     fn pushes_points_off_the_walls_only_within_range() {
         let g = paper();
-        let c = WallContact { geometry: g, range_elements: 1.0, range_m: None, ny: 13 };
+        let c = WallContact { geometry: g, range: ContactRange::ElementHeights(1.0), wall_rows: 13.0 };
         let h = 0.5e-3;
         let delta = 2.0 * h / 13.0;
         // A square whose top edge is half a range below the upper wall, away from the throat.
@@ -192,7 +199,7 @@ mod tests {
         assert!((f3[2][1] + floor).abs() < 1e-12 * floor, "{:?}", f3[2]);
         assert_eq!(j3.iter().find(|b| b.0 == 2).map(|b| b.2), Some([[0.0; 2]; 2]));
         // A range in metres is the same anywhere, whatever the elements: here a third of the one above.
-        let c_m = WallContact { range_m: Some(delta / 3.0), ..c };
+        let c_m = WallContact { range: ContactRange::Metres(delta / 3.0), ..c };
         let frames_m = c_m.frames(&m);
         assert!(frames_m.iter().all(|f| (f.delta - delta / 3.0).abs() < 1e-18));
         let mut f_m = vec![[0.0; 2]; 4];
@@ -221,7 +228,7 @@ mod tests {
         // A point in the converging part of the throat, where the wall slopes and curves, a third of a range
         // below the upper wall; a triangle of membrane around it.
         let g = paper();
-        let c = WallContact { geometry: g, range_elements: 0.5, range_m: None, ny: 13 };
+        let c = WallContact { geometry: g, range: ContactRange::ElementHeights(0.5), wall_rows: 13.0 };
         let x = 1.37e-3;
         let (h, slope) = (g.half_height_m(x), g.half_height_slope(x));
         let delta = 0.5 * 2.0 * h / 13.0;

@@ -2,17 +2,17 @@
 //!
 //! The coupling evaluates the Q2 basis at every membrane point, so it needs, for a physical point `x`, the
 //! element `K` and the reference coordinates `xi` with `F_K(xi) = x`. On our mesh the answer has a closed
-//! form: the map of a column of elements is `(xi, eta) -> (x(xi), H(xi) S(eta))`, where `x(xi)` is affine,
-//! `H(xi)` is the quadratic interpolant of the wall half-height through the column's three node columns and
-//! `S(eta)` is linear (the node rows are equally spaced in `s = y / h`). So `xi` follows from `x`, then
-//! `eta` from `y / H(xi)`. We use that as the first guess and then run the general algorithm, an inverse
+//! form: the map of a column of elements is `(xi, eta) -> (x(xi), H(xi) S(eta))`, where `x(xi)` and `S(eta)`
+//! are the quadratic interpolants of the column's node abscissae and the row's relative heights `s = y / h`
+//! (affine on a uniform mesh), and `H(xi)` that of the wall half-height through the column's three node
+//! columns. So `xi` follows from `x`, then `eta` from `y / H(xi)`. We use that as the first guess and then run the general algorithm, an inverse
 //! isoparametric map by Newton's method with a walk to the neighbouring element whenever Newton leaves the
 //! reference square. The closed form makes the walk rare; the walk keeps location exact even where the
 //! closed form would be off by round-off at an element edge.
 //!
 //! *Points that reach a wall.* The fluid velocity is zero on the walls, so a membrane point can only reach one
-//! through the error of a time step. [`confine`] moves such a point back inside, to `|s| = 1 - WALL_MARGIN / ny`
-//! (a fixed fraction of the element height), and says so; the run counts these events per capsule and writes
+//! through the error of a time step. [`confine`] moves such a point back inside, to `|s| = 1 - 2 WALL_MARGIN / n`
+//! (a fixed fraction of the wall row's height, `n` = [`Mesh::wall_rows`]), and says so; the run counts these events per capsule and writes
 //! them to the log. A point beyond the inlet or the outlet cannot be moved back: that is an error the run
 //! reports (the capsule has left the channel).
 
@@ -59,13 +59,6 @@ pub enum Outside {
     },
 }
 
-/// The column of `x` (clamped to the mesh) and the reference `xi` in it.
-fn column_of(mesh: &Mesh, x: f64) -> (usize, f64) {
-    let t = x / mesh.geometry.length_m * mesh.nx as f64;
-    let ex = (t.floor().max(0.0) as usize).min(mesh.nx - 1);
-    (ex, 2.0 * (t - ex as f64) - 1.0)
-}
-
 /// The interpolated wall half-height `H(xi)` of column `ex` (m).
 fn column_half_height(mesh: &Mesh, ex: usize, xi: f64) -> f64 {
     let top = mesh.node_rows() - 1;
@@ -77,17 +70,15 @@ fn column_half_height(mesh: &Mesh, ex: usize, xi: f64) -> f64 {
 /// The relative height `s = y / H(x)` of a point inside the channel's x-range: -1 on the lower wall, 1 on the
 /// upper one, as the mesh's walls are drawn (quadratic between nodes).
 pub fn relative_height(mesh: &Mesh, x: [f64; 2]) -> f64 {
-    let (ex, xi) = column_of(mesh, x[0]);
+    let (ex, xi) = mesh.column_of(x[0]);
     x[1] / column_half_height(mesh, ex, xi)
 }
 
 /// The closed-form location (see the module docs), without checks.
 fn closed_form(mesh: &Mesh, x: [f64; 2]) -> Location {
-    let (ex, xi) = column_of(mesh, x[0]);
+    let (ex, xi) = mesh.column_of(x[0]);
     let s = x[1] / column_half_height(mesh, ex, xi);
-    let t = 0.5 * (s + 1.0) * mesh.ny as f64;
-    let ey = (t.floor().max(0.0) as usize).min(mesh.ny - 1);
-    let eta = 2.0 * (t - ey as f64) - 1.0;
+    let (ey, eta) = mesh.row_of(s);
     Location { element: mesh.element_index(ex, ey), xi: [xi, eta] }
 }
 
@@ -200,9 +191,9 @@ pub fn confine(mesh: &Mesh, x: [f64; 2]) -> Result<([f64; 2], bool), Outside> {
     if x[0] > length {
         return Err(Outside::Downstream { x_mm: x[0] * 1e3 });
     }
-    let (ex, xi) = column_of(mesh, x[0]);
+    let (ex, xi) = mesh.column_of(x[0]);
     let h = column_half_height(mesh, ex, xi);
-    let s_max = 1.0 - 2.0 * WALL_MARGIN / mesh.ny as f64;
+    let s_max = 1.0 - 2.0 * WALL_MARGIN / mesh.wall_rows();
     let s = x[1] / h;
     if s.abs() <= s_max {
         Ok((x, false))
@@ -219,13 +210,28 @@ mod tests {
 
     #[test]
     fn locates_mapped_points_exactly() {
-        let m = Mesh::channel(&paper(), 52, 13);
+        located_exactly(&Mesh::channel(&paper(), 52, 13));
+    }
+
+    #[test]
+    fn locates_mapped_points_exactly_on_a_graded_mesh() {
+        let m = Mesh::graded(&paper(), 52, 13, crate::mesh::Grading { wall_ratio: 4.0, throat_ratio: 3.0 });
+        located_exactly(&m);
+        // And the closed form alone is already exact there: no walk needed.
+        let e = m.element_index(20, 12);
+        let x = map_point(&m.element_nodes(e), [0.3, 0.8]).x;
+        let guess = closed_form(&m, x);
+        assert_eq!(guess.element, e);
+        assert!((guess.xi[0] - 0.3).abs() < 1e-12 && (guess.xi[1] - 0.8).abs() < 1e-12, "{guess:?}");
+    }
+
+    fn located_exactly(m: &Mesh) {
         // Points given by their element and reference coordinates come back to the same element and xi.
         let mut worst: f64 = 0.0;
         for e in (0..m.elements.len()).step_by(7) {
             for xi in [[-0.9, 0.3], [0.0, 0.0], [0.77, -0.61], [0.999, 0.999]] {
                 let x = map_point(&m.element_nodes(e), xi).x;
-                let loc = locate(&m, x).unwrap();
+                let loc = locate(m, x).unwrap();
                 assert_eq!(loc.element, e, "point {x:?}");
                 worst = worst.max((loc.xi[0] - xi[0]).abs()).max((loc.xi[1] - xi[1]).abs());
             }

@@ -13,7 +13,7 @@ pub use scales::Scales;
 
 use crate::coupling::LinearSystem;
 use crate::fluid::NonlinearSettings;
-use crate::scene::{CouplingKind, FlowModel, NonlinearScheme, Scene, TimeStepSpec};
+use crate::scene::{ContactRange, CouplingKind, FlowModel, NonlinearScheme, Scene, TimeStepSpec};
 use serde::{Deserialize, Serialize};
 
 /// How the time axis is treated.
@@ -50,12 +50,8 @@ pub struct Plan {
     /// The linear system a coupled step is solved by: condensed (symmetric) when the fluid's part is
     /// symmetric, bordered otherwise; `None` without capsules.
     pub linear_system: Option<LinearSystem>,
-    /// The reach of the membrane-wall repulsion in element heights; `None` when off or without capsules.
-    pub wall_contact_range_elements: Option<f64>,
-    /// The reach of the repulsion in metres when the scene gives it so (`numerics.wall_contact_range_um`); it then
-    /// replaces `wall_contact_range_elements`.
-    #[serde(default)]
-    pub wall_contact_range_m: Option<f64>,
+    /// The reach of the membrane-wall repulsion; `None` when off or without capsules.
+    pub wall_contact: Option<ContactRange>,
     /// The grad-div coefficient `gamma` (Pa s) in the elements the membranes cross, 0 when off
     /// ([`scales::grad_div_pa_s`]).
     #[serde(default)]
@@ -118,10 +114,8 @@ impl Plan {
             capsules,
             coupling: scene.numerics.coupling,
             linear_system: with_capsules.then(|| LinearSystem::for_fluid(inertia, scheme)),
-            wall_contact_range_elements: (with_capsules && scene.numerics.wall_contact_range > 0.0)
-                .then_some(scene.numerics.wall_contact_range),
+            wall_contact: scene.numerics.wall_contact_range(&scene.channel.geometry()).filter(|_| with_capsules),
             grad_div_pa_s: if with_capsules { scales::grad_div_pa_s(scene) } else { 0.0 },
-            wall_contact_range_m: scene.numerics.wall_contact_range_um.filter(|_| with_capsules).map(|um| um * 1e-6),
             reference_solve: with_capsules,
             frame_interval_s: scene.output.frame_interval_s,
             vtk: scene.output.vtk,

@@ -220,10 +220,20 @@ fn radius(shape: &ShapeSpec) -> f64 {
 fn velocity_element_and_flow_rate(scene: &Scene) -> (f64, f64, f64) {
     let geometry = scene.channel.geometry();
     let (nx, ny) = scene.numerics.mesh.elements();
+    let grading = scene.numerics.mesh.grading;
     let gap_m = 2.0 * geometry.half_height_m(geometry.throat_centre_m);
+    // The smallest row (at the walls) and column (in the throat) of a graded mesh.
+    let rows = grading.node_rows(2 * ny + 1);
+    let columns = grading.node_columns(&geometry, 2 * nx + 1);
+    let row = if grading.wall_ratio == 1.0 { gap_m / ny as f64 } else { 0.5 * gap_m * (rows[2] - rows[0]) };
+    let column = if grading.throat_ratio == 1.0 {
+        geometry.length_m / nx as f64
+    } else {
+        columns.windows(3).step_by(2).map(|w| w[2] - w[0]).fold(f64::INFINITY, f64::min)
+    };
     let q = scene.inflow.mean_velocity_m_per_s(geometry.height_m) * geometry.height_m;
     let walls = scene.walls.top_velocity_m_per_s().abs().max(scene.walls.bottom_velocity_m_per_s().abs());
-    ((1.5 * q / gap_m).max(walls), (gap_m / ny as f64).min(geometry.length_m / nx as f64), q)
+    ((1.5 * q / gap_m).max(walls), row.min(column), q)
 }
 
 /// The step (s): the fixed step, or the adaptive step's largest.

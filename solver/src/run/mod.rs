@@ -28,7 +28,6 @@ use crate::fluid::{
     BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, SolveError, StepSystem,
 };
 use crate::membrane::Membrane;
-use crate::mesh::Mesh;
 use crate::plan::{Plan, TimeTreatment, WorkCounters};
 use crate::scene::{NonlinearScheme, Scene, TimeStepSpec};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -82,8 +81,7 @@ impl Simulation {
     pub fn new(scene: Scene) -> Self {
         let plan = Plan::from_scene(&scene);
         let geometry = scene.channel.geometry();
-        let (nx, ny) = scene.numerics.mesh.elements();
-        let mesh = Mesh::channel(&geometry, nx, ny);
+        let mesh = scene.numerics.mesh.build(&geometry);
         let params = FluidParameters {
             density: scene.fluid.density_kg_per_m3,
             viscosity: scene.fluid.viscosity_pa_s,

@@ -354,7 +354,6 @@ impl Simulation {
         if solution.positions.iter().flatten().any(|p: &[f64; 2]| !p.iter().all(|v| v.is_finite())) {
             return Err("a membrane position is not finite".into());
         }
-        let element_m = problem.mesh.geometry.length_m / problem.mesh.nx as f64;
         let speed = problem.max_speed(&solution.u);
         let allowed = SPEED_GROWTH_LIMIT * self.speed_scale;
         if speed > allowed {
@@ -396,12 +395,16 @@ impl Simulation {
                     100.0 * MAX_AREA_CHANGE_PER_STEP
                 ));
             }
-            let moved = capsule
+            // Against the width of the column each point starts in: on a graded mesh the columns differ.
+            let mesh = &problem.mesh;
+            let column_width = |x: f64| mesh.column_width(mesh.column_of(x).0);
+            let (moved, element_m) = capsule
                 .membrane
                 .points()
                 .iter()
                 .zip(new)
-                .fold(0.0f64, |m, (a, b)| m.max((b[0] - a[0]).hypot(b[1] - a[1])));
+                .map(|(a, b)| ((b[0] - a[0]).hypot(b[1] - a[1]), column_width(a[0])))
+                .fold((0.0f64, f64::INFINITY), |m, (d, w)| if d / w > m.0 / m.1 { (d, w) } else { m });
             if moved > element_m {
                 return Err(format!(
                     "a point of capsule {} moved {:.3e} mm in one step of {:.3e} s, more than one element ({:.3e} \
@@ -419,12 +422,7 @@ impl Simulation {
     /// The membrane-wall repulsion the plan asks for, if any.
     fn wall_contact(&self) -> Option<WallContact> {
         let mesh = &self.fluid.problem.mesh;
-        self.plan.wall_contact_range_elements.map(|range_elements| WallContact {
-            geometry: mesh.geometry,
-            range_elements,
-            range_m: self.plan.wall_contact_range_m,
-            ny: mesh.ny,
-        })
+        self.plan.wall_contact.map(|range| WallContact { geometry: mesh.geometry, range, wall_rows: mesh.wall_rows() })
     }
 
     /// Stage 5: each capsule in the channel takes its new positions and pressure, or leaves the flow when it

@@ -50,6 +50,7 @@ mod numerics;
 mod output;
 mod parse;
 mod path;
+mod preset;
 mod shape;
 mod tagged;
 #[cfg(test)]
@@ -64,10 +65,11 @@ pub use channel::{ChannelSpec, ThroatSpec};
 pub use error::{SceneError, SceneErrors};
 pub use flow::{FlowModel, FluidSpec, InflowSpec, RampKind, RampSpec, WallsSpec};
 pub use numerics::{
-    CouplingKind, GradDivChoice, MeshSpec, NonlinearScheme, NonlinearSpec, NumericsSpec, Resolution, SchemeChoice,
-    TimeStepSpec,
+    ContactRange, CouplingKind, GradDivChoice, MeshSpec, NonlinearScheme, NonlinearSpec, NumericsSpec, Resolution,
+    SchemeChoice, TimeStepSpec,
 };
 pub use output::OutputSpec;
+pub use preset::Preset;
 pub use shape::ShapeSpec;
 
 /// The scene-file format version this build reads and writes.
@@ -82,6 +84,10 @@ pub const MAX_END_TIME_S: f64 = 1e4;
 
 /// The largest accepted `numerics.mesh.refinement` factor.
 pub const MAX_REFINEMENT: usize = 16;
+
+/// The largest grading ratio of a mesh (`numerics.mesh.grading`): beyond it the largest elements are too coarse
+/// for the smallest ones' accuracy to matter.
+pub const MAX_GRADING_RATIO: f64 = 8.0;
 
 /// The fewest elements that must lie along the throat for its wall profile to be resolved.
 pub const MIN_THROAT_ELEMENTS: f64 = 4.0;
@@ -303,6 +309,16 @@ mod tests {
                 "not both (numerics.wall_contact_range = 1)",
             ),
             (|v| v["numerics"]["grad_div"] = json!(2e9), "numerics.grad_div", "\"auto\" or in [0, 1e9]"),
+            (
+                |v| v["numerics"]["mesh"]["grading"] = json!({ "wall_ratio": 0.5 }),
+                "numerics.mesh.grading.wall_ratio",
+                "must be in [1, 8]",
+            ),
+            (
+                |v| v["numerics"]["mesh"]["grading"] = json!({ "throat_ratio": 20 }),
+                "numerics.mesh.grading.throat_ratio",
+                "must be in [1, 8]",
+            ),
             (|v| v["numerics"]["mesh"]["refinement"] = json!(0), "numerics.mesh.refinement", "[1, 16]"),
             (|v| v["numerics"]["mesh"]["refinement"] = json!(17), "numerics.mesh.refinement", "[1, 16]"),
             (|v| v["numerics"]["mesh"] = json!({ "elements_along": 10 }), "numerics.mesh", "at least 4"),

@@ -5,8 +5,9 @@ use serde::{Deserialize, Serialize};
 
 use super::check::{kebab, num, Checker};
 use super::tagged::TaggedFields;
-use super::{MAX_ELEMENTS, MAX_END_TIME_S, MAX_REFINEMENT, MIN_THROAT_ELEMENTS, PAPER_ELEMENTS};
+use super::{MAX_ELEMENTS, MAX_END_TIME_S, MAX_GRADING_RATIO, MAX_REFINEMENT, MIN_THROAT_ELEMENTS, PAPER_ELEMENTS};
 use crate::geometry::ChannelGeometry;
+use crate::mesh::Grading;
 
 /// How fluid and capsule membranes are coupled within a time step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -33,13 +34,16 @@ pub struct NumericsSpec {
     pub nonlinear: NonlinearSpec,
     /// Fluid–membrane coupling; implicit by default.
     pub coupling: CouplingKind,
-    /// Range of the membrane-wall repulsion, in local element heights across the channel (dimensionless);
-    /// 0.5 by default, 0 turns it off. See `coupling::contact`.
-    pub wall_contact_range: f64,
     /// Range of the membrane-wall repulsion in micrometres, the same along the whole channel and on every mesh;
-    /// when given it replaces `wall_contact_range` (which must then be left at its default). None by default.
+    /// by default (neither this nor `wall_contact_range` given) `1 / 26` of the throat's gap, 16.5 um in the
+    /// paper's channel ([`DEFAULT_WALL_CONTACT_GAP_FRACTION`]). See `coupling::contact`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wall_contact_range_um: Option<f64>,
+    /// Range of the membrane-wall repulsion in heights of the local row of elements at the wall
+    /// (dimensionless), instead of micrometres; 0 turns the repulsion off. A range tied to the mesh shrinks with
+    /// the elements, so the peak dp does not converge under refinement (`docs/capsule.md`); None by default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_contact_range: Option<f64>,
     /// Grad-div stabilisation in the elements the membranes cross, `gamma (div u, div v)` with `gamma` as a
     /// multiple of the viscosity (dimensionless, >= 0; 0 turns it off), or `"auto"` (the default) for the plan's
     /// choice, `crate::plan::scales::grad_div_pa_s`. It keeps a stiff membrane impermeable: see `crate::coupling::step`.
@@ -98,6 +102,22 @@ impl<'de> Deserialize<'de> for GradDivChoice {
 /// slides on in these channels.
 pub const MAX_WALL_CONTACT_RANGE_UM: f64 = 100.0;
 
+/// The default range of the membrane-wall repulsion as a fraction of the throat's gap: 16.5 um in the paper's
+/// channel, half the paper mesh's element height at the throat's centre, where the range in element heights
+/// was set before the range had a length (`docs/capsule.md`, "The wall contact model", for the peak's
+/// dependence on it).
+pub const DEFAULT_WALL_CONTACT_GAP_FRACTION: f64 = 1.0 / 26.0;
+
+/// The reach of the membrane-wall repulsion.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactRange {
+    /// A length (m), the same along the channel and on every mesh.
+    Metres(f64),
+    /// A number of heights of the local row of elements at the wall (dimensionless).
+    ElementHeights(f64),
+}
+
 impl Default for NumericsSpec {
     fn default() -> Self {
         NumericsSpec {
@@ -106,38 +126,55 @@ impl Default for NumericsSpec {
             end_time_s: 1.0,
             nonlinear: NonlinearSpec::default(),
             coupling: CouplingKind::default(),
-            wall_contact_range: 0.5,
             wall_contact_range_um: None,
+            wall_contact_range: None,
             grad_div: GradDivChoice::Auto,
         }
     }
 }
 
 impl NumericsSpec {
+    /// The membrane-wall repulsion's range: in metres (given in micrometres, or the default fraction of the throat's
+    /// gap), or in element heights when the scene asks so; `None` when turned off.
+    pub fn wall_contact_range(&self, geometry: &ChannelGeometry) -> Option<ContactRange> {
+        match (self.wall_contact_range, self.wall_contact_range_um) {
+            (Some(r), _) if r <= 0.0 => None,
+            (Some(r), _) => Some(ContactRange::ElementHeights(r)),
+            (None, Some(um)) => Some(ContactRange::Metres(um * 1e-6)),
+            (None, None) => Some(ContactRange::Metres(
+                DEFAULT_WALL_CONTACT_GAP_FRACTION * 2.0 * geometry.half_height_m(geometry.throat_centre_m),
+            )),
+        }
+    }
+
     pub(super) fn check(&self, c: &mut Checker, channel: Option<&ChannelGeometry>) {
         self.mesh.check(c, channel);
-        c.num(
-            "numerics.wall_contact_range",
-            self.wall_contact_range,
-            |v| (0.0..=4.0).contains(&v),
-            "must be in [0, 4] (element heights; 0 turns the wall repulsion off)",
-        );
+        if let Some(range) = self.wall_contact_range {
+            c.num(
+                "numerics.wall_contact_range",
+                range,
+                |v| (0.0..=4.0).contains(&v),
+                "must be in [0, 4] (element heights; 0 turns the wall repulsion off)",
+            );
+        }
         if let Some(um) = self.wall_contact_range_um {
             if c.num(
                 "numerics.wall_contact_range_um",
                 um,
                 |v| v > 0.0 && v <= MAX_WALL_CONTACT_RANGE_UM,
                 format!("must be in (0, {}] (micrometres)", num(MAX_WALL_CONTACT_RANGE_UM)),
-            ) && self.wall_contact_range != NumericsSpec::default().wall_contact_range
-            {
-                c.push(
-                    "numerics.wall_contact_range_um",
-                    num(um),
-                    format!(
-                        "give the range either in micrometres or in element heights, not both (numerics.wall_contact_range = {})",
-                        num(self.wall_contact_range)
-                    ),
-                );
+            ) {
+                if let Some(range) = self.wall_contact_range {
+                    c.push(
+                        "numerics.wall_contact_range_um",
+                        num(um),
+                        format!(
+                            "give the range either in micrometres or in element heights, not both \
+                             (numerics.wall_contact_range = {})",
+                            num(range)
+                        ),
+                    );
+                }
             }
         }
         if let GradDivChoice::Factor(g) = self.grad_div {
@@ -247,11 +284,20 @@ pub struct MeshSpec {
     pub elements_across: Option<usize>,
     /// Factor applied to both counts, 1 to 16; 1 by default.
     pub refinement: usize,
+    /// Rows packed towards the walls, columns towards the throat ([`crate::mesh::grading`]); uniform by default.
+    #[serde(skip_serializing_if = "Grading::is_uniform")]
+    pub grading: Grading,
 }
 
 impl Default for MeshSpec {
     fn default() -> Self {
-        MeshSpec { resolution: None, elements_along: None, elements_across: None, refinement: 1 }
+        MeshSpec {
+            resolution: None,
+            elements_along: None,
+            elements_across: None,
+            refinement: 1,
+            grading: Grading::UNIFORM,
+        }
     }
 }
 
@@ -264,6 +310,12 @@ impl MeshSpec {
             None => (self.elements_along.unwrap_or(PAPER_ELEMENTS.0), self.elements_across.unwrap_or(PAPER_ELEMENTS.1)),
         };
         (nx.saturating_mul(self.refinement), ny.saturating_mul(self.refinement))
+    }
+
+    /// The mesh of `geometry` this spec describes.
+    pub fn build(&self, geometry: &ChannelGeometry) -> crate::mesh::Mesh {
+        let (nx, ny) = self.elements();
+        crate::mesh::Mesh::graded(geometry, nx, ny, self.grading)
     }
 
     fn check(&self, c: &mut Checker, channel: Option<&ChannelGeometry>) {
@@ -285,6 +337,17 @@ impl MeshSpec {
             ok &= c.int("numerics.mesh.elements_across", n, 2, None, "elements across the channel");
         }
         ok &= c.int("numerics.mesh.refinement", self.refinement, 1, Some(MAX_REFINEMENT), "factor on both counts");
+        for (field, ratio) in [
+            ("numerics.mesh.grading.wall_ratio", self.grading.wall_ratio),
+            ("numerics.mesh.grading.throat_ratio", self.grading.throat_ratio),
+        ] {
+            ok &= c.num(
+                field,
+                ratio,
+                |r| (1.0..=MAX_GRADING_RATIO).contains(&r),
+                format!("must be in [1, {MAX_GRADING_RATIO}] (largest element size over smallest; 1 is uniform)"),
+            );
+        }
         if !ok {
             // The derived checks below would only repeat the problem in other words.
             return;
@@ -490,6 +553,7 @@ mod tests {
             elements_along: along,
             elements_across: across,
             refinement,
+            grading: Grading::UNIFORM,
         };
         assert_eq!(MeshSpec::default().elements(), (52, 13));
         assert_eq!(mesh(Some(Resolution::PaperX4), None, None, 1).elements(), (208, 52));

@@ -16,7 +16,8 @@
 //! }
 //! ```
 //!
-//! [`load`] reads the file, applies each case's overrides to its scene's JSON (a dotted path names a field, a
+//! [`load`] reads the file, applies each case's preset (`"preset": "fine"`, the mesh and step of
+//! [`capflow_solver::scene::Preset`]) and then its overrides to its scene's JSON (a dotted path names a field, a
 //! number an element of a list: `capsules.0.membrane.modulus_n_per_m`), validates the scenes, and picks each
 //! case's no-capsule baseline. It reports every problem found, each with the JSON path of the field at fault.
 
@@ -57,6 +58,10 @@ pub struct CaseSpec {
     pub name: String,
     /// The scene file, relative to the sweep file's folder or to a folder above it (the repository root).
     pub scene: PathBuf,
+    /// A resolution preset (`draft`, `paper`, `standard`, `fine`, `reference`) whose mesh and step replace the
+    /// scene's, before the overrides.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<capflow_solver::scene::Preset>,
     /// Changes to the scene: dotted JSON path -> new value.
     #[serde(default)]
     pub overrides: BTreeMap<String, Value>,
@@ -268,7 +273,9 @@ fn resolve_scene(
         }
     };
     let mut ok = true;
-    for (key, value) in &spec.overrides {
+    let preset = spec.preset.map(|p| p.overrides());
+    let preset = preset.as_ref().and_then(Value::as_object).into_iter().flatten();
+    for (key, value) in preset.chain(&spec.overrides) {
         if let Err(message) = set_dotted(&mut json, key, value.clone()) {
             problems.push(format!("{at}.overrides[{key:?}]"), message);
             ok = false;
@@ -277,7 +284,12 @@ fn resolve_scene(
     if !ok {
         return None;
     }
-    let what = if spec.overrides.is_empty() { String::new() } else { " with the overrides".to_string() };
+    let what = match (spec.preset, spec.overrides.is_empty()) {
+        (Some(p), true) => format!(" with the preset {}", p.name()),
+        (Some(p), false) => format!(" with the preset {} and the overrides", p.name()),
+        (None, false) => " with the overrides".to_string(),
+        (None, true) => String::new(),
+    };
     let mut scene = match Scene::from_json_str(&json.to_string()) {
         Ok(s) => s,
         Err(errors) => {
@@ -433,6 +445,21 @@ mod tests {
         assert!(set_dotted(&mut v, "capsules.3.centre_mm", json!(1)).unwrap_err().contains("index below 1"));
         assert!(set_dotted(&mut v, "inflow.ramp.kind.x", json!(1)).unwrap_err().contains("not an object"));
         assert!(set_dotted(&mut v, "inflow..kind", json!(1)).is_err());
+    }
+
+    #[test]
+    fn every_shipped_sweep_loads_and_a_preset_sets_the_mesh_and_the_step() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/sweeps");
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let sweep = load(&path, None).unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+            assert!(!sweep.cases.is_empty(), "{}", path.display());
+        }
+        let sweep = load(&dir.join("table1-presets.json"), None).unwrap();
+        let fine = sweep.cases.iter().find(|c| c.name == "C4-fine").unwrap();
+        let mesh = &fine.scene.numerics.mesh;
+        assert_eq!((mesh.elements(), mesh.grading.wall_ratio), ((52, 16), 3.0));
+        assert_eq!(fine.scene.numerics.time_step, capflow_solver::scene::TimeStepSpec::Fixed { dt_s: 0.0025 });
     }
 
     #[test]

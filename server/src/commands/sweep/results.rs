@@ -37,7 +37,12 @@ pub struct CaseData {
     pub summary: Option<Value>,
     /// Log column `wall_time_s` at the last row (s).
     pub last_wall_time_s: Option<f64>,
+    /// The case's heap peak (bytes), from [`MEMORY_FILE`] when the sweep that ran it wrote one.
+    pub peak_heap_bytes: Option<u64>,
 }
+
+/// The file beside a case's summary with the most heap its thread held at once: `{"peak_heap_bytes": N}`.
+pub const MEMORY_FILE: &str = "memory.json";
 
 /// Reads a case's run folder; a folder or file that is missing or unreadable gives status `missing` and the
 /// reason, never an error, so one bad folder does not stop the report of the others.
@@ -54,6 +59,10 @@ pub fn read_case(dir: &Path, name: &str) -> CaseData {
         }
         Err(e) => data.reason = format!("no summary.json in {}: {e}", dir.display()),
     }
+    data.peak_heap_bytes = std::fs::read_to_string(dir.join(MEMORY_FILE))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .and_then(|v| v["peak_heap_bytes"].as_u64());
     let path = dir.join("log.csv");
     match LogTable::read(&path) {
         Ok(log) => take_log(&log, &mut data),
@@ -134,6 +143,7 @@ pub struct Row {
     pub mean_step_wall_ms: Option<f64>,
     pub numeric_factorisations: Option<u64>,
     pub wall_time_s: Option<f64>,
+    pub peak_heap_mib: Option<f64>,
 }
 
 /// Largest finite value and its index.
@@ -198,6 +208,7 @@ pub fn rows(sweep: &Sweep, data: &[CaseData]) -> Vec<Row> {
                 mean_step_wall_ms: wall.zip(steps).filter(|(_, n)| *n > 0).map(|(w, n)| 1e3 * w / n as f64),
                 numeric_factorisations: summary.and_then(|s| s["counters"]["numeric_factorisations"].as_u64()),
                 wall_time_s: wall,
+                peak_heap_mib: d.peak_heap_bytes.map(|b| b as f64 / (1024.0 * 1024.0)),
             }
         })
         .collect()
@@ -279,6 +290,7 @@ const COLUMNS: &[Column] = &[
         value: |r, _| count(r.numeric_factorisations),
     },
     Column { csv: "wall_time_s", md: "wall (s)", value: |r, d| num(r.wall_time_s, d.map(|_| 1)) },
+    Column { csv: "peak_heap_mib", md: "peak heap (MiB)", value: |r, d| num(r.peak_heap_mib, d.map(|_| 1)) },
     Column { csv: "baseline", md: "no-capsule baseline", value: |r, _| r.baseline.clone().unwrap_or_default() },
 ];
 

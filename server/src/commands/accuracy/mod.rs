@@ -1,9 +1,10 @@
 //! `capflow study accuracy`: what the peak dp's accuracy costs, ladder by ladder.
 //!
-//! Three ladders of one Table 1 case, each refined by halves from its coarsest setting while the others stay at
-//! the scene's: the time step, the membrane's point spacing (`points.max_segment_fraction`), and the mesh (with
-//! the wall repulsion's range in micrometres, 16.5 um, so that the contact model is the same on every mesh;
-//! in element heights it shrinks with the elements and the peak does not converge, `docs/capsule.md`).
+//! Four ladders of one Table 1 case, each refined by halves from its coarsest setting while the others stay at
+//! the scene's: the time step, the membrane's point spacing (`points.max_segment_fraction`), the uniform mesh,
+//! and the mesh graded towards the walls (`numerics.mesh.grading.wall_ratio` 3). The wall repulsion's range is
+//! the scene's, a length (by default 1/26 of the throat's gap), so the contact model is the same on every mesh;
+//! in element heights it would shrink with the elements and the peak would not converge (`docs/capsule.md`).
 //!
 //! The cases run as a sweep (`DIR/accuracy-sweep.json`, then the sweep's own `results.md` and run folders).
 //! For each ladder the finest three levels `f1, f2, f3` give the observed order `p = log2((f1 - f2) / (f2 -
@@ -11,7 +12,9 @@
 //! shrink; each level's error is against that estimate (against the finest level when there is none, and the
 //! report says so). Written: `accuracy.csv` (one row per run), `accuracy.md` (a table per ladder, the
 //! estimates and orders, the Pareto front of error against wall time) and `accuracy.svg` (the same, log-log).
-//! Peak memory is not measured here.
+//! Each run's heap peak is its sweep thread's ([`crate::alloc`]), read from the run folder's `memory.json`.
+
+mod presets;
 
 use crate::cli::SweepArgs;
 use anyhow::Context;
@@ -24,8 +27,10 @@ use std::process::ExitCode;
 /// The time at which each run's pressure drop is also compared (s): C4's capsule entering the throat.
 const DP_PROBE_TIME_S: f64 = 0.3;
 
-/// The wall repulsion's range of the mesh ladder (um): half the paper mesh's element height at the throat.
-const MESH_LADDER_RANGE_UM: f64 = 16.5;
+/// The graded ladder's rows at the axis over its rows at the walls: C4's peak on the paper mesh's counts is
+/// then within 3% of the converged value (18.93 against 18.4 Pa, 5 ms steps; ratios 2 and 4 gave 19.69 and
+/// 18.81 Pa).
+const GRADED_WALL_RATIO: f64 = 3.0;
 
 /// The end time of `--quick` (s): past C4's peak at the throat (about 0.36 s).
 const QUICK_END_TIME_S: f64 = 0.45;
@@ -37,12 +42,18 @@ struct Ladder {
     levels: Vec<(String, Value)>,
     /// The level that is the scene's own setting, if the ladder has it.
     base: Option<usize>,
+    /// The earlier ladder whose estimate this one's errors are against, when not its own: the graded meshes
+    /// converge to the uniform meshes' value, and their coarse levels are too far from it for their own
+    /// three levels to extrapolate.
+    reference: Option<&'static str>,
 }
 
 /// The ladders, coarsest level first, for a scene whose own step is `dt_s` (fixed, if it is), point spacing `fraction` and mesh
 /// `elements`.
 fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usize)) -> Vec<Ladder> {
-    let steps: &[f64] = if quick { &[0.01, 0.005, 0.0025] } else { &[0.01, 0.005, 0.0025, 0.00125] };
+    // Quick starts at 5 ms: 10 / 5 / 2.5 ms are not yet in the asymptotic range (C4: differences 2.31, 1.37,
+    // 0.36 Pa down to 1.25 ms).
+    let steps: &[f64] = if quick { &[0.005, 0.0025, 0.00125] } else { &[0.01, 0.005, 0.0025, 0.00125] };
     let fractions: &[f64] = if quick { &[0.5, 0.25, 0.125] } else { &[0.5, 0.25, 0.125, 0.0625] };
     // The quick mesh ladder is coarser than the paper's (52 x 13), so that its finest level is affordable.
     let meshes: &[(usize, usize)] =
@@ -58,6 +69,7 @@ fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usiz
                 })
                 .collect(),
             base: steps.iter().position(|&dt| Some(dt) == dt_s),
+            reference: None,
         },
         Ladder {
             name: "points",
@@ -67,27 +79,48 @@ fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usiz
                 .map(|&f| (format!("{f}"), json!({ "capsules.0.points.max_segment_fraction": f })))
                 .collect(),
             base: fractions.iter().position(|&f| f == fraction),
+            reference: None,
         },
+        mesh_ladder("mesh", "numerics.mesh elements (along x across), uniform", meshes, 1.0, elements),
         Ladder {
-            name: "mesh",
-            varies: "numerics.mesh elements (along x across), wall contact range 16.5 um",
-            levels: meshes
-                .iter()
-                .map(|&(nx, ny)| {
-                    (
-                        format!("{nx} x {ny}"),
-                        json!({
-                            "numerics.mesh": { "elements_along": nx, "elements_across": ny, "refinement": 1 },
-                            "numerics.wall_contact_range_um": MESH_LADDER_RANGE_UM
-                        }),
-                    )
-                })
-                .collect(),
-            // The scene's contact range is in element heights; on the paper mesh 16.5 um is that range at the
-            // throat's centre, so the paper mesh stands for the scene's own.
-            base: meshes.iter().position(|&m| m == elements),
+            reference: Some("mesh"),
+            ..mesh_ladder(
+                "graded",
+                "numerics.mesh elements (along x across), rows graded 3:1 towards the walls; errors against the \
+                 uniform meshes' estimate",
+                meshes,
+                GRADED_WALL_RATIO,
+                (0, 0),
+            )
         },
     ]
+}
+
+/// A ladder of meshes `meshes` graded `wall_ratio` towards the walls; the level with `own` elements is the
+/// scene's own (a uniform mesh).
+fn mesh_ladder(
+    name: &'static str,
+    varies: &'static str,
+    meshes: &[(usize, usize)],
+    wall_ratio: f64,
+    own: (usize, usize),
+) -> Ladder {
+    Ladder {
+        name,
+        varies,
+        levels: meshes
+            .iter()
+            .map(|&(nx, ny)| {
+                let mut mesh = json!({ "elements_along": nx, "elements_across": ny, "refinement": 1 });
+                if wall_ratio != 1.0 {
+                    mesh["grading"] = json!({ "wall_ratio": wall_ratio });
+                }
+                (format!("{nx} x {ny}"), json!({ "numerics.mesh": mesh }))
+            })
+            .collect(),
+        base: meshes.iter().position(|&m| m == own),
+        reference: None,
+    }
 }
 
 /// What one run gave.
@@ -103,6 +136,8 @@ struct Run {
     wall_time_s: f64,
     steps: u64,
     factorisations: u64,
+    /// The run's heap peak (MiB), NaN when its folder has no record of it.
+    peak_heap_mib: f64,
     error_pct: f64,
 }
 
@@ -130,6 +165,7 @@ pub fn accuracy(
     end_time_s: Option<f64>,
     out: Option<PathBuf>,
     jobs: Option<usize>,
+    report_only: bool,
 ) -> anyhow::Result<ExitCode> {
     let scene = super::find_asset(&Path::new("assets/scenes").join(format!("{case}.json")))?;
     let out = out.unwrap_or_else(|| Path::new("runs").join(format!("study-accuracy-{case}")));
@@ -142,7 +178,16 @@ pub fn accuracy(
     };
     let fraction = own.capsules.first().map_or(f64::NAN, |c| c.points.max_segment_fraction);
     let ladders = ladders(quick, dt_s, fraction, own.numerics.mesh.elements());
+    // The presets first: their wall times are what the page shows, so they run while the machine is quietest.
     let mut cases = Vec::new();
+    for p in presets::presets(quick) {
+        let (name, overrides) = presets::case(p);
+        cases.push(json!({ "name": name, "scene": scene, "overrides": overrides }));
+    }
+    if !quick {
+        let (name, overrides) = presets::diagonal_middle();
+        cases.push(json!({ "name": name, "scene": scene, "overrides": overrides }));
+    }
     for l in &ladders {
         for (k, (_, overrides)) in l.levels.iter().enumerate() {
             cases.push(json!({ "name": format!("{}-{}", l.name, k + 1), "scene": scene, "overrides": overrides }));
@@ -152,7 +197,7 @@ pub fn accuracy(
         "version": 1,
         "name": format!("accuracy-{case}"),
         "description": format!(
-            "What accuracy costs for {case}: ladders of the time step, the membrane's point spacing and the mesh, \
+            "What accuracy costs for {case}: ladders of the time step, the membrane's point spacing, the uniform and the graded mesh, \
              each halved from its coarsest level{}.",
             end_time_s.or(quick.then_some(QUICK_END_TIME_S)).map_or(String::new(), |t| format!(", to {t} s"))
         ),
@@ -161,13 +206,8 @@ pub fn accuracy(
     let sweep_path = out.join("accuracy-sweep.json");
     std::fs::write(&sweep_path, serde_json::to_string_pretty(&sweep)?)?;
     let end_time_s = end_time_s.or(quick.then_some(QUICK_END_TIME_S));
-    let code = super::sweep::sweep(SweepArgs {
-        sweep: sweep_path,
-        out: Some(out.clone()),
-        jobs,
-        end_time_s,
-        report_only: false,
-    })?;
+    let code =
+        super::sweep::sweep(SweepArgs { sweep: sweep_path, out: Some(out.clone()), jobs, end_time_s, report_only })?;
     if code == ExitCode::from(2) || code == ExitCode::from(1) {
         return Ok(code);
     }
@@ -180,16 +220,64 @@ pub fn accuracy(
             these.push(read_run(&out, l.name, label, &format!("{}-{}", l.name, k + 1))?);
         }
         let estimate = estimate(&these);
+        let against = l
+            .reference
+            .and_then(|name| ladders.iter().position(|o| o.name == name))
+            .and_then(|k| estimates.get(k))
+            .map_or(estimate.peak_dp_pa, |e: &Estimate| e.peak_dp_pa);
         for r in &mut these {
-            r.error_pct = 100.0 * (r.peak_dp_pa / estimate.peak_dp_pa - 1.0).abs();
+            r.error_pct = 100.0 * (r.peak_dp_pa / against - 1.0).abs();
         }
         runs.extend(these);
         estimates.push(estimate);
     }
+    let mut preset_runs = Vec::new();
+    for p in presets::presets(quick) {
+        preset_runs.push(read_run(&out, "presets", p.name(), &presets::case(p).0)?);
+    }
+    let converged = if quick {
+        presets::converged_quick(&runs)
+    } else {
+        let middle = read_run(&out, "diagonal", "52 x 13, 2.5 ms", &presets::diagonal_middle().0)?;
+        let converged = match (preset_runs.first(), preset_runs.last()) {
+            (Some(draft), Some(reference)) => presets::converged_on_the_diagonal(draft, &middle, reference),
+            _ => (f64::NAN, "no presets".into()),
+        };
+        preset_runs.push(middle);
+        converged
+    };
+    for mut run in preset_runs {
+        run.error_pct = 100.0 * (run.peak_dp_pa / converged.0 - 1.0).abs();
+        runs.push(run);
+    }
+    let simulated_s = end_time_s.unwrap_or(own.numerics.end_time_s);
+    let command = format!(
+        "capflow study accuracy --case {case}{}",
+        match (quick, end_time_s) {
+            (true, _) => " --quick".to_string(),
+            (false, Some(t)) => format!(" --end-time-s {t}"),
+            (false, None) => String::new(),
+        }
+    );
+    let table = presets::table(case, command, simulated_s, converged, &runs);
+    let table_json = serde_json::to_string_pretty(&table)? + "\n";
+    std::fs::write(out.join("presets.json"), &table_json)?;
+    if !quick {
+        // The full study's measurements are the ones the page and the README show.
+        let assets = scene.parent().and_then(Path::parent).map(|a| a.join("presets.json"));
+        if let Some(path) = assets {
+            std::fs::write(&path, &table_json).with_context(|| format!("cannot write {}", path.display()))?;
+            eprintln!("presets written to {}", path.display());
+        }
+    }
     write_csv(&out.join("accuracy.csv"), &runs)?;
-    std::fs::write(out.join("accuracy.md"), report(case, quick, end_time_s, &ladders, &runs, &estimates))?;
+    let mut md = report(case, quick, end_time_s, &ladders, &runs, &estimates);
+    if let Some(at) = md.find("## Pareto front") {
+        md.insert_str(at, &presets::report(&table));
+    }
+    std::fs::write(out.join("accuracy.md"), md)?;
     std::fs::write(out.join("accuracy.svg"), figure(case, &ladders, &runs)?)?;
-    eprintln!("written to {}: accuracy.md, accuracy.csv, accuracy.svg", out.display());
+    eprintln!("written to {}: accuracy.md, accuracy.csv, accuracy.svg, presets.json", out.display());
     // A study reports the runs that fail (that is what it is for); its own files are what it must write.
     Ok(ExitCode::SUCCESS)
 }
@@ -243,6 +331,9 @@ fn read_run(out: &Path, ladder: &'static str, level: &str, case: &str) -> anyhow
         wall_time_s: num(&summary["wall_time_s"]),
         steps: summary["steps"].as_u64().unwrap_or(0),
         factorisations: summary["counters"]["numeric_factorisations"].as_u64().unwrap_or(0),
+        peak_heap_mib: super::sweep::results::read_case(&dir, case)
+            .peak_heap_bytes
+            .map_or(f64::NAN, |b| b as f64 / (1024.0 * 1024.0)),
         error_pct: f64::NAN,
     })
 }
@@ -256,12 +347,12 @@ fn csv_rows(path: &Path) -> anyhow::Result<Vec<Vec<String>>> {
 fn write_csv(path: &Path, runs: &[Run]) -> anyhow::Result<()> {
     let mut s = String::from(
         "ladder,level,case,status,peak_dp_pa,peak_time_s,final_centroid_x_mm,dp_at_0.3_s_pa,peak_error_pct,\
-         wall_time_s,steps,numeric_factorisations\n",
+         wall_time_s,steps,numeric_factorisations,peak_heap_mib\n",
     );
     for r in runs {
         writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.ladder,
             r.level,
             r.case,
@@ -273,7 +364,8 @@ fn write_csv(path: &Path, runs: &[Run]) -> anyhow::Result<()> {
             r.error_pct,
             r.wall_time_s,
             r.steps,
-            r.factorisations
+            r.factorisations,
+            r.peak_heap_mib
         )?;
     }
     std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
@@ -319,13 +411,13 @@ fn report(
         let _ = writeln!(
             s,
             "| level | status | peak dp (Pa) | at t (s) | final centroid x (mm) | dp at {DP_PROBE_TIME_S} s (Pa) | \
-             peak error (%) | wall (s) | steps | factorisations |"
+             peak error (%) | wall (s) | steps | factorisations | peak heap (MiB) |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
         for r in runs.iter().filter(|r| r.ladder == l.name) {
             let _ = writeln!(
                 s,
-                "| {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.2} | {:.1} | {} | {} |",
+                "| {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.2} | {:.1} | {} | {} | {:.1} |",
                 r.level,
                 r.status,
                 r.peak_dp_pa,
@@ -335,8 +427,19 @@ fn report(
                 r.error_pct,
                 r.wall_time_s,
                 r.steps,
-                r.factorisations
+                r.factorisations,
+                r.peak_heap_mib
             );
+        }
+        let referenced = l.reference.and_then(|name| ladders.iter().position(|o| o.name == name));
+        if let Some(k) = referenced {
+            let _ = writeln!(
+                s,
+                "\nErrors against the {} ladder's estimate of the peak, {:.4} Pa: the graded meshes' own three levels \
+                 are not all in the asymptotic range.\n",
+                ladders[k].name, estimates[k].peak_dp_pa
+            );
+            continue;
         }
         match e.order {
             Some(p) => {
@@ -400,7 +503,9 @@ fn report(
 /// Error against wall time, log-log: one line per ladder, the Pareto front dashed.
 fn figure(case: &str, ladders: &[Ladder], runs: &[Run]) -> anyhow::Result<String> {
     const SIZE: (u32, u32) = (1000, 620);
-    const COLOURS: [RGBColor; 3] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44)];
+    const COLOURS: [RGBColor; 4] =
+        [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
+    const PRESETS: RGBColor = RGBColor(255, 127, 14);
     // A run at the estimate itself has no error to draw on a log axis.
     let drawn = |r: &&Run| r.error_pct.is_finite() && r.error_pct > 0.0 && r.wall_time_s > 0.0;
     let points: Vec<&Run> = runs.iter().filter(drawn).collect();
@@ -424,6 +529,13 @@ fn figure(case: &str, ladders: &[Ladder], runs: &[Run]) -> anyhow::Result<String
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3)));
             chart.draw_series(series.iter().map(|&p| Circle::new(p, 5, colour.filled())))?;
         }
+        // The presets' errors are against the converged value, mesh and step together.
+        let presets: Vec<(f64, f64)> =
+            points.iter().filter(|r| r.ladder == "presets").map(|r| (r.wall_time_s, r.error_pct)).collect();
+        chart
+            .draw_series(presets.iter().map(|&p| TriangleMarker::new(p, 8, PRESETS.filled())))?
+            .label("presets (against the converged value)")
+            .legend(|(x, y)| TriangleMarker::new((x + 12, y), 6, PRESETS.filled()));
         let front: Vec<(f64, f64)> =
             pareto_front(runs).iter().filter(|r| drawn(r)).map(|r| (r.wall_time_s, r.error_pct)).collect();
         chart

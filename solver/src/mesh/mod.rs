@@ -8,6 +8,16 @@
 //! Node `(i, j)` (column `i` along the channel, row `j` across, from the lower wall) has the index
 //! `i + (2 nx + 1) j`. Element `(ex, ey)` has the index `ex + nx ey` and owns nodes `i = 2 ex + a`,
 //! `j = 2 ey + b`, `a, b` in `0..3`, numbered locally `a + 3 b` as in [`crate::fem::element`].
+//!
+//! The grid on the rectangle need not be uniform: [`grading`] packs the node columns towards the throat and the
+//! rows towards the walls. Every node column is still a vertical line `x = x_i` and every node row a curve
+//! `s = s_j`, so the map of an element is `(xi, eta) -> (X(xi), H(xi) S(eta))` with `X`, `H`, `S` the quadratic
+//! interpolants of the element's node abscissae, wall half-heights and relative heights; point location keeps a
+//! closed form ([`Mesh::column_of`], [`Mesh::row_of`]).
+
+pub mod grading;
+
+pub use grading::Grading;
 
 use crate::fem::element::{map_point, Q2_NODES};
 use crate::geometry::ChannelGeometry;
@@ -38,21 +48,64 @@ pub struct Mesh {
     pub nodes: Vec<[f64; 2]>,
     /// The nine nodes of each element, in local lexicographic order.
     pub elements: Vec<[usize; Q2_NODES]>,
+    /// How the grid is graded ([`Grading::UNIFORM`] for the uniform mesh).
+    pub grading: Grading,
+    /// The abscissa of each node column (m), `2 nx + 1` of them.
+    pub columns_x: Vec<f64>,
+    /// The relative height `s = y / h(x)` of each node row, `2 ny + 1` of them, from -1 to 1.
+    pub rows_s: Vec<f64>,
+}
+
+/// The reference coordinate `t` in `[-1, 1]` at which the quadratic through `(-1, v0), (0, v1), (1, v2)` takes
+/// the value `v`, for values that increase along the element (the root near the affine one).
+fn inverse_quadratic(v: [f64; 3], value: f64) -> f64 {
+    let a = 0.5 * (v[0] + v[2]) - v[1];
+    let b = 0.5 * (v[2] - v[0]);
+    let d = value - v[1];
+    if a.abs() <= 1e-12 * b.abs() {
+        d / b
+    } else {
+        // The form without cancellation of `(-b + sqrt(b^2 + 4 a d)) / (2 a)`.
+        2.0 * d / (b + (b * b + 4.0 * a * d).max(0.0).sqrt())
+    }
+}
+
+/// The interval `k` of `0..n` (clamped) of the even-indexed breakpoints `nodes[2 k] <= value <= nodes[2 k + 2]`.
+fn interval_of(nodes: &[f64], n: usize, value: f64) -> usize {
+    // The first breakpoint above `value`, less one.
+    let (mut lo, mut hi) = (0, n);
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        if nodes[2 * mid + 2] <= value {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo.min(n - 1)
 }
 
 impl Mesh {
-    /// Builds the `nx x ny` mesh of `geometry`.
+    /// Builds the uniform `nx x ny` mesh of `geometry`.
     ///
     /// # Panics
     /// If `nx` or `ny` is zero (the scene's validation rules this out).
     pub fn channel(geometry: &ChannelGeometry, nx: usize, ny: usize) -> Self {
+        Mesh::graded(geometry, nx, ny, Grading::UNIFORM)
+    }
+
+    /// Builds the `nx x ny` mesh of `geometry` graded by `grading`.
+    ///
+    /// # Panics
+    /// If `nx` or `ny` is zero (the scene's validation rules this out).
+    pub fn graded(geometry: &ChannelGeometry, nx: usize, ny: usize, grading: Grading) -> Self {
         assert!(nx > 0 && ny > 0, "a mesh needs at least one element each way");
         let (cols, rows) = (2 * nx + 1, 2 * ny + 1);
+        let columns_x = grading.node_columns(geometry, cols);
+        let rows_s = grading.node_rows(rows);
         let mut nodes = Vec::with_capacity(cols * rows);
-        for j in 0..rows {
-            let s = -1.0 + 2.0 * j as f64 / (rows - 1) as f64;
-            for i in 0..cols {
-                let x = geometry.length_m * i as f64 / (cols - 1) as f64;
+        for &s in &rows_s {
+            for &x in &columns_x {
                 nodes.push([x, s * geometry.half_height_m(x)]);
             }
         }
@@ -68,7 +121,57 @@ impl Mesh {
                 elements.push(e);
             }
         }
-        Mesh { geometry: *geometry, nx, ny, nodes, elements }
+        Mesh { geometry: *geometry, nx, ny, nodes, elements, grading, columns_x, rows_s }
+    }
+
+    /// The column of elements holding abscissa `x` (m; clamped to the mesh) and the reference `xi` there.
+    pub fn column_of(&self, x: f64) -> (usize, f64) {
+        if self.grading.throat_ratio == 1.0 {
+            // The uniform grid's closed form, as the runs before grading measured it.
+            let t = x / self.geometry.length_m * self.nx as f64;
+            let ex = (t.floor().max(0.0) as usize).min(self.nx - 1);
+            return (ex, 2.0 * (t - ex as f64) - 1.0);
+        }
+        let ex = interval_of(&self.columns_x, self.nx, x);
+        let c = &self.columns_x[2 * ex..2 * ex + 3];
+        (ex, inverse_quadratic([c[0], c[1], c[2]], x))
+    }
+
+    /// The row of elements holding relative height `s = y / H` (clamped to the mesh) and the reference `eta`.
+    pub fn row_of(&self, s: f64) -> (usize, f64) {
+        if self.grading.wall_ratio == 1.0 {
+            let t = 0.5 * (s + 1.0) * self.ny as f64;
+            let ey = (t.floor().max(0.0) as usize).min(self.ny - 1);
+            return (ey, 2.0 * (t - ey as f64) - 1.0);
+        }
+        let ey = interval_of(&self.rows_s, self.ny, s);
+        let r = &self.rows_s[2 * ey..2 * ey + 3];
+        (ey, inverse_quadratic([r[0], r[1], r[2]], s))
+    }
+
+    /// The number of rows of the wall row's height that would fill the channel's height: `ny` on the uniform
+    /// mesh. Lengths "in element heights" next to a wall (the wall repulsion's range, the margin of a confined
+    /// point) are in heights of the row at the wall.
+    pub fn wall_rows(&self) -> f64 {
+        if self.grading.wall_ratio == 1.0 {
+            self.ny as f64
+        } else {
+            2.0 / (self.rows_s[2] - self.rows_s[0])
+        }
+    }
+
+    /// The width of the last column of elements, at the outlet (m).
+    pub fn last_column_width(&self) -> f64 {
+        if self.grading.throat_ratio == 1.0 {
+            self.geometry.length_m / self.nx as f64
+        } else {
+            self.geometry.length_m - self.columns_x[2 * self.nx - 2]
+        }
+    }
+
+    /// The width of column `ex` of elements (m).
+    pub fn column_width(&self, ex: usize) -> f64 {
+        self.columns_x[2 * ex + 2] - self.columns_x[2 * ex]
     }
 
     /// Number of nodes in a row along the channel, `2 nx + 1`.
