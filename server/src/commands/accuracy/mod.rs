@@ -24,7 +24,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// The time at which each run's pressure drop is also compared (s): C4's capsule entering the throat.
+/// The time at which each run's pressure drop is also compared (s): C4's capsule entering the throat. The
+/// columns' names in [`COLUMNS`] say it.
 const DP_PROBE_TIME_S: f64 = 0.3;
 
 /// The graded ladder's rows at the axis over its rows at the walls: C4's peak on the paper mesh's counts is
@@ -251,15 +252,7 @@ pub fn accuracy(
         runs.push(run);
     }
     let simulated_s = end_time_s.unwrap_or(own.numerics.end_time_s);
-    let command = format!(
-        "capflow study accuracy --case {case}{}",
-        match (quick, end_time_s) {
-            (true, _) => " --quick".to_string(),
-            (false, Some(t)) => format!(" --end-time-s {t}"),
-            (false, None) => String::new(),
-        }
-    );
-    let table = presets::table(case, command, simulated_s, converged, &runs);
+    let table = presets::table(case, command(case, quick, end_time_s), simulated_s, converged, &runs);
     let table_json = serde_json::to_string_pretty(&table)? + "\n";
     std::fs::write(out.join("presets.json"), &table_json)?;
     if !quick {
@@ -344,29 +337,58 @@ fn csv_rows(path: &Path) -> anyhow::Result<Vec<Vec<String>>> {
     Ok(text.lines().map(|l| l.split(',').map(str::to_string).collect()).collect())
 }
 
+/// The command line that runs this study again.
+fn command(case: &str, quick: bool, end_time_s: Option<f64>) -> String {
+    let how = match (quick, end_time_s) {
+        (true, _) => " --quick".to_string(),
+        (false, Some(t)) => format!(" --end-time-s {t}"),
+        (false, None) => String::new(),
+    };
+    format!("capflow study accuracy --case {case}{how}")
+}
+
+/// A column's value of a run: at full precision (`false`) or as the report's table shows it (`true`).
+type Cell = fn(&Run, bool) -> String;
+
+/// The per-run columns of `accuracy.csv` (after `ladder`) and of the report's ladder tables: the CSV name
+/// (units in the name), the Markdown heading, and the value at full precision (`false`) or as the table shows
+/// it (`true`).
+const COLUMNS: [(&str, &str, Cell); 12] = [
+    ("level", "level", |r, _| r.level.clone()),
+    ("case", "", |r, _| r.case.clone()),
+    ("status", "status", |r, _| r.status.clone()),
+    ("peak_dp_pa", "peak dp (Pa)", |r, t| fixed(r.peak_dp_pa, t, 4)),
+    ("peak_time_s", "at t (s)", |r, t| fixed(r.peak_time_s, t, 4)),
+    ("final_centroid_x_mm", "final centroid x (mm)", |r, t| fixed(r.centroid_x_mm, t, 4)),
+    ("dp_at_0.3_s_pa", "dp at 0.3 s (Pa)", |r, t| fixed(r.dp_probe_pa, t, 4)),
+    ("peak_error_pct", "peak error (%)", |r, t| fixed(r.error_pct, t, 2)),
+    ("wall_time_s", "wall (s)", |r, t| fixed(r.wall_time_s, t, 1)),
+    ("steps", "steps", |r, _| r.steps.to_string()),
+    ("numeric_factorisations", "factorisations", |r, _| r.factorisations.to_string()),
+    ("peak_heap_mib", "peak heap (MiB)", |r, t| fixed(r.peak_heap_mib, t, 1)),
+];
+
+/// `v` at full precision, or with `digits` decimals for a table.
+fn fixed(v: f64, table: bool, digits: usize) -> String {
+    if table {
+        format!("{v:.digits$}")
+    } else {
+        v.to_string()
+    }
+}
+
 fn write_csv(path: &Path, runs: &[Run]) -> anyhow::Result<()> {
-    let mut s = String::from(
-        "ladder,level,case,status,peak_dp_pa,peak_time_s,final_centroid_x_mm,dp_at_0.3_s_pa,peak_error_pct,\
-         wall_time_s,steps,numeric_factorisations,peak_heap_mib\n",
-    );
+    let mut s = String::from("ladder");
+    for (csv, _, _) in COLUMNS {
+        let _ = write!(s, ",{csv}");
+    }
+    s.push('\n');
     for r in runs {
-        writeln!(
-            s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.ladder,
-            r.level,
-            r.case,
-            r.status,
-            r.peak_dp_pa,
-            r.peak_time_s,
-            r.centroid_x_mm,
-            r.dp_probe_pa,
-            r.error_pct,
-            r.wall_time_s,
-            r.steps,
-            r.factorisations,
-            r.peak_heap_mib
-        )?;
+        s.push_str(r.ladder);
+        for (_, _, value) in COLUMNS {
+            let _ = write!(s, ",{}", value(r, false));
+        }
+        s.push('\n');
     }
     std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
 }
@@ -398,38 +420,19 @@ fn report(
         "Each ladder halves one setting from its coarsest level, the others at the scene's{}. The error of each \
          run's peak dp is against its ladder's Richardson estimate from the finest three levels (or, where the \
          differences do not shrink, against the finest level). Wall times are of one core each, with the runs \
-         sharing the machine. Command: `capflow study accuracy --case {case}{}`.\n",
+         sharing the machine. Command: `{}`.\n",
         end_time_s.map_or(String::new(), |t| format!("; every run to {t} s")),
-        match (quick, end_time_s) {
-            (true, _) => " --quick".to_string(),
-            (false, Some(t)) => format!(" --end-time-s {t}"),
-            (false, None) => String::new(),
-        }
+        command(case, quick, end_time_s)
     );
     for (l, e) in ladders.iter().zip(estimates) {
         let _ = writeln!(s, "## {} ({})\n", l.name, l.varies);
-        let _ = writeln!(
-            s,
-            "| level | status | peak dp (Pa) | at t (s) | final centroid x (mm) | dp at {DP_PROBE_TIME_S} s (Pa) | \
-             peak error (%) | wall (s) | steps | factorisations | peak heap (MiB) |"
-        );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
+        // The table's columns: every per-run column but the case, which the ladder's level names.
+        let shown: Vec<_> = COLUMNS.iter().filter(|(_, md, _)| !md.is_empty()).collect();
+        let headings: Vec<&str> = shown.iter().map(|(_, md, _)| *md).collect();
+        let _ = writeln!(s, "| {} |\n|{}", headings.join(" | "), "---|".repeat(headings.len()));
         for r in runs.iter().filter(|r| r.ladder == l.name) {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.2} | {:.1} | {} | {} | {:.1} |",
-                r.level,
-                r.status,
-                r.peak_dp_pa,
-                r.peak_time_s,
-                r.centroid_x_mm,
-                r.dp_probe_pa,
-                r.error_pct,
-                r.wall_time_s,
-                r.steps,
-                r.factorisations,
-                r.peak_heap_mib
-            );
+            let cells: Vec<String> = shown.iter().map(|(_, _, value)| value(r, true)).collect();
+            let _ = writeln!(s, "| {} |", cells.join(" | "));
         }
         let referenced = l.reference.and_then(|name| ladders.iter().position(|o| o.name == name));
         if let Some(k) = referenced {
