@@ -258,6 +258,17 @@ fn the_cost_figure_puts_each_run_at_its_wall_time_and_error() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Runs `capflow study WHAT --quick --jobs 2 --out OUT` from the repository root, where the studies find
+/// `assets/`, and asserts that it succeeded.
+fn quick_study(what: &str, out: &Path) {
+    let o = Command::new(env!("CARGO_BIN_EXE_capflow"))
+        .current_dir(root())
+        .args(["study", what, "--quick", "--jobs", "2", "--out", out.to_str().unwrap()])
+        .output()
+        .expect("run capflow");
+    assert!(o.status.success(), "exit {:?}\n{}", o.status.code(), String::from_utf8_lossy(&o.stderr));
+}
+
 #[test]
 fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopped() {
     // `capflow study stability --quick`: the hard cases of assets/sweeps/stability.json to 0.5 s, past C4's
@@ -265,12 +276,7 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
     // non-finite number in the table.
     let dir = temp_dir("study");
     let out = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_capflow"))
-        .current_dir(root())
-        .args(["study", "stability", "--quick", "--jobs", "2", "--out", out.to_str().unwrap()])
-        .output()
-        .expect("run capflow");
-    assert!(o.status.success(), "exit {:?}\n{}", o.status.code(), String::from_utf8_lossy(&o.stderr));
+    quick_study("stability", &out);
     let (header, rows) = read_csv(&out.join("results.csv"));
     let sweep: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(root().join("assets/sweeps/stability.json")).unwrap()).unwrap();
@@ -321,15 +327,11 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
 fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
     // `capflow study accuracy --quick`: C4 to 0.45 s, past its peak, with the step (5 / 2.5 / 1.25 ms), the
     // membrane's point spacing (0.5 / 0.25 / 0.125 of an element) and the mesh (24 x 6 / 48 x 12 / 96 x 24,
-    // uniform and graded towards the walls) each halved. Measured 83 s on two cores.
+    // uniform and graded towards the walls) each halved, and the presets but `reference`. Measured 75 s on two
+    // cores (`capflow study accuracy --quick --jobs 2`).
     let dir = temp_dir("accuracy");
     let out = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_capflow"))
-        .current_dir(root())
-        .args(["study", "accuracy", "--quick", "--jobs", "2", "--out", out.to_str().unwrap()])
-        .output()
-        .expect("run capflow");
-    assert!(o.status.success(), "exit {:?}\n{}", o.status.code(), String::from_utf8_lossy(&o.stderr));
+    quick_study("accuracy", &out);
     let (header, rows) = read_csv(&out.join("accuracy.csv"));
     assert_eq!(rows.len(), 16, "four ladders of three levels and four presets");
     let report = std::fs::read_to_string(out.join("accuracy.md")).unwrap();
