@@ -185,21 +185,26 @@ fn the_zip_of_a_deleted_run_is_404_json_never_500() {
     check_zip_answer(status, &body, &runs[1]);
     let v: Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(v["errors"][0]["message"], "the run's folder has been deleted");
-    // During the delete: downloads on another thread until the run is gone, the delete in between.
+    // During the delete: downloads on another thread until the run is gone, the delete in between. The
+    // delete waits for the first download to be answered, not for a fixed time, so that on a loaded machine the
+    // delete cannot come before any download has begun.
+    let shared = &server;
     for id in &runs[2..] {
         let answers = std::thread::scope(|scope| {
-            let downloads = scope.spawn(|| {
+            let (first_answered, wait_for_first) = std::sync::mpsc::channel();
+            let downloads = scope.spawn(move || {
                 let mut answers = Vec::new();
                 loop {
-                    let (status, body) = server.get_bytes(&format!("api/runs/{id}/run.zip"));
+                    let (status, body) = shared.get_bytes(&format!("api/runs/{id}/run.zip"));
                     check_zip_answer(status, &body, id);
                     answers.push(status);
+                    let _ = first_answered.send(());
                     if status == 404 {
                         return answers;
                     }
                 }
             });
-            std::thread::sleep(Duration::from_millis(30));
+            wait_for_first.recv().unwrap();
             assert_eq!(server.delete(&format!("api/runs/{id}")).0, 204);
             downloads.join().unwrap()
         });
