@@ -195,8 +195,18 @@ async fn the_mesh_once_then_frames_that_fit_it_and_advance_in_time() {
         let r = 0.35;
         let exact = capsule.points as f64 / 2.0 * r * r * (2.0 * std::f64::consts::PI / capsule.points as f64).sin();
         assert!((area - exact).abs() < 1e-2 * exact, "{area} vs {exact}");
-        let cx = c.iter().step_by(2).map(|&x| f64::from(x)).sum::<f64>() / capsule.points as f64;
-        assert!((cx - capsule.centroid_mm[0]).abs() < 1e-3, "{cx} vs {:?}", capsule.centroid_mm);
+        // The centroid of the enclosed region (not the points' mean: the points are spaced unevenly where the
+        // membrane has been refined), from the streamed f32 outline: equal to the f32 rounding's 1e-6 mm or so.
+        let n = capsule.points;
+        let cx = (0..n)
+            .map(|k| {
+                let (a, b) = (k, (k + 1) % n);
+                let [xa, ya, xb, yb] = [c[2 * a], c[2 * a + 1], c[2 * b], c[2 * b + 1]].map(f64::from);
+                (xa + xb) * (xa * yb - xb * ya)
+            })
+            .sum::<f64>()
+            / (6.0 * area);
+        assert!((cx - capsule.centroid_mm[0]).abs() < 1e-4, "{cx} vs {:?}", capsule.centroid_mm);
         assert!(capsule.pressure_inside_pa.is_none() || capsule.pressure_inside_pa.unwrap().is_finite());
     }
 }
