@@ -49,9 +49,9 @@ struct Ladder {
     reference: Option<&'static str>,
 }
 
-/// The ladders, coarsest level first, for a scene whose own step is `dt_s` (fixed, if it is), point spacing `fraction` and mesh
-/// `elements`.
-fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usize)) -> Vec<Ladder> {
+/// The ladders, coarsest level first, for a scene whose own step is `dt_s` (fixed, if it is), point spacing
+/// `fraction`, and mesh `elements` graded `wall_ratio` towards the walls.
+fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usize), wall_ratio: f64) -> Vec<Ladder> {
     // Quick starts at 5 ms: 10 / 5 / 2.5 ms are not yet in the asymptotic range (C4: differences 2.31, 1.37,
     // 0.36 Pa down to 1.25 ms).
     let steps: &[f64] = if quick { &[0.005, 0.0025, 0.00125] } else { &[0.01, 0.005, 0.0025, 0.00125] };
@@ -82,7 +82,7 @@ fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usiz
             base: fractions.iter().position(|&f| f == fraction),
             reference: None,
         },
-        mesh_ladder("mesh", "numerics.mesh elements (along x across), uniform", meshes, 1.0, elements),
+        mesh_ladder("mesh", "numerics.mesh elements (along x across), uniform", meshes, 1.0, (elements, wall_ratio)),
         Ladder {
             reference: Some("mesh"),
             ..mesh_ladder(
@@ -91,20 +91,20 @@ fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usiz
                  uniform meshes' estimate",
                 meshes,
                 GRADED_WALL_RATIO,
-                (0, 0),
+                (elements, wall_ratio),
             )
         },
     ]
 }
 
-/// A ladder of meshes `meshes` graded `wall_ratio` towards the walls; the level with `own` elements is the
-/// scene's own (a uniform mesh).
+/// A ladder of meshes `meshes` graded `wall_ratio` towards the walls; the level with the elements and grading
+/// of `own` is the scene's own.
 fn mesh_ladder(
     name: &'static str,
     varies: &'static str,
     meshes: &[(usize, usize)],
     wall_ratio: f64,
-    own: (usize, usize),
+    own: ((usize, usize), f64),
 ) -> Ladder {
     Ladder {
         name,
@@ -119,7 +119,7 @@ fn mesh_ladder(
                 (format!("{nx} x {ny}"), json!({ "numerics.mesh": mesh }))
             })
             .collect(),
-        base: meshes.iter().position(|&m| m == own),
+        base: meshes.iter().position(|&m| (m, wall_ratio) == own),
         reference: None,
     }
 }
@@ -178,7 +178,7 @@ pub fn accuracy(
         capflow_solver::scene::TimeStepSpec::Adaptive { .. } => None,
     };
     let fraction = own.capsules.first().map_or(f64::NAN, |c| c.points.max_segment_fraction);
-    let ladders = ladders(quick, dt_s, fraction, own.numerics.mesh.elements());
+    let ladders = ladders(quick, dt_s, fraction, own.numerics.mesh.elements(), own.numerics.mesh.grading.wall_ratio);
     // The presets first: their wall times are what the page shows, so they run while the machine is quietest.
     let mut cases = Vec::new();
     for p in presets::presets(quick) {
