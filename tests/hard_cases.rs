@@ -93,6 +93,17 @@ fn the_explicit_coupling_at_a_large_step_fails_and_names_its_step_limit() {
     assert!(all_finite(&records));
     // Only accepted steps are logged: each is a 5 ms step or one of its halves, none past the failure.
     assert!(records.iter().all(|r| r.time_s <= outcome.time_s + 1e-12));
+    // Every refused try is in the summary, with where it started, its size (the 5 ms step or one of its six
+    // halvings) and its cause, the last one the failure's own.
+    let refused = &outcome.refused_steps;
+    assert_eq!(refused.len() as u64, outcome.counters.steps_rejected, "{refused:?}");
+    for r in refused {
+        let halvings = (5e-3 / r.dt_s).log2();
+        assert!((halvings - halvings.round()).abs() < 1e-9 && (0.0..=6.0).contains(&halvings), "{r:?}");
+        assert!(r.time_s <= outcome.time_s + 1e-12 && r.cause.contains("mu h / E"), "{r:?}");
+    }
+    let last = refused.last().expect("refused tries");
+    assert!((last.dt_s - 5e-3 / 64.0).abs() < 1e-15 && outcome.reason.contains(&last.cause), "{last:?}");
 }
 
 #[test]

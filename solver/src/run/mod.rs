@@ -20,7 +20,7 @@ pub mod step;
 
 pub use checkpoint::{Checkpoint, CheckpointError, CheckpointHead, CHECKPOINT_FILE};
 pub use outcome::{through_flow_warnings, CapsuleSummary, Observer, RunError, RunOutcome, RunStatus, StepRecord};
-pub use statistics::RunStatistics;
+pub use statistics::{Refusal, RunStatistics, REFUSALS_KEPT, TRAIL_WINDOW_S};
 
 use crate::coupling::{Capsule, CapsuleDiagnostics, CoupledStep};
 use crate::fluid::time::{History, StepController};
@@ -33,9 +33,15 @@ use crate::scene::{NonlinearScheme, Scene, TimeStepSpec};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// The fraction of the mean inflow velocity below which a capsule's centroid counts as at rest at the end of a
-/// run ([`RunOutcome::warnings`]).
+/// The fraction of the mean inflow velocity below which a capsule's centroid speed counts as at rest at the end
+/// of a run shorter than [`statistics::TRAIL_WINDOW_S`] ([`RunOutcome::warnings`]).
 pub const STALLED_FRACTION: f64 = 0.01;
+
+/// The fraction of the mean inflow velocity below which a capsule's mean speed along the channel over the last
+/// [`statistics::TRAIL_WINDOW_S`] counts as at rest. A capsule carried by the flow moves at about the mean
+/// inflow velocity or faster (C4 and the stability study's moving cases end at 1.06-1.38 times it); E = 10 N/m
+/// held at the throat's exit of a mesh graded 3:1 towards the walls drifted at 0.8% of it.
+pub const STALLED_TRAIL_FRACTION: f64 = 0.05;
 
 /// A running simulation of one scene.
 pub struct Simulation {
@@ -309,6 +315,7 @@ impl Simulation {
                 })
                 .collect(),
             warnings: Vec::new(),
+            refused_steps: self.stats.refusals.clone(),
         };
         let height = self.fluid.problem.mesh.geometry.height_m;
         let flow_rate = self.scene.inflow.mean_velocity_m_per_s(height) * height;
@@ -317,11 +324,15 @@ impl Simulation {
         outcome
     }
 
-    /// A warning for each capsule that ends the run at rest while the inflow goes on: its centroid moving at
-    /// less than [`STALLED_FRACTION`] of the mean inflow velocity. Nothing in a channel flow holds a capsule
-    /// still but the walls (the contact repulsion at the throat) or the fluid leaking through it, so such an end
-    /// is not a passage: C5 at 1.25 ms steps without the tangential relaxation came to rest at the throat's exit
-    /// at 0.75 s, dp 15 times the no-capsule value, and the run said `completed`.
+    /// A warning for each capsule that ends the run at rest while the inflow goes on: its mean speed along the
+    /// channel over the last [`statistics::TRAIL_WINDOW_S`] below [`STALLED_TRAIL_FRACTION`] of the mean inflow
+    /// velocity (or, in a run shorter than that, its centroid's speed below [`STALLED_FRACTION`] of it). Nothing
+    /// in a channel flow holds a capsule still but the walls (the contact repulsion at the throat) or the fluid
+    /// leaking through it, so such an end is not a passage: C5 at 1.25 ms steps without the tangential
+    /// relaxation came to rest at the throat's exit at 0.75 s, dp 15 times the no-capsule value, and the run said
+    /// `completed`. The mean over a window and not the speed of the last step, as a held membrane can wobble: E =
+    /// 10 N/m at the throat's exit on rows graded 3:1 ended at 0.14 mm/s, 7% of the mean inflow, mostly across
+    /// the channel, having moved 1.6 um along it in its last 0.1 s.
     fn stalled_capsules(&self) -> Vec<String> {
         let mean = self.inflow_velocity(self.time()).abs();
         if mean.is_nan() || mean <= 0.0 || self.stats.steps < 2 {
@@ -329,22 +340,32 @@ impl Simulation {
         }
         self.capsule_diagnostics
             .iter()
-            .filter(|d| {
-                let v = d.centroid_velocity_m_per_s;
-                v[0].hypot(v[1]) < STALLED_FRACTION * mean
-            })
-            .map(|d| {
-                let v = d.centroid_velocity_m_per_s;
-                format!(
-                    "capsule {} is at rest at x = {:.4} mm at t = {:.4} s (its centroid moves at {:.3e} mm/s, the mean \
-                     inflow at {:.3} mm/s): the walls or a leak through its membrane hold it, so what the log shows \
-                     from where it stopped is not a passage",
+            .filter_map(|d| {
+                let how = match self.stats.trail_speed_m_per_s(d.capsule - 1) {
+                    Some(v) if v.abs() < STALLED_TRAIL_FRACTION * mean => format!(
+                        "its centroid moved at {:.3e} mm/s along the channel over the last {} s",
+                        v * 1e3,
+                        statistics::TRAIL_WINDOW_S
+                    ),
+                    Some(_) => return None,
+                    None => {
+                        let v = d.centroid_velocity_m_per_s;
+                        let speed = v[0].hypot(v[1]);
+                        if speed >= STALLED_FRACTION * mean {
+                            return None;
+                        }
+                        format!("its centroid moves at {:.3e} mm/s", speed * 1e3)
+                    }
+                };
+                Some(format!(
+                    "capsule {} is at rest at x = {:.4} mm at t = {:.4} s ({how}, the mean inflow at {:.3} mm/s): the \
+                     walls or a leak through its membrane hold it, so what the log shows from where it stopped is not \
+                     a passage",
                     d.capsule,
                     d.membrane.centroid_m[0] * 1e3,
                     self.time(),
-                    v[0].hypot(v[1]) * 1e3,
                     mean * 1e3
-                )
+                ))
             })
             .collect()
     }

@@ -3,7 +3,7 @@
 
 use crate::coupling::{CapsuleDiagnostics, Outside};
 use crate::plan::WorkCounters;
-use crate::run::Simulation;
+use crate::run::{Refusal, Simulation};
 use serde::{Deserialize, Serialize};
 
 /// Why a run could not go on.
@@ -139,6 +139,10 @@ pub struct RunOutcome {
     /// What makes the result doubtful although every step was accepted, each naming the setting to change.
     #[serde(default)]
     pub warnings: Vec<String>,
+    /// The latest refused tries at a step ([`crate::run::REFUSALS_KEPT`] at most): where, how
+    /// long, why. A step refused and tried again at half its size is here once per try.
+    #[serde(default)]
+    pub refused_steps: Vec<Refusal>,
 }
 
 /// The flow through a membrane, as a fraction of the channel's flow rate, beyond which a run warns: a capsule

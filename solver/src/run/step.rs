@@ -222,6 +222,7 @@ impl Simulation {
     fn retry_smaller(&mut self, trial: &Trial, cause: String) -> Result<(), RunError> {
         self.fluid.problem.counters.steps_rejected += 1;
         let cause = format!("{cause}{}{}", self.compression_hint(), self.limit_hints());
+        self.stats.refused(trial.t, trial.h, &cause);
         let next = 0.5 * trial.h;
         match (self.controller, self.plan.time_step.clone()) {
             (Some(ctrl), _) if next < ctrl.min_step_s => {
@@ -323,6 +324,11 @@ impl Simulation {
         let next = ctrl.next_step(trial.h, err);
         if !ctrl.accepts(err) {
             self.fluid.problem.counters.steps_rejected += 1;
+            self.stats.refused(
+                trial.t,
+                trial.h,
+                &format!("the local error {err:.3e} is above the tolerance {:.3e}", ctrl.tolerance),
+            );
             if trial.h <= ctrl.min_step_s * (1.0 + 1e-9) {
                 return Err(RunError::StepTooSmall {
                     t_s: trial.t,
