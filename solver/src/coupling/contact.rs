@@ -10,7 +10,7 @@
 //! open:
 //!
 //! ```text
-//! f(d) = (E / delta) (delta / d - 1)   for d < delta, 0 beyond       (force per unit membrane length, Pa)
+//! f(d) = (E / delta) (delta / d + d / delta - 2)   for d < delta, 0 beyond   (force per unit membrane length, Pa)
 //! ```
 //!
 //! `d` is the point's distance to the nearer wall (the vertical gap times the cosine of the wall's slope),
@@ -20,6 +20,13 @@
 //! `E` the membrane modulus, so that the repulsion balances the membrane's own Laplace pressures `E / r` at a
 //! fraction of `delta`. The force acts along the wall's normal, on the point's share of the membrane length;
 //! its Jacobian enters the implicit coupling, so it does not limit the time step.
+//!
+//! The term `d / delta - 2` makes the force and its slope both vanish at `d = delta`, so that a point crossing
+//! the edge of the range sees a smooth force. With the plain `delta / d - 1` the slope jumps from `-E / delta^2`
+//! to zero there; a stiff membrane (E = 10 N/m) held against the walls of a graded mesh crossed that edge back
+//! and forth within one step's Newton iterations, which then failed to converge and the step was refused again
+//! and again (measured: 16 refused tries and a capsule stuck at the throat's exit; with the smooth form none,
+//! and the capsule leaves). Near the wall, where the force matters, the two agree to `O(d / delta)`.
 
 use crate::geometry::ChannelGeometry;
 use crate::membrane::{JacobianBlock, Membrane};
@@ -138,11 +145,15 @@ impl WallContact {
             // bounded (the potential goes on linearly).
             let floor = 0.02 * fr.delta;
             let d = distance.max(floor);
-            let f = modulus / fr.delta * (fr.delta / d - 1.0) * fr.length;
+            let f = modulus / fr.delta * (fr.delta / d + d / fr.delta - 2.0) * fr.length;
             forces[k][0] += f * grad[0];
             forces[k][1] += f * grad[1];
             if let Some(j) = jacobian.as_deref_mut() {
-                let df = if distance < floor { 0.0 } else { -modulus / (d * d) * fr.length };
+                let df = if distance < floor {
+                    0.0
+                } else {
+                    modulus / fr.delta * (1.0 / fr.delta - fr.delta / (d * d)) * fr.length
+                };
                 let mut block = [[0.0; 2]; 2];
                 for r in 0..2 {
                     for c in 0..2 {
@@ -182,8 +193,8 @@ mod tests {
         c.add(&m, &frames, &mut f, Some(&mut j));
         assert_eq!(f[0], [0.0, 0.0]);
         assert_eq!(f[1], [0.0, 0.0]);
-        // f = E/delta (2 - 1) times the point's length share 0.2 mm: downwards, away from the wall.
-        let expected = 0.01 / delta * 0.2e-3;
+        // f = E/delta (2 + 1/2 - 2) times the point's length share 0.2 mm: downwards, away from the wall.
+        let expected = 0.01 / delta * 0.5 * 0.2e-3;
         assert!((f[2][1] + expected).abs() < 1e-12 * expected && f[2][0].abs() < 1e-18, "{:?}", f[2]);
         assert_eq!(j.len(), 2);
         // The Jacobian block is the derivative along the normal (central difference: error O(eps^2 / d^2)).
@@ -195,7 +206,7 @@ mod tests {
         let m3 = Membrane::with_law(through, StretchLaw::Paper { modulus_n_per_m: 0.01 }, 0.0, 0.0);
         let (mut f3, mut j3) = (vec![[0.0; 2]; 4], Vec::new());
         c.add(&m3, &frames, &mut f3, Some(&mut j3));
-        let floor = 0.01 / delta * (1.0 / 0.02 - 1.0) * 0.2e-3;
+        let floor = 0.01 / delta * (1.0 / 0.02 + 0.02 - 2.0) * 0.2e-3;
         assert!((f3[2][1] + floor).abs() < 1e-12 * floor, "{:?}", f3[2]);
         assert_eq!(j3.iter().find(|b| b.0 == 2).map(|b| b.2), Some([[0.0; 2]; 2]));
         // A range in metres is the same anywhere, whatever the elements: here a third of the one above.
