@@ -162,10 +162,10 @@ async fn the_no_capsule_reference_curves() {
         let dp: Vec<f64> = v["pressure_drop_pa"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
         assert_eq!(t.len(), dp.len());
         assert!(t.len() > 100 && t.windows(2).all(|w| w[1] > w[0]), "{query}");
-        // Settles to the steady no-capsule drop of the paper mesh; overshoots it during the ramp.
-        assert!((dp.last().unwrap() - 0.2365148).abs() < 1e-5, "{query}");
+        // Settles to the steady no-capsule drop of the scene's mesh (0.2365253 Pa, `capflow run assets/scenes/no-capsule.json`); overshoots it during the ramp.
+        assert!((dp.last().unwrap() - 0.2365253).abs() < 1e-5, "{query}");
         let (k, peak) = dp.iter().enumerate().fold((0, f64::MIN), |m, (k, &d)| if d > m.1 { (k, d) } else { m });
-        assert!(peak > 1.05 * 0.2365148, "{query}: peak {peak}");
+        assert!(peak > 1.05 * 0.2365253, "{query}: peak {peak}");
         peaks.push((t[k], peak));
     }
     assert_eq!(peaks[0], peaks[1], "parabolic is the default");
@@ -301,7 +301,7 @@ async fn a_run_from_creation_to_deletion() {
     assert_eq!(created.headers[header::LOCATION], "/api/runs/r-000001");
     assert!(matches!(info["status"].as_str().unwrap(), "running" | "completed"), "{info}");
     assert_eq!((info["modulus_n_per_m"].as_f64(), info["diameter_mm"].as_f64()), (Some(0.02), Some(0.7)));
-    assert_eq!((info["ramp"].as_str(), info["resolution"].as_str()), (Some("parabolic"), Some("paper")));
+    assert_eq!((info["ramp"].as_str(), info["resolution"].as_str()), (Some("parabolic"), Some("52x13")));
     assert_eq!(info["end_time_s"], 0.03);
     assert_eq!(info["name"], "short");
 
@@ -514,8 +514,8 @@ async fn defaults_are_c4s_values_and_their_upper_limits_are_enforced() {
         ("modulus_n_per_m", &c4["capsules"][0]["membrane"]["modulus_n_per_m"]),
         ("diameter_mm", &c4["capsules"][0]["shape"]["diameter_mm"]),
         ("ramp", &c4["inflow"]["ramp"]["kind"]),
-        // C4's paper mesh and 5 ms step are the `paper` preset.
-        ("preset", &serde_json::Value::from("paper")),
+        // C4's mesh (the paper's element counts, rows graded 4:1) and 5 ms step are the `standard` preset.
+        ("preset", &serde_json::Value::from("standard")),
         ("end_time_s", &c4["numerics"]["end_time_s"]),
         ("coupling", &c4["numerics"]["coupling"]),
     ];

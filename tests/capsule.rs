@@ -277,12 +277,13 @@ fn a_membrane_ten_times_stiffer_than_c5_runs_at_c1s_step() {
         last.dt_s, last.time_s, last.pressure_drop_pa, d.pressure_inside_pa - d.pressure_outside_pa, 1.0 / 0.35e-3, d.membrane.taylor_deformation, d.area_change_pct, d.restored_area_pct
     );
     assert!((last.time_s - 0.3).abs() < 1e-9);
-    // dp at 0.3 s (the capsule entering the throat), measured 1.8474 Pa with this test's command
-    // (`cargo test --release -p capflow-tests --test capsule stiffer`); asserted to 1%: the run is deterministic,
-    // and 1% is a tenth of the gap to C5 below, so a change to the coupling that moved it by more is a change
-    // of result, to look at, not round-off. (It was 1.3605 Pa before the plan put the grad-div term in the
-    // elements this membrane crosses: flow then crossed the membrane through those elements' divergence.)
-    assert!((last.pressure_drop_pa / 1.8474 - 1.0).abs() < 0.01, "dp {} Pa, measured 1.8474 Pa", last.pressure_drop_pa);
+    // dp at 0.3 s (the capsule entering the throat), measured 1.4763 Pa with this test's command
+    // (`cargo test --release -p capflow-tests --test capsule stiffer`) on the scene's rows graded 4:1; asserted
+    // to 1%: the run is deterministic, and 1% is a tenth of the gap to C5 below, so a change to the coupling that
+    // moved it by more is a change of result, to look at, not round-off. (1.8474 Pa on the paper's uniform
+    // mesh, 1.3586 Pa with the rows graded 3:1: at 0.3 s the stiff capsule is entering the throat, where the wall
+    // rows decide how close it comes.)
+    assert!((last.pressure_drop_pa / 1.4763 - 1.0).abs() < 0.01, "dp {} Pa, measured 1.4763 Pa", last.pressure_drop_pa);
     // And above C5's (E = 0.1 N/m) at the same time and step, measured 1.2647 Pa: a stiffer membrane deforms less
     // as it enters the throat, so it blocks more of it, the paper's ordering of C4 and C5.
     let (_, c5) = run_asset("c5.json", |v| {
@@ -431,12 +432,15 @@ fn a_slack_membrane_that_crumples_says_so_and_bending_rigidity_holds_it() {
     // the point spacing, and the same capsule passes the throat at 5 ms (measured with `capflow run`: tension
     // down to -0.029 N/m, the centroid at 2.12 mm at 0.59 s). So does the plan's small grad-div term in the
     // elements the membrane crosses (30 mu): with it and without the projection the capsule reaches 0.4 s. The
-    // failure path is tested without either.
+    // failure path is tested without either, on the paper's uniform mesh, where the membrane folds at 0.506 s
+    // (smallest tension -0.062 N/m; measured with `capflow run`). On the scene's rows graded towards the walls
+    // the same slack membrane passes the throat and runs to 0.8 s (24 refused steps on the way).
     let mut v = scene_json("c2.json");
+    set(&mut v, "numerics.mesh", json!({"resolution": "paper"}));
     v["capsules"][0]["membrane"]["law"] = json!("hookean");
     v["capsules"][0]["points"]["tangential_relaxation"] = json!(false);
     set(&mut v, "numerics.grad_div", json!(0.0));
-    set(&mut v, "numerics.end_time_s", json!(0.4));
+    set(&mut v, "numerics.end_time_s", json!(0.6));
     let mut sim = Simulation::new(scene(&v));
     let error = loop {
         match sim.step() {

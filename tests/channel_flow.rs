@@ -50,8 +50,13 @@ fn ramped_flow_settles_to_the_steady_pressure_drop() {
         // The overshoot is the inertia of the accelerating fluid: present, and small.
         assert!(out.peak_pressure_drop_pa > steady && out.peak_pressure_drop_pa < 1.2 * steady);
         assert!(out.peak_time_s < 0.2, "the overshoot comes during the ramp");
-        // Mass: the outlet carries the inlet's flow rate q = 2.0845 mm^2/s.
-        let q = sim.problem().outlet_flow_rate(sim.solution());
-        assert!((q - 2.0845e-6).abs() < 1e-10 * 2.0845e-6, "outlet flow rate {q:e} m^2/s");
+        // Mass: the outlet carries what the inlet takes in, to round-off (each element conserves mass, the walls
+        // are closed). The inlet takes in q = 2.0845 mm^2/s to the interpolation of the parabola at the inlet's
+        // nodes: exact on uniform rows, 6.6e-6 below on the scene's rows graded 4:1 (the element map is quadratic
+        // in y there, so the parabola in y is a quartic in the reference coordinate), so 2e-5 bounds it.
+        let (inflow, outflow) =
+            (sim.problem().inlet_flow_rate(sim.solution()), sim.problem().outlet_flow_rate(sim.solution()));
+        assert!((outflow - inflow).abs() < 1e-10 * inflow, "outlet {outflow:e} against inlet {inflow:e} m^2/s");
+        assert!((inflow - 2.0845e-6).abs() < 2e-5 * 2.0845e-6, "inlet flow rate {inflow:e} m^2/s");
     }
 }

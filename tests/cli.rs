@@ -361,9 +361,10 @@ fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
         String::from_utf8(o.stdout).unwrap()
     };
     // C4: Re = rho q / mu = 1000 * 2.0845e-6 / 1e-3; the throat's centreline speed 1.5 q / w with w = 0.43 mm;
-    // dt U^2 / nu = 0.005 * (7.2715e-3)^2 / 1e-6 = 0.264; mu h / E = 1e-3 * (0.43 mm / 13) / 0.01.
+    // dt U^2 / nu = 0.005 * (7.2715e-3)^2 / 1e-6 = 0.264; mu h / E = 1e-3 * 15.9 um / 0.01, h the height of the
+    // throat's row at the wall (C4's 13 rows graded 4:1 across the 0.43 mm gap: 0.43 mm / 27).
     let out = check(&c4);
-    for expected in ["Reynolds rho q / mu = 2.08", "U = 7.2715 mm/s", "dt U^2 / nu = 0.264", "mu h / E = 3.3e-6 s"] {
+    for expected in ["Reynolds rho q / mu = 2.08", "U = 7.2715 mm/s", "dt U^2 / nu = 0.264", "mu h / E = 1.6e-6 s"] {
         assert!(out.contains(expected), "no {expected:?} in {out}");
     }
     assert!(!out.contains("warning"), "{out}");
@@ -379,11 +380,11 @@ fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
     assert!(out.contains("Reynolds rho q / mu = 20.8") && out.contains("dt U^2 / nu = 26.4"), "{out}");
     assert!(out.contains("warning: the semi-implicit scheme") && out.contains("numerics.nonlinear.scheme"), "{out}");
     assert!(out.contains("below 3.8e-4 s"), "{out}");
-    // The paper's explicit coupling at C4's 5 ms step, 1500 times its limit.
+    // The paper's explicit coupling at C4's 5 ms step, 3100 times its limit.
     let mut explicit = c4.clone();
     explicit["numerics"]["coupling"] = json!("explicit");
     let out = check(&explicit);
-    assert!(out.contains("warning: the explicit coupling's step limit is about mu h / E = 3.3e-6 s"), "{out}");
+    assert!(out.contains("warning: the explicit coupling's step limit is about mu h / E = 1.6e-6 s"), "{out}");
     assert!(out.contains("numerics.coupling = \"implicit\""), "{out}");
     // An ellipse of 0.8 x 0.4 mm, E = 0.1 N/m, in still water: Taylor deformation D = 0.2 / 0.6 = 1/3, tension at
     // rest E = 0.1 N/m, R = sqrt(0.4 * 0.2) mm: the inertial-capillary speed sqrt(E / (rho R)) = 0.596 m/s is below
@@ -403,7 +404,7 @@ fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
 
 #[test]
 fn a_preset_by_name_replaces_the_mesh_and_the_step() {
-    // `--preset draft` on C4: 26 x 7 elements graded 3:1 towards the walls and 5 ms steps, as the run folder's
+    // `--preset draft` on C4: 26 x 7 elements graded 4:1 towards the walls and 5 ms steps, as the run folder's
     // scene records; four steps to 0.02 s.
     let dir = temp_dir("preset");
     let out = dir.join("run");
@@ -420,11 +421,11 @@ fn a_preset_by_name_replaces_the_mesh_and_the_step() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("preset draft: 26 x 7 elements, rows 3:1 towards the walls"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("preset draft: 26 x 7 elements, rows 4:1 towards the walls"));
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let mesh = &summary["scene"]["numerics"]["mesh"];
     assert_eq!((mesh["elements_along"].as_u64(), mesh["elements_across"].as_u64()), (Some(26), Some(7)));
-    assert_eq!(mesh["grading"]["wall_ratio"].as_f64(), Some(3.0));
+    assert_eq!(mesh["grading"]["wall_ratio"].as_f64(), Some(4.0));
     assert_eq!(summary["scene"]["numerics"]["time_step"]["dt_s"].as_f64(), Some(0.005));
     assert_eq!(summary["steps"].as_u64(), Some(4));
     // An unknown name is refused with the names there are.

@@ -78,8 +78,8 @@ fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
 
 #[test]
 fn the_explicit_coupling_at_a_large_step_fails_and_names_its_step_limit() {
-    // The paper's explicit coupling is stable below a step of order mu h / E (3.3e-6 s for C4 on the paper
-    // mesh); at 5 ms, even halved six times, it is not. The run must fail, name the limit and the setting,
+    // The paper's explicit coupling is stable below a step of order mu h / E (1.6e-6 s for C4, h its wall rows'
+    // 15.9 um in the throat); at 5 ms, even halved six times, it is not. The run must fail, name the limit and the setting,
     // log no non-finite value, and not take the capsule out through the outlet.
     let mut v = scene_json("c4.json");
     set(&mut v, "numerics.coupling", json!("explicit"));
@@ -87,7 +87,7 @@ fn the_explicit_coupling_at_a_large_step_fails_and_names_its_step_limit() {
     let (outcome, records) = run(&v);
     println!("{:?}: {}", outcome.status, outcome.reason);
     assert_eq!(outcome.status, RunStatus::Failed);
-    assert!(outcome.reason.contains("mu h / E") && outcome.reason.contains("3.3e-6 s"), "{}", outcome.reason);
+    assert!(outcome.reason.contains("mu h / E") && outcome.reason.contains("1.6e-6 s"), "{}", outcome.reason);
     assert!(outcome.reason.contains("numerics.coupling"), "{}", outcome.reason);
     assert!(outcome.capsules[0].left_through_outlet_s.is_none());
     assert!(all_finite(&records));
@@ -139,8 +139,9 @@ fn stiff_c4(e: f64, end_s: f64) -> (capflow_solver::run::RunOutcome, Vec<StepRec
 /// that of a membrane squeezed through the throat: the flow rate is imposed, so dp rises to what the tension
 /// needs, the capillary entry pressure `2 E (1/w - 1/H)` (w = 0.43 mm, H = 1 mm) of a membrane under the
 /// tension `E` (the paper's law at rest). It is an estimate for a drop whose ends fill the gap and the channel,
-/// and the capsule's tension grows as it stretches, so the bounds are a factor of two either way (measured: 0.81
-/// of it for E = 1 N/m, 0.80 for E = 10 N/m).
+/// and the capsule's tension grows as it stretches, so the bounds are a factor of two either way (measured on the
+/// scene's rows graded 4:1: 0.67 of it for E = 1 and 10 N/m, 1779 Pa and 17.68 kPa; 0.78-0.81 on the paper's
+/// uniform mesh).
 fn assert_squeezed_through(e: f64, outcome: &capflow_solver::run::RunOutcome, records: &[StepRecord]) {
     println!(
         "E = {e}: {:?}: {}; peak {} Pa at {} s, {} steps, {} rejected",
@@ -269,8 +270,11 @@ fn a_porous_membrane_and_a_stopped_capsule_are_reported() {
     // the capsule stops at the throat's entrance at about 0.35 s, and the flow goes through it, between its
     // points, instead of pushing it: dp stays near 68 Pa where the membrane's entry pressure is 2.65 kPa.
     // Every step is accepted, so the run completes; what it must say is that the membrane leaked and that the
-    // capsule is held. Measured 1.14 mm^2/s through the membrane, 54% of the flow rate q = 2.0845 mm^2/s.
+    // capsule is held. Measured 1.14 mm^2/s through the membrane, 54% of the flow rate q = 2.0845 mm^2/s, on the
+    // paper's uniform mesh, which this case keeps; on the scene's rows graded 4:1 the same membrane lets 19% of q
+    // through (0.39 mm^2/s).
     let mut v = scene_json("c4.json");
+    set(&mut v, "numerics.mesh", json!({"resolution": "paper"}));
     v["capsules"][0]["membrane"]["modulus_n_per_m"] = json!(1.0);
     v["capsules"][0]["points"]["max_segment_fraction"] = json!(0.5);
     v["capsules"][0]["points"]["min_segment_fraction"] = json!(0.1);
@@ -308,15 +312,21 @@ fn the_adaptive_step_follows_the_capsule_not_the_currents_at_its_membrane() {
         set(v, "numerics.time_step", json!({ "kind": "adaptive", "tolerance": 1e-3, "max_dt_s": 0.01 }));
         set(v, "numerics.end_time_s", json!(0.45));
     };
+    // On the paper's uniform mesh, where the 5 ms step's error is large. On the scene's rows graded towards the
+    // walls it is small already (5 ms 2.4% above 1.25 ms: 18.94 against 18.51 Pa) and this tolerance's adaptive
+    // step no closer (18.98 Pa): the wall rows, not the step, were most of the paper mesh's step error
+    // (`docs/capsule.md`, "Mesh and step errors do not add").
+    let paper_mesh = |v: &mut serde_json::Value| set(v, "numerics.mesh", json!({"resolution": "paper"}));
     let mut v = scene_json("c4.json");
+    paper_mesh(&mut v);
     adaptive(&mut v);
     let (outcome, records) = run(&v);
     assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
     assert!(all_finite(&records));
-    // The reference: a fixed step of 1.25 ms, whose peak is within 0.7% of the step ladder's limit
-    // (19.54 against 19.42 Pa, `capflow study accuracy --quick`); and the scene's own fixed 5 ms.
+    // The reference: a fixed step of 1.25 ms (19.57 Pa); and the scene's own fixed 5 ms.
     let fixed = |dt_s: f64| {
         let mut v = scene_json("c4.json");
+        paper_mesh(&mut v);
         set(&mut v, "numerics.time_step.dt_s", json!(dt_s));
         set(&mut v, "numerics.end_time_s", json!(0.45));
         run(&v).0
@@ -333,9 +343,9 @@ fn the_adaptive_step_follows_the_capsule_not_the_currents_at_its_membrane() {
         reference.counters.steps_accepted,
         coarse.peak_pressure_drop_pa
     );
-    // Tolerance 1e-3 on the local error leaves the peak 3.1% above the 1.25 ms one (measured 20.16 against
-    // 19.54 Pa) in about the 5 ms step's number of steps, where the fixed 5 ms step is 8.8% above it (21.27 Pa):
-    // the adaptive step must be at most half as far off.
+    // Tolerance 1e-3 on the local error leaves the peak 2.1% above the 1.25 ms one (measured 19.98 against
+    // 19.57 Pa) in half the 5 ms step's number of steps (99), where the fixed 5 ms step is 7.3% above it
+    // (21.01 Pa): the adaptive step must be at most half as far off.
     let error = |q: f64| (q / p_ref - 1.0).abs();
     assert!(
         error(p) < 0.5 * error(coarse.peak_pressure_drop_pa),

@@ -396,7 +396,7 @@ async fn a_whole_scene_keeps_the_servers_limits() {
             "d = 1e-6 mm",
             c4(&|v| v["capsules"][0]["shape"]["diameter_mm"] = json!(1e-6)),
             "capsules[0].shape.diameter_mm",
-            vec!["one element height", "0.0769 mm", "inside one element"],
+            vec!["one element height", "0.1024 mm", "inside one element"],
         ),
     ];
     for (what, body, path, words) in &cases {
@@ -438,7 +438,7 @@ async fn the_short_form_keeps_the_same_limits() {
         ("a mesh beyond the server's", r#"{"resolution": "paper-x8"}"#, "resolution", vec!["10816"]),
         ("a long name", &long_name, "name", vec!["at most 200 characters"]),
         ("E = 1e300", r#"{"modulus_n_per_m": 1e300}"#, "modulus_n_per_m", vec!["at most 1000 N/m"]),
-        ("d = 1e-6 mm", r#"{"diameter_mm": 1e-6}"#, "diameter_mm", vec!["one element height", "0.0769 mm"]),
+        ("d = 1e-6 mm", r#"{"diameter_mm": 1e-6}"#, "diameter_mm", vec!["one element height", "0.1024 mm"]),
         ("E null", r#"{"modulus_n_per_m": null}"#, "modulus_n_per_m", vec!["must not be null"]),
         ("d null", r#"{"diameter_mm": null, "end_time_s": 0.001}"#, "diameter_mm", vec!["must not be null"]),
     ];
@@ -463,12 +463,13 @@ async fn the_short_form_keeps_the_same_limits() {
     );
     assert_eq!(run_ids(addr).await, Vec::<String>::new());
     assert_eq!(run_folders(&dir), 0);
-    // At the bounds: E = 1000 N/m, d just above one element height (1 mm / 13 = 0.0769 mm).
+    // At the bounds: E = 1000 N/m, d just above one element height (C4 starts on the axis, in the tallest of its
+    // 13 rows graded 4:1: 0.1024 mm, about 4/3 of 1 mm / 13).
     let a = curl(
         addr,
         "POST",
         "/api/runs",
-        Some(r#"{"modulus_n_per_m": 1000, "diameter_mm": 0.077, "end_time_s": 0.001}"#),
+        Some(r#"{"modulus_n_per_m": 1000, "diameter_mm": 0.103, "end_time_s": 0.001}"#),
     )
     .await;
     assert_eq!(a.status, 201, "{}", a.text());

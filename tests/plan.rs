@@ -172,9 +172,10 @@ fn a_stiff_membrane_gets_the_grad_div_term_and_the_implicit_convection() {
         (Plan::from_scene(&scene), scales::stiffness_numbers(&scene)[0])
     };
     // The stiffness number E h / (mu U R) with C4's U = 7.2715 mm/s (the throat's centreline speed),
-    // h = 0.0331 mm (the smallest element side), R = 0.35 mm: 130 for E = 0.01 N/m, proportional to E.
+    // h = 0.0159 mm (the smallest element side: the throat's row at the wall, its 13 rows graded 4:1 across
+    // the 0.43 mm gap), R = 0.35 mm: 62 for E = 0.01 N/m, proportional to E.
     let (c4, s) = plan_for(0.01);
-    assert!((s - 0.01 * 0.0331e-3 / (1e-3 * 7.2715e-3 * 0.35e-3)).abs() < 0.01 * s, "{s}");
+    assert!((s - 0.01 * 0.0159e-3 / (1e-3 * 7.2715e-3 * 0.35e-3)).abs() < 0.01 * s, "{s}");
     // Below the stiffness threshold the plan's small fixed penalty, 30 mu.
     assert_eq!((c4.grad_div_pa_s, c4.nonlinear.scheme), (scales::GRAD_DIV_FLOOR * 1e-3, NonlinearScheme::SemiImplicit));
     let (e1, s1) = plan_for(1.0);

@@ -132,9 +132,10 @@ mod tests {
             assert_eq!(r.time_s.len(), r.pressure_drop_pa.len());
             assert!(r.time_s.windows(2).all(|w| w[1] > w[0]));
             assert!((r.time_s.last().unwrap() - 1.0).abs() < 1e-9);
-            // The steady no-capsule drop of the paper mesh (docs/fluid.md).
+            // The steady no-capsule drop of the scenes' mesh, 52 x 13 with rows graded 4:1 (0.2365148 Pa on the
+            // paper's uniform mesh, docs/fluid.md).
             let last = *r.pressure_drop_pa.last().unwrap();
-            assert!((last - 0.2365148).abs() < 1e-5, "{ramp}: {last}");
+            assert!((last - 0.2365253).abs() < 1e-6, "{ramp}: {last}");
             assert!(r.source.contains("capflow run"));
         }
         assert!(no_capsule_reference("linear").is_none());

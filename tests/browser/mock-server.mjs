@@ -306,7 +306,7 @@ const DEFAULTS = {
     { name: "modulus_n_per_m", label: "membrane modulus E", unit: "N/m", ...positive(C4.capsules[0].membrane.modulus_n_per_m, null, false) },
     { name: "diameter_mm", label: "capsule diameter d", unit: "mm", ...positive(C4.capsules[0].shape.diameter_mm, 2 * C4.capsules[0].centre_mm[0], true) },
     { name: "ramp", label: "inflow ramp", unit: null, ...choice(C4.inflow.ramp.kind, ["parabolic", "tanh", "none"]) },
-    { name: "preset", label: "resolution preset", unit: null, ...choice("paper", ["draft", "paper", "standard", "fine", "reference"]) },
+    { name: "preset", label: "resolution preset", unit: null, ...choice("standard", ["draft", "paper", "standard", "fine", "reference"]) },
     { name: "end_time_s", label: "end time", unit: "s", ...positive(C4.numerics.end_time_s, 60, false, C4.numerics.time_step.dt_s ?? null) },
     { name: "coupling", label: "membrane coupling", unit: null, ...choice(C4.numerics.coupling, ["explicit", "implicit"]) },
     { name: "name", label: "name", unit: null, type: "text", default: "", max_chars: 200 },

@@ -110,17 +110,19 @@ pub fn check(scene: &Scene) -> Vec<FieldError> {
             ShapeSpec::Circle { diameter_mm } | ShapeSpec::Biconcave { diameter_mm } => (diameter_mm, "diameter_mm"),
             ShapeSpec::Ellipse { minor_axis_mm, .. } => (minor_axis_mm, "minor_axis_mm"),
         };
-        let x_m = capsule.centre_m()[0];
-        let height_mm = 2.0 * scene.channel.geometry().half_height_m(x_m) * 1e3;
-        let element_mm = height_mm / ny as f64;
+        let [x_m, y_m] = capsule.centre_m();
+        let half_height_m = scene.channel.geometry().half_height_m(x_m);
+        let height_mm = 2.0 * half_height_m * 1e3;
+        let element_mm = if ny >= 2 { row_height_mm(scene, ny, height_mm, y_m / half_height_m) } else { f64::NAN };
         if ny >= 2 && size.is_finite() && size > 0.0 && element_mm.is_finite() && size < element_mm {
             errors.push(FieldError::new(
                 format!("capsules[{i}].shape.{field}"),
                 num(size),
                 format!(
-                    "must be at least one element height of the mesh where the capsule starts ({} mm: channel \
-                     height {} mm / {ny} elements across): a smaller membrane would lie inside one element, where \
-                     the flow around it is not resolved and its points move as one (the log fills with NaN)",
+                    "must be at least one element height of the mesh where the capsule starts ({} mm: the row of \
+                     its centre, of {ny} rows across the channel's {} mm there): a smaller membrane would lie \
+                     inside one element, where the flow around it is not resolved and its points move as one \
+                     (the log fills with NaN)",
                     num(round4(element_mm)),
                     num(round4(height_mm))
                 ),
@@ -128,6 +130,16 @@ pub fn check(scene: &Scene) -> Vec<FieldError> {
         }
     }
     errors
+}
+
+/// The height (mm) of the row of elements at relative height `s` (-1 at the lower wall, 1 at the upper) of a
+/// channel `height_mm` high meshed with `ny` rows, graded as the scene says (rows graded towards the walls are
+/// taller on the axis: about 4/3 of the mean for 4:1).
+fn row_height_mm(scene: &Scene, ny: usize, height_mm: f64, s: f64) -> f64 {
+    let rows = scene.numerics.mesh.grading.node_rows(2 * ny + 1);
+    let s = if s.is_finite() { s.clamp(-1.0, 1.0) } else { 0.0 };
+    let k = rows.iter().step_by(2).skip(1).position(|&top| s <= top).unwrap_or(ny - 1).min(ny - 1);
+    0.5 * height_mm * (rows[2 * k + 2] - rows[2 * k])
 }
 
 /// The step limit: end time / the smallest step the scene allows.
@@ -344,8 +356,20 @@ mod tests {
                 "1e300",
                 "1000 N/m",
             ),
+            // C4 starts on the axis, in the tallest of its 13 rows graded 4:1: 0.1024 mm, about 4/3 of 1 mm / 13
+            // (the map's slope, 4/3 on the axis, falls across the row).
             (
                 |s| s.capsules[0].shape = ShapeSpec::Circle { diameter_mm: 1e-6 },
+                "capsules[0].shape.diameter_mm",
+                "1e-6",
+                "0.1024 mm",
+            ),
+            // On the paper's uniform mesh every row is 1 mm / 13.
+            (
+                |s| {
+                    capflow_solver::scene::Preset::Paper.apply(s);
+                    s.capsules[0].shape = ShapeSpec::Circle { diameter_mm: 1e-6 };
+                },
                 "capsules[0].shape.diameter_mm",
                 "1e-6",
                 "0.0769 mm",

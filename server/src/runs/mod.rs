@@ -141,7 +141,7 @@ pub struct RunInfo {
     pub ramp: String,
     /// Mesh resolution.
     pub resolution: String,
-    /// The resolution preset whose mesh and step the run has, if any (`paper` for case C4).
+    /// The resolution preset whose mesh and step the run has, if any (`standard` for case C4).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub preset: Option<String>,
 }

@@ -223,7 +223,10 @@ mod tests {
         };
         write_record(&dir, &record).unwrap();
         assert_eq!(read_record(&dir).unwrap(), record);
-        assert_eq!(record.parameters.label(), "E = 0.01 N/m, d = 0.7 mm, parabolic ramp, paper mesh, 1 s");
+        assert_eq!(
+            record.parameters.label(),
+            "E = 0.01 N/m, d = 0.7 mm, parabolic ramp, 52x13 mesh, standard preset, 1 s"
+        );
         // Before the parameters were a short form, a mesh given by its element counts was spelt `NXxNY`.
         let earlier = r#"{"id": "r-000004", "name": "fine", "created_unix_s": 2.0,
             "parameters": {"modulus_n_per_m": null, "diameter_mm": null, "ramp": "tanh", "resolution": "104x26",

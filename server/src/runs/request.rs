@@ -8,6 +8,7 @@ use super::persist::Parameters;
 use crate::assets;
 use crate::error::{ApiError, FieldError};
 use axum::http::StatusCode;
+use capflow_solver::mesh::Grading;
 use capflow_solver::scene::{CouplingKind, Preset, RampKind, Resolution, Scene, ShapeSpec, TimeStepSpec};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -43,7 +44,8 @@ pub struct ShortForm {
 
 impl ShortForm {
     /// The short form that describes `scene`: its first capsule's E and diameter (of a circle or a biconcave
-    /// cell), its ramp, its mesh when that is a named resolution, its end time and coupling; no name.
+    /// cell), its ramp, its mesh when that is a named resolution (uniform, as the paper's), its end time and
+    /// coupling; no name.
     pub fn of(scene: &Scene) -> Self {
         let capsule = scene.capsules.first();
         let mesh = &scene.numerics.mesh;
@@ -54,7 +56,7 @@ impl ShortForm {
                 ShapeSpec::Ellipse { .. } => None,
             }),
             ramp: Some(scene.inflow.ramp.kind),
-            resolution: mesh.resolution.filter(|_| mesh.refinement == 1),
+            resolution: mesh.resolution.filter(|_| mesh.refinement == 1 && mesh.grading == Grading::UNIFORM),
             preset: Preset::of(scene),
             end_time_s: Some(scene.numerics.end_time_s),
             coupling: Some(scene.numerics.coupling),
@@ -93,6 +95,8 @@ impl ShortForm {
             scene.numerics.mesh.elements_along = None;
             scene.numerics.mesh.elements_across = None;
             scene.numerics.mesh.refinement = 1;
+            // A named resolution is the paper's uniform mesh or its refinement, whatever C4's grading.
+            scene.numerics.mesh.grading = Grading::UNIFORM;
         }
         if let Some(t) = self.end_time_s {
             scene.numerics.end_time_s = t;
@@ -314,7 +318,7 @@ pub fn defaults() -> Result<Defaults, ApiError> {
 }
 
 /// How the form names preset `p`: its settings and, when the study measured it, its cost and error on C4, e.g.
-/// "fine: 52 x 16 elements, rows 3:1 towards the walls, 2.5 ms steps (C4: about 40 s per simulated second,
+/// "fine: 52 x 16 elements, rows 4:1 towards the walls, 2.5 ms steps (C4: about 40 s per simulated second,
 /// peak within 2.5%)".
 pub fn preset_label(p: Preset, measured: Option<&assets::PresetTable>) -> String {
     let row =
@@ -612,7 +616,10 @@ mod tests {
         assert_eq!(s.scene.numerics, c4.numerics);
         assert_eq!(s.parameters.form.modulus_n_per_m, Some(0.01));
         assert_eq!(s.parameters.form.diameter_mm, Some(0.7));
-        assert_eq!(s.parameters.resolution(), "paper");
+        // C4's mesh is the paper's element counts with graded rows: the `standard` preset, not a named
+        // (uniform) resolution.
+        assert_eq!(s.parameters.resolution(), "52x13");
+        assert_eq!(s.parameters.form.preset, Some(Preset::Standard));
     }
 
     #[test]
@@ -644,10 +651,10 @@ mod tests {
         // measured it, its cost and error on C4.
         let FieldKind::Choice { choices, default } = field("preset") else { panic!() };
         let values: Vec<&str> = choices.iter().map(|c| c.value.as_str()).collect();
-        assert_eq!((values, default.as_str()), (vec!["draft", "paper", "standard", "fine", "reference"], "paper"));
+        assert_eq!((values, default.as_str()), (vec!["draft", "paper", "standard", "fine", "reference"], "standard"));
         let fine = &choices[3].label;
         assert!(
-            fine.starts_with("fine: 52 x 16 elements, rows 3:1 towards the walls, 2.5 ms steps (C4: about "),
+            fine.starts_with("fine: 52 x 16 elements, rows 4:1 towards the walls, 2.5 ms steps (C4: about "),
             "{fine}"
         );
         assert!(fine.contains(" s per simulated second, peak within ") && fine.ends_with("%)"), "{fine}");

@@ -410,8 +410,20 @@ impl FluidProblem {
 
     /// The flow rate per unit width through the outlet (m^2/s): `int u . n ds`.
     pub fn outlet_flow_rate(&self, x: &[f64]) -> f64 {
+        self.flow_rate_along_x(x, Boundary::Outlet)
+    }
+
+    /// The flow rate per unit width into the inlet (m^2/s): `int u_x ds`. It is the nodal interpolant's of the
+    /// inflow profile, which is the profile's own flow rate only where the interpolant is exact (a parabola on
+    /// a uniform column of nodes; on rows graded towards the walls it differs by some 1e-5).
+    pub fn inlet_flow_rate(&self, x: &[f64]) -> f64 {
+        self.flow_rate_along_x(x, Boundary::Inlet)
+    }
+
+    /// `int u_x ds` over the inlet or the outlet, both vertical (m^2/s).
+    fn flow_rate_along_x(&self, x: &[f64], boundary: Boundary) -> f64 {
         let mut q = 0.0;
-        self.for_each_boundary_point(Boundary::Outlet, 3, |e, m, ds| {
+        self.for_each_boundary_point(boundary, 3, |e, m, ds| {
             let dofs = self.element_dofs(e);
             q += (0..Q2_NODES).map(|a| m.phi[a] * x[dofs[a]]).sum::<f64>() * ds;
         });

@@ -7,11 +7,11 @@
 //!
 //! | preset | mesh | step |
 //! | --- | --- | --- |
-//! | `draft` | 26 x 7, rows graded 3:1 towards the walls | fixed 5 ms |
-//! | `paper` | 52 x 13, uniform (the paper's; the Table 1 scenes' own) | fixed 5 ms |
-//! | `standard` | 52 x 13, rows graded 3:1 | fixed 5 ms |
-//! | `fine` | 52 x 16, rows graded 3:1 | fixed 2.5 ms |
-//! | `reference` | 104 x 26, rows graded 3:1 | fixed 1.25 ms |
+//! | `draft` | 26 x 7, rows graded 4:1 towards the walls | fixed 5 ms |
+//! | `paper` | 52 x 13, uniform (the paper's) | fixed 5 ms |
+//! | `standard` | 52 x 13, rows graded 4:1 (the Table 1 scenes' own) | fixed 5 ms |
+//! | `fine` | 52 x 16, rows graded 4:1 | fixed 2.5 ms |
+//! | `reference` | 104 x 26, rows graded 4:1 | fixed 1.25 ms |
 //!
 //! The rows are graded towards the walls because C4's mesh error is the films between capsule and walls
 //! (`docs/capsule.md`, "Graded meshes"); the membrane's point spacing is left to the scene, as its own error is
@@ -62,11 +62,11 @@ impl Preset {
     /// Elements (along, across), the rows' grading towards the walls, and the fixed step (s).
     fn settings(self) -> (usize, usize, f64, f64) {
         match self {
-            Preset::Draft => (26, 7, 3.0, 0.005),
+            Preset::Draft => (26, 7, 4.0, 0.005),
             Preset::Paper => (52, 13, 1.0, 0.005),
-            Preset::Standard => (52, 13, 3.0, 0.005),
-            Preset::Fine => (52, 16, 3.0, 0.0025),
-            Preset::Reference => (104, 26, 3.0, 0.00125),
+            Preset::Standard => (52, 13, 4.0, 0.005),
+            Preset::Fine => (52, 16, 4.0, 0.0025),
+            Preset::Reference => (104, 26, 4.0, 0.00125),
         }
     }
 
@@ -87,7 +87,7 @@ impl Preset {
         TimeStepSpec::Fixed { dt_s: self.settings().3 }
     }
 
-    /// The settings in words, for tables and the page: "52 x 16 elements, rows 3:1 towards the walls, 2.5 ms".
+    /// The settings in words, for tables and the page: "52 x 16 elements, rows 4:1 towards the walls, 2.5 ms".
     pub fn describe(self) -> String {
         let (nx, ny, wall_ratio, dt_s) = self.settings();
         let grading =
@@ -126,16 +126,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_preset_applied_is_recognised_and_c4_is_the_paper_preset() {
+    fn a_preset_applied_is_recognised_and_c4_is_the_standard_preset() {
         let mut scene = Scene::from_json_str(include_str!("../../../assets/scenes/c4.json")).unwrap();
-        assert_eq!(Preset::of(&scene), Some(Preset::Paper));
+        assert_eq!(Preset::of(&scene), Some(Preset::Standard));
         for p in Preset::ALL {
             p.apply(&mut scene);
             assert!(scene.validate().is_ok(), "{}", p.name());
             assert_eq!(Preset::of(&scene), Some(p));
             assert_eq!(Preset::from_name(p.name()), Some(p));
         }
-        assert_eq!(Preset::Fine.describe(), "52 x 16 elements, rows 3:1 towards the walls, 2.5 ms steps");
+        assert_eq!(Preset::Fine.describe(), "52 x 16 elements, rows 4:1 towards the walls, 2.5 ms steps");
         assert_eq!(Preset::from_name("x4"), None);
     }
 }

@@ -29,9 +29,9 @@ use std::process::ExitCode;
 const DP_PROBE_TIME_S: f64 = 0.3;
 
 /// The graded ladder's rows at the axis over its rows at the walls: C4's peak on the paper mesh's counts is
-/// then within 3% of the converged value (18.93 against 18.4 Pa, 5 ms steps; ratios 2 and 4 gave 19.69 and
-/// 18.81 Pa).
-const GRADED_WALL_RATIO: f64 = 3.0;
+/// then 3.2% above the converged value (18.59 against 18.0 Pa, 5 ms steps; ratios 3 and 5 gave 18.94 and
+/// 18.54 Pa, so beyond 4:1 the grading moves it by 0.3%).
+const GRADED_WALL_RATIO: f64 = 4.0;
 
 /// The end time of `--quick` (s): past C4's peak at the throat (about 0.36 s).
 const QUICK_END_TIME_S: f64 = 0.45;
@@ -87,7 +87,7 @@ fn ladders(quick: bool, dt_s: Option<f64>, fraction: f64, elements: (usize, usiz
             reference: Some("mesh"),
             ..mesh_ladder(
                 "graded",
-                "numerics.mesh elements (along x across), rows graded 3:1 towards the walls; errors against the \
+                "numerics.mesh elements (along x across), rows graded 4:1 towards the walls; errors against the \
                  uniform meshes' estimate",
                 meshes,
                 GRADED_WALL_RATIO,
@@ -143,18 +143,25 @@ struct Run {
 }
 
 /// A ladder's estimate of the converged peak: Richardson's from its finest three levels (with the observed
-/// order), or the finest level's value when the differences do not shrink.
+/// order), or the finest level's value when the differences do not shrink by half ([`richardson`]).
 struct Estimate {
     peak_dp_pa: f64,
     order: Option<f64>,
     centroid_x_mm: f64,
 }
 
+/// The lowest observed order that [`richardson`] extrapolates: first order, the lowest of the method's in the
+/// step and the mesh. Below it the levels are not in the asymptotic range, and the extrapolation, which adds the
+/// last difference times `1 / (2^p - 1)`, would add more than that difference: C4's uniform meshes 52 x 13 /
+/// 104 x 26 / 208 x 52 (21.01 / 19.28 / 18.03 Pa, observed order 0.47) extrapolated to 14.8 Pa, 18% below every
+/// fine mesh.
+pub const MIN_OBSERVED_ORDER: f64 = 1.0;
+
 /// Richardson's extrapolation of `f1, f2, f3` (coarse to fine, ratio 2): the estimate and the observed order,
-/// or `None` when the differences do not shrink monotonically.
+/// or `None` when the differences do not shrink at least as fast as [`MIN_OBSERVED_ORDER`] says.
 pub fn richardson(f1: f64, f2: f64, f3: f64) -> Option<(f64, f64)> {
     let r = (f1 - f2) / (f2 - f3);
-    (r.is_finite() && r > 1.0).then(|| (f3 + (f3 - f2) / (r - 1.0), r.log2()))
+    (r.is_finite() && r >= MIN_OBSERVED_ORDER.exp2()).then(|| (f3 + (f3 - f2) / (r - 1.0), r.log2()))
 }
 
 /// Runs the study of `assets/scenes/<case>.json` into `out` (default `runs/study-accuracy-<case>`), `jobs` runs at
@@ -419,7 +426,7 @@ fn report(
         s,
         "Each ladder halves one setting from its coarsest level, the others at the scene's{}. The error of each \
          run's peak dp is against its ladder's Richardson estimate from the finest three levels (or, where the \
-         differences do not shrink, against the finest level). Wall times are of one core each, with the runs \
+         differences do not shrink by half or more, against the finest level). Wall times are of one core each, with the runs \
          sharing the machine. Command: `{}`.\n",
         end_time_s.map_or(String::new(), |t| format!("; every run to {t} s")),
         command(case, quick, end_time_s)
@@ -436,10 +443,12 @@ fn report(
         }
         let referenced = l.reference.and_then(|name| ladders.iter().position(|o| o.name == name));
         if let Some(k) = referenced {
+            let against =
+                if estimates[k].order.is_some() { "estimate of the peak" } else { "finest level (it has no estimate)" };
             let _ = writeln!(
                 s,
-                "\nErrors against the {} ladder's estimate of the peak, {:.4} Pa: the graded meshes' own three levels \
-                 are not all in the asymptotic range.\n",
+                "\nErrors against the {} ladder's {against}, {:.4} Pa: the graded meshes' own three levels are not all \
+                 in the asymptotic range.\n",
                 ladders[k].name, estimates[k].peak_dp_pa
             );
             continue;
@@ -456,8 +465,9 @@ fn report(
             None => {
                 let _ = writeln!(
                     s,
-                    "\nThe differences of the finest three levels do not shrink (or a run failed): no estimate; \
-                     errors are against the finest level, {:.4} Pa.\n",
+                    "\nThe differences of the finest three levels do not shrink by half or more (an observed order \
+                     below 1: not yet the asymptotic range), or a run failed: no estimate; errors are against the \
+                     finest level, {:.4} Pa.\n",
                     e.peak_dp_pa
                 );
             }
@@ -562,7 +572,9 @@ mod tests {
         let f = |h: f64| 3.0 + 5.0 * h * h;
         let (limit, order) = richardson(f(1.0), f(0.5), f(0.25)).unwrap();
         assert!((limit - 3.0).abs() < 1e-12 && (order - 2.0).abs() < 1e-12, "{limit} {order}");
-        // Differences that grow give no estimate.
+        // Differences that grow give no estimate, nor do differences that shrink more slowly than at first order.
         assert!(richardson(1.0, 1.1, 1.3).is_none());
+        assert!(richardson(21.01, 19.28, 18.03).is_none());
+        assert!(richardson(1.0, 0.5, 0.25).is_some());
     }
 }

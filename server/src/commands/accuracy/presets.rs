@@ -2,11 +2,12 @@
 //! value, its cost per simulated second; written to `DIR/presets.json` and, by the full study, to
 //! `assets/presets.json`, which the page and the README show.
 //!
-//! The converged value is Richardson's estimate along a diagonal: meshes graded 3:1 towards the walls refined
+//! The converged value is Richardson's estimate along a diagonal: meshes graded 4:1 towards the walls refined
 //! together with the step, 26 x 7 at 5 ms (the `draft` preset), 52 x 13 at 2.5 ms and 104 x 26 at 1.25 ms (the
 //! `reference` preset). Mesh and step are refined together because their errors are not separable: on the paper
-//! mesh halving the 5 ms step lowers C4's peak by 6.4%, on the graded 52 x 16 mesh it raises it by 0.9% (18.34
-//! to 18.50 Pa), so a step ladder on one mesh does not correct another's. `--quick` has no reference run; its
+//! mesh a 1.25 ms step lowers C4's peak by 6.8% against 5 ms (21.01 to 19.57 Pa), on the graded 52 x 16 mesh
+//! halving the 5 ms step moves it by 0.1% (18.14 to 18.12 Pa), so a step ladder on one mesh does not correct
+//! another's. `--quick` has no reference run; its
 //! converged value is its finest graded mesh's peak, and the report says so.
 
 use super::Run;
@@ -28,7 +29,7 @@ pub fn case(p: Preset) -> (String, Value) {
 /// The middle level of the diagonal (see the module docs): its case name and overrides.
 pub fn diagonal_middle() -> (String, Value) {
     let mesh = serde_json::json!({
-        "elements_along": 52, "elements_across": 13, "refinement": 1, "grading": { "wall_ratio": 3.0 }
+        "elements_along": 52, "elements_across": 13, "refinement": 1, "grading": { "wall_ratio": 4.0 }
     });
     (
         "diagonal-2".into(),
@@ -40,14 +41,14 @@ pub fn diagonal_middle() -> (String, Value) {
 /// saying how.
 pub fn converged_on_the_diagonal(draft: &Run, middle: &Run, reference: &Run) -> (f64, String) {
     let levels = format!(
-        "meshes graded 3:1 refined with the step: 26 x 7 at 5 ms, 52 x 13 at 2.5 ms, 104 x 26 at 1.25 ms ({:.4} / \
+        "meshes graded 4:1 refined with the step: 26 x 7 at 5 ms, 52 x 13 at 2.5 ms, 104 x 26 at 1.25 ms ({:.4} / \
          {:.4} / {:.4} Pa)",
         draft.peak_dp_pa, middle.peak_dp_pa, reference.peak_dp_pa
     );
     let ok = [draft, middle, reference].iter().all(|r| r.status == "completed");
     match super::richardson(draft.peak_dp_pa, middle.peak_dp_pa, reference.peak_dp_pa).filter(|_| ok) {
         Some((value, order)) => (value, format!("Richardson's estimate from {levels}, observed order {order:.2}")),
-        None => (reference.peak_dp_pa, format!("the finest of {levels}, as their differences do not shrink")),
+        None => (reference.peak_dp_pa, format!("the finest of {levels}, as their differences do not shrink by half")),
     }
 }
 

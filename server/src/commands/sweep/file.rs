@@ -458,7 +458,7 @@ mod tests {
         let sweep = load(&dir.join("table1-presets.json"), None).unwrap();
         let fine = sweep.cases.iter().find(|c| c.name == "C4-fine").unwrap();
         let mesh = &fine.scene.numerics.mesh;
-        assert_eq!((mesh.elements(), mesh.grading.wall_ratio), ((52, 16), 3.0));
+        assert_eq!((mesh.elements(), mesh.grading.wall_ratio), ((52, 16), 4.0));
         assert_eq!(fine.scene.numerics.time_step, capflow_solver::scene::TimeStepSpec::Fixed { dt_s: 0.0025 });
     }
 
