@@ -98,6 +98,20 @@ export function rangeText(field) {
   return parts.join(", ");
 }
 
+/**
+ * A number as the form reads it, whatever the browser's locale: digits with a point for decimals and an optional
+ * exponent ("0.05", "5e-2", "-.5"). A comma, spaces inside or any other character is refused with the reason, so
+ * that "0,05" never becomes 5 or 0.
+ */
+export function parseNumber(text) {
+  const t = String(text).trim();
+  if (t === "") return { error: "enter a number" };
+  if (t.includes(",")) return { error: `"${t}" has a comma: write decimals with a point (0.05), without thousands separators` };
+  if (!/^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$/.test(t)) return { error: `"${t}" is not a number (write it as 0.05 or 5e-2)` };
+  const value = Number(t);
+  return Number.isFinite(value) ? { value } : { error: `"${t}" is too large` };
+}
+
 /** One field of the new-run form, built from its description in GET /api/defaults. */
 function formField(field) {
   const box = document.createElement("div");
@@ -121,8 +135,13 @@ function formField(field) {
   } else {
     input = document.createElement("input");
     if (field.type === "number") {
-      input.type = "number";
+      // A text box read by `parseNumber`, not type="number": a number input reads "0,05" by the browser's locale
+      // rules (as 5 in Chromium: the comma taken for a thousands separator) or empties it, and the page cannot
+      // see what was typed. The limits stay as attributes for the eye and for tests.
+      input.type = "text";
       input.inputMode = "decimal";
+      input.autocomplete = "off";
+      input.spellcheck = false;
       input.min = String(field.min);
       if (field.max !== null && field.max !== undefined) input.max = String(field.max);
       input.step = field.step === null || field.step === undefined ? "any" : String(field.step);
@@ -141,6 +160,20 @@ function formField(field) {
   error.className = "field-error";
   error.setAttribute("aria-live", "polite");
   box.append(label, input);
+  // What a number field will send, as it is typed: the value, or why it is not one.
+  if (field.type === "number") {
+    const sent = document.createElement("p");
+    sent.className = "hint sent-value";
+    sent.id = `sent-${field.name}`;
+    const show = () => {
+      const parsed = parseNumber(input.value);
+      sent.textContent = parsed.error ?? `sends ${parsed.value}${field.unit ? ` ${field.unit}` : ""}`;
+      sent.classList.toggle("bad", Boolean(parsed.error));
+    };
+    input.addEventListener("input", show);
+    show();
+    box.append(sent);
+  }
   // A choice whose labels say more than the select can show (the presets' cost and error): the chosen one in full.
   if (field.type === "choice" && field.choices.some((c) => c.label.length > 30)) {
     const full = document.createElement("p");
@@ -549,9 +582,9 @@ class App {
     for (const field of this.formFields) {
       const raw = String(data.get(field.name) ?? "").trim();
       if (field.type === "number") {
-        const value = Number(raw);
-        if (raw === "" || !Number.isFinite(value)) local.push({ path: field.name, value: raw, message: "enter a number" });
-        else body[field.name] = value;
+        const parsed = parseNumber(raw);
+        if (parsed.error) local.push({ path: field.name, value: "", message: parsed.error });
+        else body[field.name] = parsed.value;
       } else if (field.type === "choice" || raw) {
         body[field.name] = raw;
       }

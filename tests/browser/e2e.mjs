@@ -191,6 +191,25 @@ async function main() {
     check(END_TIME_S > endTime.min && END_TIME_S <= endTime.max, `E2E_END_TIME_S = ${END_TIME_S} s is outside the server's limits`);
     log(`the form has the ${defaults.fields.length} fields of GET /api/defaults, with their defaults and limits`);
 
+    // A decimal comma is refused beside its field, whatever the browser's locale, and no run starts: a number
+    // input had read "0,05" as 5. As it is typed, the field says what it would send.
+    await page.getByLabel(/membrane modulus E/).fill("0,05");
+    const commaHint = (await page.locator("#sent-modulus_n_per_m").textContent())?.trim() ?? "";
+    check(commaHint.includes("comma"), `the typed "0,05" is not flagged as it is typed: "${commaHint}"`);
+    await page.getByRole("button", { name: "Start" }).click();
+    const commaError = await waitFor(
+      "the decimal comma refused beside its field",
+      async () => (await page.locator("#err-modulus_n_per_m").textContent())?.trim(),
+      5000,
+    );
+    check(commaError.includes("comma"), `the error for "0,05" does not name the comma: "${commaError}"`);
+    const runsAfterComma = ((await api("/api/runs")).json?.runs ?? []).map((r) => r.id).filter((id) => !runsBefore.has(id));
+    check(runsAfterComma.length === 0, `"0,05" started a run: ${runsAfterComma}`);
+    await page.getByLabel(/membrane modulus E/).fill("0.05");
+    const pointHint = (await page.locator("#sent-modulus_n_per_m").textContent())?.trim();
+    check(pointHint === "sends 0.05 N/m", `"0.05" is shown as "${pointHint}"`);
+    log(`"0,05" for E is refused before sending ("${commaError}"); "0.05" shows "${pointHint}"`);
+
     // The server's validation error appears beside the field it names.
     expectRejection = true;
     const tooSoft = spec("modulus_n_per_m").min - 1;
