@@ -138,7 +138,7 @@ pub fn check(scene: &Scene) -> Vec<FieldError> {
 fn row_height_mm(scene: &Scene, ny: usize, height_mm: f64, s: f64) -> f64 {
     let rows = scene.numerics.mesh.grading.node_rows(2 * ny + 1);
     let s = if s.is_finite() { s.clamp(-1.0, 1.0) } else { 0.0 };
-    let k = rows.iter().step_by(2).skip(1).position(|&top| s <= top).unwrap_or(ny - 1).min(ny - 1);
+    let k = rows.iter().step_by(2).skip(1).position(|&top| s <= top).unwrap_or(ny - 1);
     0.5 * height_mm * (rows[2 * k + 2] - rows[2 * k])
 }
 

@@ -6,8 +6,8 @@
 //! membrane point next to a wall moves with the no-slip velocity there, nearly zero, the membrane is pinned
 //! and the capsule clogs the throat (measured without this force: C4 stops at the throat's exit with dp rising
 //! past 170 Pa). So, as capsule simulations commonly do, a short-range repulsion keeps each membrane point off
-//! the walls by a fraction of an element (the range is half an element height by default), so the film stays
-//! open:
+//! the walls by a short range (by default 1/26 of the throat's gap, 16.5 um in the paper's channel), so the film
+//! stays open:
 //!
 //! ```text
 //! f(d) = (E / delta) (delta / d + d / delta - 2)   for d < delta, 0 beyond   (force per unit membrane length, Pa)
@@ -23,10 +23,11 @@
 //!
 //! The term `d / delta - 2` makes the force and its slope both vanish at `d = delta`, so that a point crossing
 //! the edge of the range sees a smooth force. With the plain `delta / d - 1` the slope jumps from `-E / delta^2`
-//! to zero there; a stiff membrane (E = 10 N/m) held against the walls of a graded mesh crossed that edge back
-//! and forth within one step's Newton iterations, which then failed to converge and the step was refused again
-//! and again (measured: 16 refused tries and a capsule stuck at the throat's exit; with the smooth form none,
-//! and the capsule leaves). Near the wall, where the force matters, the two agree to `O(d / delta)`.
+//! to zero there, and a loaded point sits near that edge (about `0.92 delta` for C4's Laplace load, an estimate).
+//! With it a stiff membrane (E = 10 N/m) held against the walls of a graded mesh had steps whose Newton
+//! iterations did not converge at any halving (measured: 16 refused tries and a capsule stuck at the throat's
+//! exit); with the smooth form none, and the capsule leaves. The smooth force is the plain one times
+//! `1 - d / delta`: the same at the wall, weaker across the range.
 
 use crate::geometry::ChannelGeometry;
 use crate::membrane::{JacobianBlock, Membrane};

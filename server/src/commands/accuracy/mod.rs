@@ -29,7 +29,7 @@ use std::process::ExitCode;
 const DP_PROBE_TIME_S: f64 = 0.3;
 
 /// The graded ladder's rows at the axis over its rows at the walls: C4's peak on the paper mesh's counts is
-/// then 3.2% above the converged value (18.59 against 18.0 Pa, 5 ms steps; ratios 3 and 5 gave 18.94 and
+/// then 2.6% above the converged value (18.59 against 18.12 Pa, 5 ms steps; ratios 3 and 5 gave 18.94 and
 /// 18.54 Pa, so beyond 4:1 the grading moves it by 0.3%).
 const GRADED_WALL_RATIO: f64 = 4.0;
 
