@@ -378,6 +378,7 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
             contact,
             target_areas: &[capsule.target_area()],
             grad_div_pa_s: 0.0,
+            lagged_pressures: &[],
         };
         let kind = if condensed { LinearSystem::Condensed } else { LinearSystem::Bordered };
         let (u, pc, _) = CoupledStep::new().solve_by(kind, &mut fluid, system, &settings, step).expect("coupled step");

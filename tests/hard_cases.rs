@@ -184,6 +184,27 @@ fn a_capsule_a_hundred_times_stiffer_than_c4_is_squeezed_through_the_throat_and_
     let last = records.last().expect("steps");
     let reference = outcome.reference_pressure_drop_pa.expect("a reference solve");
     assert!((last.pressure_drop_pa - reference).abs() < 0.01 * reference, "{} Pa", last.pressure_drop_pa);
+    // Past the throat's exit dp relaxes towards the channel's own without alternating from step to step. With
+    // the capsule's pressure acting on the step's starting polygon it did: 60, -9.5, 8.9, -3.4, 6.6 Pa, 9 of the
+    // first 40 steps past x = 1.95 mm below zero and a step's dp up to 20 times off the mean of its neighbours';
+    // on the step's midpoint polygon (`coupling::step::pressure_on_the_midpoint_polygon`) none below zero and
+    // at most 0.24 times off, a smooth decay with noise.
+    let past: Vec<f64> = records
+        .iter()
+        .filter(|r| r.capsules.first().is_some_and(|c| c.membrane.centroid_m[0] > 1.95e-3))
+        .take(40)
+        .map(|r| r.pressure_drop_pa)
+        .collect();
+    assert_eq!(past.len(), 40);
+    println!("dp past the throat: {past:?}");
+    assert!(past.iter().all(|dp| *dp > 0.0), "{past:?}");
+    for w in past.windows(3) {
+        assert!((w[1] - 0.5 * (w[0] + w[2])).abs() < 0.5 * w[1], "dp alternates past the throat: {w:?}");
+    }
+    // It passed on the axis, as the symmetric channel and capsule have it.
+    let off_axis =
+        records.iter().flat_map(|r| r.capsules.first()).map(|c| c.membrane.centroid_m[1].abs()).fold(0.0, f64::max);
+    assert!(off_axis < 1e-6, "the centroid left the axis by {off_axis} m");
 }
 
 #[test]

@@ -97,6 +97,9 @@ pub struct MembraneStep<'a> {
     pub target_areas: &'a [Option<f64>],
     /// The grad-div coefficient `gamma` (Pa s) in the elements holding points, 0 for none (`grad_div_terms` below).
     pub grad_div_pa_s: f64,
+    /// Each capsule's pressure `p_c` (Pa) at the last accepted step, for the pressure's force on the step's
+    /// midpoint polygon ([`pressure_on_the_midpoint_polygon`]); empty for none.
+    pub lagged_pressures: &'a [f64],
 }
 
 impl MembraneStep<'_> {
@@ -282,6 +285,8 @@ fn drive<S: CoupledSystem>(
     let frames: Vec<Vec<ContactFrame>> =
         step.membranes.iter().map(|m| contact.map_or_else(Vec::new, |c| c.frames(m))).collect();
     let explicit = step.is_explicit();
+    let start: Vec<Vec<[f64; 2]>> = step.membranes.iter().map(|m| m.points().to_vec()).collect();
+    let lagged = |mi: usize| if explicit { 0.0 } else { step.lagged_pressures.get(mi).copied().unwrap_or(0.0) };
     // The explicit coupling's forces: at the given positions, once.
     let fixed: Option<Vec<Vec<[f64; 2]>>> = explicit.then(|| {
         step.membranes
@@ -306,15 +311,18 @@ fn drive<S: CoupledSystem>(
             forces.push(match &fixed {
                 Some(fixed) => fixed[mi].clone(),
                 None if chord => {
-                    let (forces, active) =
+                    let (mut forces, active) =
                         membrane_forces(membrane, contact.as_ref().map(|c| (c, &frames[mi][..])), None);
+                    pressure_on_the_midpoint_polygon(lagged(mi), &start[mi], membrane.points(), &mut forces, None);
                     in_contact += active;
                     forces
                 }
                 None => {
                     let mut jacobian = membrane.force_jacobian();
-                    let (forces, active) =
+                    let (mut forces, active) =
                         membrane_forces(membrane, contact.as_ref().map(|c| (c, &frames[mi][..])), Some(&mut jacobian));
+                    let (p, points) = (lagged(mi), membrane.points());
+                    pressure_on_the_midpoint_polygon(p, &start[mi], points, &mut forces, Some(&mut jacobian));
                     in_contact += active;
                     blocks[mi] = jacobian;
                     forces
@@ -605,6 +613,55 @@ fn membrane_forces(
     let mut f = membrane.forces();
     let active = contact.map_or(0, |(c, frames)| c.add(membrane, frames, &mut f, jacobian));
     (f, active)
+}
+
+/// Adds to the forces `f` (N/m) the change of the capsule's pressure force from the step's starting polygon
+/// to its midpoint polygon, `p (dA/dX_k (X_m) - dA/dX_k (X_n))` with `X_m = (X_n + X) / 2`, `p` the capsule's
+/// pressure at the last accepted step (Pa), `start` the points `X_n` and `points` the iterate `X` (m); its
+/// Jacobian blocks to `jacobian` if given.
+///
+/// Why: the pressure's force `p_c G` is taken on the step's starting polygon (the flux weights are evaluated at
+/// `X_n`, as `B` is, so the pairing of `p_c` with the velocity stays fixed over the step). In a stiff capsule
+/// the membrane force on the new polygon and the pressure force on the old one are two large forces that
+/// balance: their difference, the pressure times how much the outline changed over the step, drives a flow
+/// that undoes the change at the next one, and dp alternated in sign from step to step once such a capsule
+/// left the throat (E = 1 N/m at 5 ms: 60, -9.5, 8.9, -3.4, 6.6 Pa about the no-capsule 0.24 Pa, `capflow
+/// run` of `c4.json` with the modulus replaced).
+///
+/// Why the midpoint: the area is quadratic in the points, so `A(X) - A(X_n) = dA/dX (X_m) . (X - X_n)`
+/// exactly, and a pressure acting on the midpoint polygon does no work over a step that keeps the area (the
+/// exact end-of-step area does), as the true pressure does none. On the new polygon (twice this term) its work,
+/// `p (X - X_n) . d^2A/dX^2 (X - X_n) / 2`, has no sign: measured, E = 1 N/m then drifted off the axis past the
+/// throat (0.11 mm by 0.6 s), came to rest near the upper wall at x = 2.03 mm and never left; on the midpoint
+/// polygon it stays on the axis (1e-4 mm), leaves, and dp decays without alternating. The area's gradient is
+/// linear in the points (`dA/dX_k = J (X_(k+1) - X_(k-1)) / 2`), so the term is linear in `X` and its Jacobian
+/// `(p / 2) d^2A/dX^2` symmetric and constant: it costs no iteration and keeps a linear law's step one solve.
+/// The pressure lagged by a step (rather than extrapolated) changed C4's peak by 0.1%.
+fn pressure_on_the_midpoint_polygon(
+    p: f64,
+    start: &[[f64; 2]],
+    points: &[[f64; 2]],
+    f: &mut [[f64; 2]],
+    jacobian: Option<&mut Vec<JacobianBlock>>,
+) {
+    if p == 0.0 {
+        return;
+    }
+    let n = points.len();
+    let delta = |k: usize| [points[k][0] - start[k][0], points[k][1] - start[k][1]];
+    for (k, fk) in f.iter_mut().enumerate() {
+        let (prev, next) = (delta((k + n - 1) % n), delta((k + 1) % n));
+        fk[0] += 0.25 * p * (next[1] - prev[1]);
+        fk[1] += 0.25 * p * (prev[0] - next[0]);
+    }
+    if let Some(j) = jacobian {
+        // d(dA/dX_k)/dX_(k+1) = J/2 and d(dA/dX_k)/dX_(k-1) = -J/2, J = [[0, 1], [-1, 0]]; the midpoint halves it.
+        let half = 0.25 * p;
+        for k in 0..n {
+            j.push((k, (k + 1) % n, [[0.0, half], [-half, 0.0]]));
+            j.push((k, (k + n - 1) % n, [[0.0, -half], [half, 0.0]]));
+        }
+    }
 }
 
 /// What a linearised step does after an iteration.

@@ -184,6 +184,13 @@ impl Simulation {
         let mut stencils = Vec::with_capacity(in_channel.len());
         let mut history = Vec::with_capacity(in_channel.len());
         let mut target_areas = Vec::with_capacity(in_channel.len());
+        let lagged: Vec<f64> = self
+            .capsules
+            .iter()
+            .zip(&self.capsule_pressures)
+            .filter(|(c, _)| c.in_channel())
+            .map(|(_, p)| *p)
+            .collect();
         for c in in_channel {
             // B and B^T are evaluated at X_n (always in the mesh: accepted positions are confined). Evaluating
             // them at the extrapolated X* would make the coupling second order, but it is unstable for steps
@@ -208,6 +215,7 @@ impl Simulation {
             c: if explicit { 1.0 / h } else { a0 / h },
             coupling: self.plan.coupling,
             contact: self.wall_contact(),
+            lagged_pressures: &lagged,
         };
         let kind = self.plan.linear_system.expect("a plan with capsules names its linear system");
         let system = trial.system(self.velocity_scale);
