@@ -368,6 +368,10 @@ fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
         assert!(out.contains(expected), "no {expected:?} in {out}");
     }
     assert!(!out.contains("warning"), "{out}");
+    // The plan's membrane Courant cap: half a column (4.5 mm / 52 = 0.0865 mm) at U is 5.951e-3 s, above C4's
+    // step; at ten times the flow rate (below) a tenth of it.
+    assert!(out.contains("\"membrane_courant\": 0.5"), "{out}");
+    assert!(out.contains("(0.0865 mm) that is 5.951e-3 s, above dt"), "{out}");
     // Ten times the flow rate: Re 20.8, dt U^2 / nu a hundred times C4's, beyond the semi-implicit scheme's
     // limit (it diverges at 0.14 s, docs/capsule.md); the warning names the setting and the step that would do.
     let mut fast = c4.clone();
@@ -375,6 +379,7 @@ fn check_prints_the_scenes_numbers_and_warns_of_a_scheme_beyond_its_limit() {
     // C4's "auto" scheme: the plan takes the linearly implicit one there, and nothing is beyond its limit.
     let out = check(&fast);
     assert!(out.contains("\"scheme\": \"linearly-implicit\"") && !out.contains("warning"), "{out}");
+    assert!(out.contains("that is 5.951e-4 s: steps shorter than dt"), "{out}");
     fast["numerics"]["nonlinear"]["scheme"] = json!("semi-implicit");
     let out = check(&fast);
     assert!(out.contains("Reynolds rho q / mu = 20.8") && out.contains("dt U^2 / nu = 26.4"), "{out}");

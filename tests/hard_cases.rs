@@ -34,10 +34,12 @@ fn all_finite(records: &[StepRecord]) -> bool {
 }
 
 #[test]
-fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
+fn ten_times_c4s_flow_is_stepped_within_the_membrane_courant_cap() {
     // At ten times C4's flow rate (Re about 20) the linearised step at 5 ms once went unstable and the run
     // still ended `completed`, its peak 906 Pa from a blow-up and its capsule "through the outlet" at 0.085 s
-    // from x = 0.45 mm. Now the unstable steps are refused and taken in halves.
+    // from x = 0.45 mm. Then the steps that moved points more than an element were refused and halved (56 of
+    // them). Now the plan caps each step where the points would move more than half a column, from their speed
+    // where the step starts, and none is refused.
     let mut v = scene_json("c4.json");
     set(&mut v, "inflow.flow_rate_mm2_per_s", json!(20.845));
     set(&mut v, "numerics.end_time_s", json!(0.25));
@@ -45,19 +47,29 @@ fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
     // the plan takes the linearly implicit one.
     let plan = capflow_solver::plan::Plan::from_scene(&scene(&v));
     assert_eq!(plan.nonlinear.scheme, capflow_solver::scene::NonlinearScheme::LinearlyImplicit);
+    assert_eq!(plan.membrane_courant, Some(capflow_solver::plan::scales::MEMBRANE_COURANT));
     let (outcome, records) = run(&v);
     println!(
-        "{:?}: {}; peak {} Pa at {} s; {} steps refused; the capsule left at {:?} s",
+        "{:?}: {}; peak {} Pa at {} s; {} steps, {} refused; the capsule left at {:?} s",
         outcome.status,
         outcome.reason,
         outcome.peak_pressure_drop_pa,
         outcome.peak_time_s,
+        records.len(),
         outcome.counters.steps_rejected,
         outcome.capsules[0].left_through_outlet_s
     );
     assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
     assert!(all_finite(&records));
-    assert!(outcome.counters.steps_rejected > 0, "the 5 ms step was expected to need halving here");
+    assert_eq!(outcome.counters.steps_rejected, 0, "{:?}", outcome.refused_steps);
+    // The cap is what shortened the steps: shorter than 5 ms while the capsule moves fast, 5 ms again once it
+    // has left.
+    let with_capsule: Vec<&StepRecord> = records.iter().filter(|r| !r.capsules.is_empty()).collect();
+    let shortest = with_capsule.iter().map(|r| r.dt_s).fold(f64::INFINITY, f64::min);
+    assert!(shortest < 2.5e-3, "shortest step {shortest} s");
+    // (The step the capsule leaves in was capped still, the last one is the remainder to 0.25 s.)
+    let gone: Vec<&StepRecord> = records.iter().filter(|r| r.capsules.is_empty()).skip(1).collect();
+    assert!(gone.len() > 2 && gone[..gone.len() - 1].iter().all(|r| (r.dt_s - 5e-3).abs() < 1e-12));
     // The capsule's extra pressure grows at most in proportion to the flow rate (the viscous stresses that
     // squeeze it do; a capsule that deforms more relative to its stiffness costs less), so the peak is below
     // ten times C4's (21.8 Pa at its flow rate, docs/capsule.md) and above the no-capsule drop.
@@ -67,11 +79,12 @@ fn ten_times_c4s_flow_with_the_linearly_implicit_scheme_sub_steps_and_passes() {
     // at most twice the mean speed (21 mm/s at full flow) takes at least 0.09 s.
     let left = outcome.capsules[0].left_through_outlet_s.expect("the capsule leaves through the outlet");
     assert!(left > 0.09 && left < 0.25, "left at {left} s");
-    // Every accepted step moved each membrane point by less than an element (0.0865 mm on the paper mesh).
-    let mut x = records[0].capsules[0].membrane.centroid_m[0];
-    for r in records.iter().filter(|r| !r.capsules.is_empty()) {
+    // Every accepted step moved the centroid by at most about half a column (0.0865 mm): the cap's half, at the
+    // speed where the step starts, and 20% for the acceleration over a step of the inflow's ramp.
+    let mut x = with_capsule[0].capsules[0].membrane.centroid_m[0];
+    for r in &with_capsule {
         let moved = r.capsules[0].membrane.centroid_m[0] - x;
-        assert!(moved.abs() < 0.0865e-3, "the centroid moved {moved} m at t = {} s", r.time_s);
+        assert!(moved.abs() < 0.6 * 0.0865e-3, "the centroid moved {moved} m at t = {} s", r.time_s);
         x = r.capsules[0].membrane.centroid_m[0];
     }
 }
@@ -93,17 +106,17 @@ fn the_explicit_coupling_at_a_large_step_fails_and_names_its_step_limit() {
     assert!(all_finite(&records));
     // Only accepted steps are logged: each is a 5 ms step or one of its halves, none past the failure.
     assert!(records.iter().all(|r| r.time_s <= outcome.time_s + 1e-12));
-    // Every refused try is in the summary, with where it started, its size (the 5 ms step or one of its six
-    // halvings) and its cause, the last one the failure's own.
+    // Every refused try is in the summary, with where it started, its size (at most the 5 ms step: the membrane
+    // Courant cap shortens the steps once the blow-up moves the points fast) and its cause, the last one the
+    // failure's own, with half its size below the sixth halving of 5 ms.
     let refused = &outcome.refused_steps;
     assert_eq!(refused.len() as u64, outcome.counters.steps_rejected, "{refused:?}");
     for r in refused {
-        let halvings = (5e-3 / r.dt_s).log2();
-        assert!((halvings - halvings.round()).abs() < 1e-9 && (0.0..=6.0).contains(&halvings), "{r:?}");
+        assert!(r.dt_s <= 5e-3 * (1.0 + 1e-12), "{r:?}");
         assert!(r.time_s <= outcome.time_s + 1e-12 && r.cause.contains("mu h / E"), "{r:?}");
     }
     let last = refused.last().expect("refused tries");
-    assert!((last.dt_s - 5e-3 / 64.0).abs() < 1e-15 && outcome.reason.contains(&last.cause), "{last:?}");
+    assert!(0.5 * last.dt_s < 5e-3 / 64.0 && outcome.reason.contains(&last.cause), "{last:?}");
 }
 
 #[test]
@@ -140,8 +153,8 @@ fn stiff_c4(e: f64, end_s: f64) -> (capflow_solver::run::RunOutcome, Vec<StepRec
 /// needs, the capillary entry pressure `2 E (1/w - 1/H)` (w = 0.43 mm, H = 1 mm) of a membrane under the
 /// tension `E` (the paper's law at rest). It is an estimate for a drop whose ends fill the gap and the channel,
 /// and the capsule's tension grows as it stretches, so the bounds are a factor of two either way (measured on the
-/// scene's rows graded 4:1: 0.67 of it for E = 1 and 10 N/m, 1779 Pa and 17.68 kPa; 0.78-0.81 on the paper's
-/// uniform mesh).
+/// scene's rows graded 4:1: 0.68 and 0.67 of it for E = 1 and 10 N/m, 1792 Pa and 17.89 kPa; 0.78-0.81 on the
+/// paper's uniform mesh).
 fn assert_squeezed_through(e: f64, outcome: &capflow_solver::run::RunOutcome, records: &[StepRecord]) {
     println!(
         "E = {e}: {:?}: {}; peak {} Pa at {} s, {} steps, {} rejected",
@@ -215,6 +228,22 @@ fn a_capsule_a_thousand_times_stiffer_than_c4_is_squeezed_through_the_throat() {
     assert_squeezed_through(10.0, &outcome, &records);
 }
 
+/// The fixed step's recovery after refused tries: a shortened step is kept for `FIXED_STEP_RECOVERY` accepted
+/// steps in a row before it doubles back, so a difficulty that lasts is not met again at every other step, and
+/// it does come back to the scene's `dt_s` (s) before `end_s`.
+fn assert_recovers(records: &[StepRecord], dt_s: f64) {
+    let recovery = capflow_solver::run::step::FIXED_STEP_RECOVERY as usize;
+    let refused: Vec<usize> = (0..records.len()).filter(|&i| records[i].rejected > 0).collect();
+    assert!(!refused.is_empty(), "no refused step left to check the recovery on");
+    for &i in &refused {
+        let h = records[i].dt_s;
+        let after: Vec<f64> = records[i + 1..].iter().take(recovery).map(|r| r.dt_s).collect();
+        assert!(after.iter().all(|&d| d <= h * (1.0 + 1e-9)), "after {h} s at {} s: {after:?}", records[i].time_s);
+        let back = records[i + 1..].iter().position(|r| (r.dt_s - dt_s).abs() < 1e-12 * dt_s);
+        assert!(back.is_some(), "never back to {dt_s} s after {} s", records[i].time_s);
+    }
+}
+
 /// An ellipse of 0.8 x 0.4 mm with modulus `e` (N/m, the paper's law) in the middle of the straight channel
 /// in still water, with C4's numerics (5 ms, the scheme "auto"), to `end_s`.
 fn ellipse_in_still_water(e: f64, end_s: f64) -> serde_json::Value {
@@ -240,6 +269,9 @@ fn a_stiff_ellipse_relaxes_in_still_water_with_the_scheme_the_plan_chooses() {
     let (outcome, records) = run(&v);
     assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
     assert!(all_finite(&records));
+    // From rest the membrane Courant cap has no speed to predict from: the first 5 ms step moves points more
+    // than a column and is halved (four times, measured), and the shortened step must come back.
+    assert_recovers(&records, 5e-3);
     let last = &records.last().unwrap().capsules[0];
     // From D = 0.33 to a circle: the ringing has died out well within 0.1 s (viscous decay time rho R^2 / mu
     // = 0.08 s for the slowest mode, and the step's own damping is far stronger at 5 ms).

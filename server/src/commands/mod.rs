@@ -118,6 +118,15 @@ pub fn describe_scales(s: &capflow_solver::plan::Scales) -> String {
             line.push_str(&format!(", explicit coupling limit mu h / E = {l:.1e} s"));
         }
         lines.push(line);
+        if let Some(cap) = s.membrane_courant_step_s {
+            lines.push(format!(
+                "  membrane Courant cap: a step moves a membrane point at most {} of its column; at U across the \
+                 smallest column ({:.4} mm) that is {cap:.3e} s{}",
+                capflow_solver::plan::scales::MEMBRANE_COURANT,
+                s.column_m * 1e3,
+                if cap < dt { ": steps shorter than dt where a capsule moves that fast" } else { ", above dt" }
+            ));
+        }
     }
     lines.join("\n")
 }

@@ -37,6 +37,11 @@ pub struct Plan {
     pub time: TimeTreatment,
     /// The time step of a time loop: fixed, or adaptive with its controller's tolerance and bounds.
     pub time_step: TimeStepSpec,
+    /// With capsules, the largest fraction of a column a membrane point may move in one step
+    /// ([`scales::MEMBRANE_COURANT`]): each step is shortened to it from the points' speed where it starts, so
+    /// the scene's step (fixed, or the controller's) is an upper bound; `None` without capsules.
+    #[serde(default)]
+    pub membrane_courant: Option<f64>,
     /// Simulated time the run ends at (s).
     pub end_time_s: f64,
     /// How the convective term is treated in time: Newton's method, one linearly implicit (Oseen) solve, or
@@ -109,6 +114,7 @@ impl Plan {
             inertia,
             time,
             time_step: scene.numerics.time_step.clone(),
+            membrane_courant: (with_capsules && time != TimeTreatment::Steady).then_some(scales::MEMBRANE_COURANT),
             end_time_s: scene.numerics.end_time_s,
             nonlinear: NonlinearSettings { scheme, tolerance: nl.tolerance, max_iterations: nl.max_iterations },
             capsules,

@@ -49,7 +49,9 @@ pub const GRAD_DIV_FLOOR: f64 = 30.0;
 
 /// `gamma` of the `"auto"` grad-div over `mu` times the stiffness number: an order-one constant, measured
 /// (`capflow run` of `c4.json` with the modulus replaced). E = 1 N/m passes the throat with 0.75 and 1.0 of it
-/// (1000 mu, 0.08 of it, fails at 0.41 s), E = 10 N/m with 0.75 and the linearly implicit scheme. With the
+/// (1000 mu, 0.08 of it, fails at 0.41 s), E = 10 N/m with 0.75 and the linearly implicit scheme. Larger ones
+/// leak less and err more: E = 1's largest through-flow at 0.75, 1.5, 3 and 6 of it is 2.1e-3, 1.4e-3, 9.7e-4
+/// and 8.4e-4 mm^2/s, its peak 1794, 1828, 1872 and 1927 Pa. With the
 /// semi-implicit scheme E = 10's spring-back past the throat fails with 0.75 and 1.0 and passes with 0.77: that
 /// is the scheme's doing ([`IMPLICIT_CONVECTION_STIFFNESS`]), not this constant's.
 pub const GRAD_DIV_COEFFICIENT: f64 = 0.75;
@@ -60,6 +62,17 @@ pub const GRAD_DIV_COEFFICIENT: f64 = 0.75;
 /// with the linearly implicit scheme it completes the second in 30 s of wall time, with Newton's method in 71 s
 /// (the same peak to 1%). E = 1 N/m (1.3e4) completes with the semi-implicit scheme (9 s).
 pub const IMPLICIT_CONVECTION_STIFFNESS: f64 = 5e4;
+
+/// The plan's cap on the step of a scene with capsules: the largest fraction of its column's width (along the
+/// channel) a membrane point may move in one step, at the speed it moves with where the step starts. The coupling
+/// is evaluated at `X_n` (`B` and `B^T` in the elements the points start in), so a step that moves points across
+/// more than an element is refused (`crate::run::step`); a step ten times C4's flow rate asks for 5 ms where the
+/// points move 0.09 to 0.17 mm a step against columns of 0.087 mm, and 56 of its steps were refused before this
+/// cap, each costing a solve. Half a column leaves a factor of two for the points' acceleration over the step.
+/// At C4's flow rate the throat's centreline speed moves points 0.42 of a column in 5 ms: C1 and C4 are not
+/// capped, while the stiffer C2 and C5 take a few steps of 1-4.6 ms where their fronts enter the throat and
+/// where they spring back past it (202 and 208 steps for the second instead of 200).
+pub const MEMBRANE_COURANT: f64 = 0.5;
 
 /// The largest `dt U^2 / nu` accepted without a warning for the semi-implicit scheme.
 pub const SEMI_IMPLICIT_LIMIT: f64 = 2.0;
@@ -81,6 +94,11 @@ pub struct Scales {
     pub dt_s: Option<f64>,
     /// Courant number `U dt / h`.
     pub courant: Option<f64>,
+    /// The smallest column's width along the channel (m).
+    pub column_m: f64,
+    /// The step the plan's membrane Courant cap allows a capsule moving at `U` across the smallest column (s):
+    /// [`MEMBRANE_COURANT`] `column / U`; `None` without capsules or flow.
+    pub membrane_courant_step_s: Option<f64>,
     /// `dt U^2 / nu`, the explicit convection's number (with inertia).
     pub convection: Option<f64>,
     /// The explicit coupling's step limit `mu h / E` (s) for the stiffest membrane.
@@ -99,7 +117,8 @@ pub struct Scales {
 impl Scales {
     /// The numbers of `scene`, run as `plan` says.
     pub fn of(scene: &Scene, plan: &Plan) -> Self {
-        let (velocity, element, q) = velocity_element_and_flow_rate(scene);
+        let (velocity, row, column, q) = velocity_sizes_and_flow_rate(scene);
+        let element = row.min(column);
         let (mu, rho) = (scene.fluid.viscosity_pa_s, scene.fluid.density_kg_per_m3);
         let moduli: Vec<f64> = scene.capsules.iter().map(|c| c.membrane.modulus_n_per_m).collect();
         let dt = step(scene).filter(|_| !plan.is_steady());
@@ -113,6 +132,11 @@ impl Scales {
             relaxation_s: scene.capsules.iter().zip(&moduli).map(|(c, e)| mu * radius(&c.shape) / e).collect(),
             dt_s: dt,
             courant: dt.map(|dt| velocity * dt / element),
+            column_m: column,
+            membrane_courant_step_s: plan
+                .membrane_courant
+                .filter(|_| velocity > 0.0 && !plan.is_steady())
+                .map(|c| c * column / velocity),
             convection: convection_number(scene).filter(|_| plan.inertia && dt.is_some()),
             explicit_coupling_limit_s: (stiffest > 0.0).then(|| mu * element / stiffest),
             ohnesorge: relaxation.iter().map(|r| r.0).collect(),
@@ -167,7 +191,8 @@ impl Scales {
 /// Each capsule's stiffness number `E h / (mu U R)` (`U` the largest speed, `h` the smallest element side, `R`
 /// the capsule's equivalent radius); 0 in still fluid, where no flow squeezes the capsule.
 pub fn stiffness_numbers(scene: &Scene) -> Vec<f64> {
-    let (velocity, element, _) = velocity_element_and_flow_rate(scene);
+    let (velocity, row, column, _) = velocity_sizes_and_flow_rate(scene);
+    let element = row.min(column);
     let mu = scene.fluid.viscosity_pa_s;
     scene
         .capsules
@@ -191,7 +216,11 @@ pub fn stiffness_numbers(scene: &Scene) -> Vec<f64> {
 /// the other, at a rate of about `(E / R) h / (mu + gamma)` per unit length. `gamma` of order `E h / (U R)` keeps
 /// it below the flow's own `U` for the stiff capsules. The softer ones take a fixed small penalty: enough to
 /// keep C2 and C5 impermeable at small steps, small enough that the 5 ms step's error is not enlarged (both
-/// measured, [`GRAD_DIV_FLOOR`]). Both constants are measured, not derived.
+/// measured, [`GRAD_DIV_FLOOR`]). The growth with the stiffness number is derived: the part of the jump the
+/// element pressure cannot hold, of order `E / R`, drives a divergence of order `(E / R) / (mu + gamma)` in the
+/// element and a leak across the membrane of `h` times that, which stays a fraction of `U` only with `gamma` of
+/// order `mu E h / (mu U R)`. The constants ([`GRAD_DIV_COEFFICIENT`], the threshold and the floor) are measured,
+/// the smallest that hold the stiff capsules, since a larger penalty enlarges the step's error (docs/capsule.md).
 pub fn grad_div_pa_s(scene: &Scene) -> f64 {
     let mu = scene.fluid.viscosity_pa_s;
     match scene.numerics.grad_div {
@@ -215,9 +244,9 @@ fn radius(shape: &ShapeSpec) -> f64 {
     }
 }
 
-/// The largest speed expected (m/s), the smallest element side (m) and the flow rate per unit depth (m^2/s) of
-/// `scene`.
-fn velocity_element_and_flow_rate(scene: &Scene) -> (f64, f64, f64) {
+/// The largest speed expected (m/s), the smallest row's height and column's width (m) and the flow rate per unit
+/// depth (m^2/s) of `scene`.
+fn velocity_sizes_and_flow_rate(scene: &Scene) -> (f64, f64, f64, f64) {
     let geometry = scene.channel.geometry();
     let (nx, ny) = scene.numerics.mesh.elements();
     let grading = scene.numerics.mesh.grading;
@@ -233,7 +262,7 @@ fn velocity_element_and_flow_rate(scene: &Scene) -> (f64, f64, f64) {
     };
     let q = scene.inflow.mean_velocity_m_per_s(geometry.height_m) * geometry.height_m;
     let walls = scene.walls.top_velocity_m_per_s().abs().max(scene.walls.bottom_velocity_m_per_s().abs());
-    ((1.5 * q / gap_m).max(walls), row.min(column), q)
+    ((1.5 * q / gap_m).max(walls), row, column, q)
 }
 
 /// The step (s): the fixed step, or the adaptive step's largest.
@@ -246,7 +275,7 @@ fn step(scene: &Scene) -> Option<f64> {
 
 /// `dt U^2 / nu` of the scene's step, whether or not it has inertia (for the plan's choice of scheme).
 pub fn convection_number(scene: &Scene) -> Option<f64> {
-    let (velocity, _, _) = velocity_element_and_flow_rate(scene);
+    let (velocity, ..) = velocity_sizes_and_flow_rate(scene);
     let nu = scene.fluid.viscosity_pa_s / scene.fluid.density_kg_per_m3;
     step(scene).map(|dt| dt * velocity * velocity / nu)
 }

@@ -95,6 +95,9 @@ pub struct Checkpoint {
     pub capsules: Vec<Capsule>,
     /// Each capsule's own pressure `p_c` at the state (Pa).
     pub capsule_pressures_pa: Vec<f64>,
+    /// Steps accepted in a row without a refusal, for a shortened fixed step's recovery.
+    #[serde(default)]
+    pub calm_steps: u32,
     /// The steady no-capsule pressure drop of the channel (Pa), once solved for.
     pub reference_pressure_drop_pa: Option<f64>,
     /// The reference has been solved for, or is not needed.
@@ -218,6 +221,7 @@ impl Checkpoint {
             history: sim.history.clone(),
             capsules: sim.capsules.clone(),
             capsule_pressures_pa: sim.capsule_pressures.clone(),
+            calm_steps: sim.calm_steps,
             reference_pressure_drop_pa: sim.reference_dp,
             reference_done: sim.reference_done,
             statistics,
@@ -425,6 +429,7 @@ impl Simulation {
             history,
             capsules,
             capsule_pressures_pa,
+            calm_steps,
             reference_pressure_drop_pa,
             reference_done,
             mut statistics,
@@ -436,6 +441,7 @@ impl Simulation {
         sim.history = history;
         sim.capsules = capsules;
         sim.capsule_pressures = capsule_pressures_pa;
+        sim.calm_steps = calm_steps;
         sim.reference_dp = reference_pressure_drop_pa;
         sim.reference_done = reference_done;
         sim.stats = statistics;

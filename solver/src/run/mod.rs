@@ -71,6 +71,9 @@ pub struct Simulation {
     coupled: CoupledStep,
     /// Each capsule's own pressure `p_c` at the last accepted step (Pa).
     capsule_pressures: Vec<f64>,
+    /// Steps accepted in a row without a refusal (for a shortened fixed step's recovery,
+    /// [`step::FIXED_STEP_RECOVERY`]).
+    calm_steps: u32,
     /// The capsules' diagnostics at the last accepted step, computed once there (the pressure means loop over
     /// the mesh) for the log, the frames and the summary alike.
     capsule_diagnostics: Vec<CapsuleDiagnostics>,
@@ -123,6 +126,7 @@ impl Simulation {
             speed_scale: speed_scale(&scene, &plan),
             coupled: CoupledStep::new(),
             capsule_pressures: vec![0.0; capsules.len()],
+            calm_steps: 0,
             stats: RunStatistics::new(capsules.len()),
             capsules,
             capsule_diagnostics,

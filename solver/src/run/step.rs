@@ -1,6 +1,8 @@
 //! One time step, stage by stage. [`Simulation::step`] reads as the algorithm:
 //!
-//! 1. **size**: the step `h`, fixed or from the controller, stretched so no sliver is left before the end;
+//! 1. **size**: the step `h`, fixed or from the controller, shortened so no membrane point moves more than the
+//!    plan's fraction of a column ([`crate::plan::scales::MEMBRANE_COURANT`]), stretched so no sliver is left
+//!    before the end;
 //! 2. **system**: the BDF coefficients, the right-hand side `-(1/h) M (a1 u_n + a2 u_{n-1})` plus the loads,
 //!    the predictor and the extrapolated velocity;
 //! 3. **solve**: the flow at `t + h` (Stokes, Oseen, semi-implicit or Newton, [`crate::fluid::solve`]), with
@@ -21,6 +23,11 @@ use crate::scene::{CouplingKind, TimeStepSpec};
 /// How many times a fixed step may be halved to get past a step that failed, before the run fails: a 5 ms step
 /// down to 78 us.
 pub const FIXED_STEP_HALVINGS: u32 = 6;
+
+/// How many steps in a row a shortened fixed step must be accepted without a refusal before it doubles back
+/// towards the scene's step. Doubling back at once, a difficulty that lasts (a capsule in wall contact at a
+/// step four times C4's) is met again at every other step, each time a refused solve.
+pub const FIXED_STEP_RECOVERY: u32 = 4;
 
 /// How many times the scene's own speed scale (the simulation's `speed_scale`) the largest speed of an
 /// accepted step may be. A flow driven by the inflow, the walls or a membrane stays within a few times it; an
@@ -123,21 +130,49 @@ impl Simulation {
             self.move_capsules(&trial, &solution)?;
             let dp = self.fluid.problem.pressure_drop(&solution.u);
             self.history.push(trial.h, solution.u);
-            self.restore_fixed_step(trial.h);
+            self.calm_steps = if rejected == 0 { self.calm_steps.saturating_add(1) } else { 0 };
+            self.restore_fixed_step();
             return Ok(self.record(trial.h, dp, &solution.report, error, rejected));
         }
     }
 
-    /// Stage 1: the size of the next step (s). Stretched slightly rather than leave a sliver before the end
-    /// time; a remainder equal to the step up to round-off keeps the step, so a fixed-step run never
-    /// refactorises for its last step.
+    /// Stage 1: the size of the next step (s): the fixed or the controller's, at most the membrane Courant cap's
+    /// ([`Simulation::courant_step`]). Stretched slightly rather than leave a sliver before the end time; a
+    /// remainder equal to the step up to round-off keeps the step, so a fixed-step run never refactorises for its
+    /// last step.
     fn step_size(&self) -> f64 {
+        let h = self.dt_s.min(self.courant_step());
         let remaining = self.end_time() - self.time();
-        let keep = remaining > 1.05 * self.dt_s || (remaining - self.dt_s).abs() <= 1e-6 * self.dt_s;
+        let keep = remaining > 1.05 * h || (remaining - h).abs() <= 1e-6 * h;
         if keep {
-            self.dt_s
+            h
         } else {
             remaining
+        }
+    }
+
+    /// The longest step (s) in which no membrane point moves more than the plan's `membrane_courant` of the
+    /// width of its column, at the interpolated velocity it has where the step starts; infinite without the cap
+    /// or without motion. Predicted rather than found out: the physical checks refuse a step that moves a point
+    /// more than a whole column, and each refusal costs a solve.
+    fn courant_step(&self) -> f64 {
+        let Some(fraction) = self.plan.membrane_courant else {
+            return f64::INFINITY;
+        };
+        let mesh = &self.fluid.problem.mesh;
+        let u = self.history.current();
+        let mut fastest = 0.0f64; // the largest speed over column width (1/s)
+        for capsule in self.capsules.iter().filter(|c| c.in_channel()) {
+            let Ok(stencils) = capsule.stencils(mesh) else { continue };
+            for (s, x) in stencils.iter().zip(capsule.membrane.points()) {
+                let v = s.interpolate(u);
+                fastest = fastest.max(v[0].hypot(v[1]) / mesh.column_width(mesh.column_of(x[0]).0));
+            }
+        }
+        if fastest > 0.0 {
+            fraction / fastest
+        } else {
+            f64::INFINITY
         }
     }
 
@@ -246,12 +281,14 @@ impl Simulation {
         }
     }
 
-    /// After an accepted step of a fixed-step plan that had to be shortened, the next step doubles back
-    /// towards the fixed size.
-    fn restore_fixed_step(&mut self, h: f64) {
-        if let (None, TimeStepSpec::Fixed { dt_s }) = (self.controller, &self.plan.time_step) {
-            if self.dt_s < *dt_s {
-                self.dt_s = (2.0 * h).min(*dt_s);
+    /// After [`FIXED_STEP_RECOVERY`] accepted steps in a row without a refusal, a fixed step that had to be
+    /// shortened doubles back towards the fixed size (from its own size: a step the membrane Courant cap made
+    /// shorter does not lower it).
+    fn restore_fixed_step(&mut self) {
+        if let (None, TimeStepSpec::Fixed { dt_s: fixed }) = (self.controller, &self.plan.time_step) {
+            if self.dt_s < *fixed && self.calm_steps >= FIXED_STEP_RECOVERY {
+                self.calm_steps = 0;
+                self.dt_s = (2.0 * self.dt_s).min(*fixed);
             }
         }
     }
