@@ -312,9 +312,11 @@ fn the_quick_stability_study_lists_every_hard_case_and_why_the_failed_ones_stopp
         assert!(number(&header, row, "max_abs_area_change_pct") < 1e-2, "{case}");
     }
     let c4 = rows.iter().find(|r| cell(&header, r, "case") == "C4").unwrap();
-    assert!(number(&header, c4, "max_abs_area_change_pct") < 1e-3);
-    // The study's C4 is the Table 1 case itself: its peak is the one docs/capsule.md lists (18.59 Pa).
-    assert!((number(&header, c4, "peak_dp_pa") - 18.59).abs() < 0.01, "C4's peak as in the Table 1 sweep");
+    // Each step ends at the initial area exactly; what is left is the refinement's, which inserts points on the
+    // cubic through their neighbours (measured 1.03e-3% to 0.5 s).
+    assert!(number(&header, c4, "max_abs_area_change_pct") < 2e-3);
+    // The study's C4 is the Table 1 case itself: its peak is the one docs/capsule.md lists (18.75 Pa).
+    assert!((number(&header, c4, "peak_dp_pa") - 18.75).abs() < 0.01, "C4's peak as in the Table 1 sweep");
     assert_eq!(status("explicit-coupling"), "failed");
     assert!(report.lines().any(|l| l.starts_with("- explicit-coupling (failed)") && l.contains("mu h / E")));
     assert_eq!(status("Re20-semi-implicit"), "failed");
@@ -350,13 +352,13 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
             .collect()
     };
     // The step and the uniform mesh: each halving brings the peak closer to the ladder's estimate (measured: step
-    // 1.89 / 0.03 / 0%, uniform mesh 112 / 12 / 1.3%).
+    // 2.58 / 0.52 / 0.10%, uniform mesh 112 / 11 / 1.1%).
     for ladder in ["step", "mesh"] {
         let e = errors(ladder);
         assert!(e[0] > e[1] && e[1] >= e[2], "{ladder}: errors {e:?}");
     }
     // The membrane's point spacing from half to an eighth of an element moves the peak by less than 1% (measured
-    // 18.61 / 18.66 / 18.59 Pa: 0.36%); its differences do not shrink, so the ladder has no estimate.
+    // 18.63 / 18.81 / 18.75 Pa: 0.96%); its differences do not shrink, so the ladder has no estimate.
     let peaks = |ladder: &str| -> Vec<f64> {
         rows.iter().filter(|r| cell(&header, r, "ladder") == ladder).map(|r| number(&header, r, "peak_dp_pa")).collect()
     };
@@ -364,10 +366,10 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
     let (lo, hi) = points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &p| (lo.min(p), hi.max(p)));
     assert!(hi / lo - 1.0 < 0.01, "point spacing: peaks {points:?}");
     // Rows graded 4:1 towards the walls, where the capsule's films are: against C4's converged peak as the full
-    // study measured it (assets/presets.json, 18.12 Pa, extrapolated along graded meshes refined with the step),
-    // the graded ladder's error falls at every level (measured 16 / 4.6 / 0.7%) and each graded mesh is closer
-    // than the uniform one of the same element count (uniform 122 / 17 / 6.2%): the grading's whole point. (The
-    // quick uniform ladder's own estimate, 19.01 Pa, is from meshes still coarse for the films.)
+    // study measured it (assets/presets.json, 18.16 Pa, extrapolated along graded meshes refined with the step),
+    // the graded ladder's error falls at every level (measured 16 / 5.2 / 0.03%) and each graded mesh is closer
+    // than the uniform one of the same element count (uniform 124 / 17 / 7.0%): the grading's whole point. (The
+    // quick uniform ladder's own estimate, 19.22 Pa, is from meshes still coarse for the films.)
     let converged: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(root().join("assets/presets.json")).unwrap()).unwrap();
     let converged = converged["converged_peak_dp_pa"].as_f64().unwrap();
@@ -378,8 +380,8 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
     for k in 0..3 {
         assert!(graded[k] < 0.6 * uniform[k], "level {k}: graded {} against uniform {}", graded[k], uniform[k]);
     }
-    // The step and the uniform mesh have an estimate with an observed order of at least 1 (measured 6.05: the
-    // 2.5 and 1.25 ms steps agree to 0.03%, and 3.22); the points and the graded meshes none of their own.
+    // The step and the uniform mesh have an estimate with an observed order of at least 1 (measured 2.32 and
+    // 3.35); the points and the graded meshes none of their own.
     let orders: Vec<f64> = report
         .lines()
         .filter_map(|l| l.split("observed order ").nth(1))
@@ -387,8 +389,8 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
         .collect();
     assert_eq!(orders.len(), 2, "{report}");
     assert!(orders.iter().all(|p| *p >= 1.0), "orders {orders:?}");
-    // The step ladder's estimate (from 5 / 2.5 / 1.25 ms) agrees with a run at 0.625 ms, 18.290 Pa
-    // (`capflow run` of c4.json with numerics.time_step.dt_s = 0.000625, to 0.45 s).
+    // The step ladder's estimate (from 5 / 2.5 / 1.25 ms, measured 18.282 Pa) agrees with a run at 0.625 ms,
+    // 18.312 Pa (`capflow run` of c4.json with numerics.time_step.dt_s = 0.000625, to 0.45 s).
     let step_estimate: f64 = report
         .lines()
         .find(|l| l.starts_with("Richardson's estimate of the peak"))
@@ -397,10 +399,10 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
         .unwrap()
         .parse()
         .unwrap();
-    assert!((step_estimate / 18.290 - 1.0).abs() < 0.01, "{step_estimate}");
-    assert!(report.contains("step 1.89") && report.contains("points 0.00"), "{report}");
+    assert!((step_estimate / 18.312 - 1.0).abs() < 0.01, "{step_estimate}");
+    assert!(report.contains("step 2.58") && report.contains("points 0.00"), "{report}");
     // The presets (all but `reference`, which --quick leaves out) against the quick study's finest graded
-    // mesh: fine is the closest, then standard, draft and the paper's set-up (measured 0.73%, 3.4%, 8.5% and
+    // mesh: fine is the closest, then standard, draft and the paper's set-up (measured 0.18%, 3.2%, 9.4% and
     // 16.8%); each row names its settings and cost.
     let presets: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("presets.json")).unwrap()).unwrap();

@@ -318,8 +318,8 @@ pub fn defaults() -> Result<Defaults, ApiError> {
 }
 
 /// How the form names preset `p`: its settings and, when the study measured it, its cost and error on C4, e.g.
-/// "fine: 52 x 16 elements, rows 4:1 towards the walls, 2.5 ms steps (C4: about 25 s per simulated second,
-/// peak within 0.015%)".
+/// "fine: 52 x 16 elements, rows 4:1 towards the walls, 2.5 ms steps (C4: about 18 s per simulated second,
+/// peak within 0.22%)".
 pub fn preset_label(p: Preset, measured: Option<&assets::PresetTable>) -> String {
     let row =
         measured.and_then(|t| Some((t, t.presets.iter().find(|r| r.name == p.name() && r.status == "completed")?)));

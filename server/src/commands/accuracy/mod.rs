@@ -29,8 +29,9 @@ use std::process::ExitCode;
 const DP_PROBE_TIME_S: f64 = 0.3;
 
 /// The graded ladder's rows at the axis over its rows at the walls: C4's peak on the paper mesh's counts is
-/// then 2.6% above the converged value (18.59 against 18.12 Pa, 5 ms steps; ratios 3 and 5 gave 18.94 and
-/// 18.54 Pa, so beyond 4:1 the grading moves it by 0.3%).
+/// then 3.3% above the converged value (18.75 against 18.16 Pa, 5 ms steps; with the capsule's pressure on the
+/// step's starting polygon, ratios 3, 4 and 5 gave 18.94, 18.59 and 18.54 Pa, so beyond 4:1 the grading moved it
+/// by 0.3%).
 const GRADED_WALL_RATIO: f64 = 4.0;
 
 /// The end time of `--quick` (s): past C4's peak at the throat (about 0.36 s).

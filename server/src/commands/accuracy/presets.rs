@@ -5,8 +5,8 @@
 //! The converged value is Richardson's estimate along a diagonal: meshes graded 4:1 towards the walls refined
 //! together with the step, 26 x 7 at 5 ms (the `draft` preset), 52 x 13 at 2.5 ms and 104 x 26 at 1.25 ms (the
 //! `reference` preset). Mesh and step are refined together because their errors are not separable: on the paper
-//! mesh a 1.25 ms step lowers C4's peak by 6.8% against 5 ms (21.01 to 19.57 Pa), on the graded 52 x 16 mesh
-//! halving the 5 ms step moves it by 0.1% (18.14 to 18.12 Pa), so a step ladder on one mesh does not correct
+//! mesh a 1.25 ms step lowers C4's peak by 7.5% against 5 ms (21.21 to 19.63 Pa), on the graded 52 x 16 mesh
+//! halving the 5 ms step moves it by 0.5% (18.29 to 18.20 Pa), so a step ladder on one mesh does not correct
 //! another's. `--quick` has no reference run; its
 //! converged value is its finest graded mesh's peak, and the report says so.
 
