@@ -439,3 +439,16 @@ fn a_preset_by_name_replaces_the_mesh_and_the_step() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("unknown preset \"x4\": one of draft, paper, standard, fine, reference"), "{err}");
 }
+
+#[test]
+fn the_fluid_benchmark_runs_on_the_paper_mesh_whatever_mesh_the_embedded_scene_has() {
+    // `capflow bench fluid` measures the paper's uniform mesh and its refinements; it once failed at once when
+    // the embedded no-capsule scene took graded rows ("give either resolution or elements_along"). Its figures
+    // are measurements for docs/fluid.md, not asserted; its steady Navier-Stokes dp is the uniform paper mesh's,
+    // 0.2365148 Pa (docs/fluid.md's table, the same to 7 digits with Newton's LU and the defect correction).
+    let o = capflow(&["bench", "fluid", "--max-refinement", "1", "--max-run-refinement", "1"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    let row = out.lines().find(|l| l.starts_with("| paper x1 (52x13) | 7698 |")).unwrap_or_else(|| panic!("{out}"));
+    assert!(row.contains("| 0.2365148 |"), "{row}");
+}

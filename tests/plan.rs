@@ -1,6 +1,7 @@
 //! The plan simulates only what a scene calls for, and the work counters prove it: a steady scene solves
-//! once, a Stokes scene with a fixed step factorises once, a transient Navier-Stokes scene factorises once per
-//! Newton iteration, and operators the plan does not name are never assembled.
+//! once, a Stokes scene with a fixed step factorises once, a Navier-Stokes scene iterates on the symmetric factor
+//! of its linear part (Newton's unsymmetric LU only where that does not converge), and operators the plan does
+//! not name are never assembled.
 
 mod common;
 
@@ -32,15 +33,39 @@ fn a_steady_stokes_scene_is_one_solve() {
 }
 
 #[test]
-fn a_steady_navier_stokes_scene_is_one_newton_solve() {
+fn a_steady_navier_stokes_scene_is_solved_on_the_stokes_factor() {
+    // At the paper's Re of 2 the convection is small beside the viscous term: the defect correction
+    // u <- u - S^-1 F(u) on the Stokes `L D L^T` contracts by about a tenth per iteration, so one factorisation and
+    // a few back-substitutions replace Newton's four assemblies and unsymmetric LUs of the Jacobian.
     let (sim, out) = run(|s| common::set(s, "inflow.ramp.kind", json!("none")));
     assert!(sim.plan.is_steady() && sim.plan.inertia);
     let c = out.counters;
+    println!("{c:?}");
     assert_eq!(c.steps_accepted, 1);
-    assert!(c.newton_iterations >= 2 && c.newton_iterations <= 6, "{c:?}");
-    assert_eq!(c.numeric_factorisations, c.newton_iterations);
-    assert_eq!(c.solves, c.newton_iterations);
-    assert_eq!(c.symbolic_factorisations, 1);
+    assert_eq!((c.symbolic_factorisations, c.numeric_factorisations, c.newton_iterations), (1, 1, 0), "{c:?}");
+    assert!(c.solves >= 3 && c.solves <= 15, "{c:?}");
+    // No Jacobian of the convection was assembled: the mass and Stokes operators of the set-up only.
+    assert_eq!(c.matrix_assemblies, 2);
+    // The same solution as Newton's method with the LU (0.2365253499432767 Pa, measured before this path): both
+    // stop at an update below 1e-8 of the velocity scale.
+    let dp = out.final_pressure_drop_pa;
+    assert!((dp / 0.2365253499432767 - 1.0).abs() < 1e-9, "{dp}");
+}
+
+#[test]
+fn a_fast_steady_flow_falls_back_to_newtons_method() {
+    // A hundred times the paper's flow rate (Re about 200): the lagged convection no longer contracts by half per
+    // iteration, and Newton's method with the LU of the Jacobian takes over from the start.
+    let (_, out) = run(|s| {
+        common::set(s, "inflow.ramp.kind", json!("none"));
+        common::set(s, "inflow.flow_rate_mm2_per_s", json!(208.45));
+    });
+    let c = out.counters;
+    println!("{c:?}");
+    assert!(c.newton_iterations >= 2 && c.newton_iterations <= 8, "{c:?}");
+    // The Jacobian's LU once per Newton iteration, beside the one Stokes factorisation the defect correction tried.
+    assert_eq!(c.numeric_factorisations, c.newton_iterations + 1, "{c:?}");
+    assert!(out.final_pressure_drop_pa.is_finite() && out.final_pressure_drop_pa > 0.0);
 }
 
 #[test]
@@ -63,15 +88,19 @@ fn a_stokes_scene_with_a_fixed_step_factorises_once() {
 }
 
 #[test]
-fn transient_navier_stokes_factorises_once_per_newton_iteration() {
+fn transient_navier_stokes_iterates_on_the_factor_of_its_step() {
+    // The no-capsule scene's adaptive steps with Newton's scheme: each step's system is solved by the defect
+    // correction on the `L D L^T` of `c M + S`, refactorised only when the step size (and so `c`) changes.
     let (_, out) = run(|s| {
         common::set(s, "numerics.end_time_s", json!(0.05));
     });
     let c = out.counters;
-    assert!(c.newton_iterations >= c.steps_accepted, "{c:?}");
-    assert_eq!(c.numeric_factorisations, c.newton_iterations);
-    assert_eq!(c.solves, c.newton_iterations);
+    println!("{c:?}");
+    assert_eq!(c.newton_iterations, 0, "{c:?}");
+    assert!(c.numeric_factorisations <= c.steps_accepted + c.steps_rejected, "{c:?}");
+    assert!(c.solves >= 2 * c.steps_accepted, "{c:?}");
     assert_eq!(c.symbolic_factorisations, 1);
+    assert_eq!(c.matrix_assemblies, 2);
 }
 
 #[test]

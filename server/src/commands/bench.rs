@@ -12,19 +12,21 @@ use capflow_solver::fluid::problem::Convection;
 use capflow_solver::linalg::{saddle_point_order, LuKind, SparseLdlt, SparseLu};
 use capflow_solver::plan::WorkCounters;
 use capflow_solver::run::Simulation;
-use capflow_solver::scene::{Resolution, Scene};
+use capflow_solver::scene::{MeshSpec, Resolution, Scene};
 use std::process::ExitCode;
 use std::time::Instant;
 
 fn scene(refinement: usize, ramped: bool, stokes: bool) -> anyhow::Result<Scene> {
     let mut s = Scene::from_json_str(capflow_server::assets::NO_CAPSULE_SCENE)?;
-    s.numerics.mesh.resolution = Some(match refinement {
+    // The paper's uniform mesh and its refinements, whatever mesh the embedded scene has.
+    let resolution = match refinement {
         1 => Resolution::Paper,
         2 => Resolution::PaperX2,
         4 => Resolution::PaperX4,
         8 => Resolution::PaperX8,
         r => anyhow::bail!("refinement {r}: the benchmark measures 1, 2, 4 or 8"),
-    });
+    };
+    s.numerics.mesh = MeshSpec { resolution: Some(resolution), ..MeshSpec::default() };
     if !ramped {
         s.inflow.ramp.kind = capflow_solver::scene::RampKind::None;
     }
@@ -51,9 +53,10 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
     );
     outln!(
         "| mesh | unknowns | Stokes matrix nnz | L D L^T MiB | setup+assembly ms | symbolic ms | numeric ms | solve ms | \
-         Stokes solve ms | steady Stokes scene ms | NS Jacobian ms | peak MiB | steady NS dp (Pa) | 1 s ramped flow: wall s (steps) |"
+         Stokes solve ms | steady Stokes scene ms | NS Jacobian ms | steady NS scene ms | peak MiB | steady NS dp (Pa) | \
+         1 s ramped flow: wall s (steps) |"
     );
-    outln!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    outln!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut dps = Vec::new();
     for &r in &refinements {
         alloc::reset_peak();
@@ -116,8 +119,13 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
         let t = Instant::now();
         p.add_convection(Convection::Newton(&rhs), Some(&mut jac), None);
         let t_jac = ms(t);
-        drop(jac);
+        drop((jac, sim));
+        // The steady Navier-Stokes scene end to end, as `capflow run` does it: the defect correction on the
+        // Stokes factor (`crate::fluid::solve`).
+        let t = Instant::now();
+        let mut sim = Simulation::new(scene(r, false, false)?);
         let dp = sim.step()?.pressure_drop_pa;
+        let t_ns_scene = ms(t);
         let peak = alloc::peak_bytes().saturating_sub(base);
         dps.push(dp);
         let run = if r <= max_run_refinement {
@@ -129,7 +137,7 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
             "-".to_string()
         };
         outln!(
-            "| paper x{r} ({}x{}) | {n} | {nnz} | {:.1} | {t_setup:.1} | {t_sym:.1} | {t_num:.1} | {t_solve:.2} | {:.1} | {t_scene:.1} | {t_jac:.1} | {:.0} | {dp:.7} | {run} |",
+            "| paper x{r} ({}x{}) | {n} | {nnz} | {:.1} | {t_setup:.1} | {t_sym:.1} | {t_num:.1} | {t_solve:.2} | {:.1} | {t_scene:.1} | {t_jac:.1} | {t_ns_scene:.1} | {:.0} | {dp:.7} | {run} |",
             52 * r,
             13 * r,
             mib(l_bytes),

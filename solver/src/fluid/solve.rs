@@ -85,20 +85,14 @@ pub struct StepSystem<'a> {
     pub velocity_scale: f64,
 }
 
-/// Which matrix the LU currently holds, so an unchanged matrix is never factorised twice.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Factored {
-    Linear(f64),
-    Other,
-}
-
 /// The flow problem with its linear solver.
 pub struct FluidSolver {
     /// The discrete problem.
     pub problem: FluidProblem,
     lu: SparseLu,
     symmetric: Option<(SymmetricElimination, SparseLdlt)>,
-    factored: Option<Factored>,
+    /// The `c` of the `c M + S` the `L D L^T` holds, so an unchanged matrix is never factorised twice.
+    symmetric_holds: Option<f64>,
     linear: Option<(f64, Vec<f64>)>,
     /// Set by another thread to stop a solve between two Newton iterations (or before a factorisation), so
     /// a stop request does not wait for a long step to end.
@@ -108,7 +102,7 @@ pub struct FluidSolver {
 impl FluidSolver {
     /// Wraps a problem; nothing is factorised yet.
     pub fn new(problem: FluidProblem) -> Self {
-        FluidSolver { problem, lu: SparseLu::new(), symmetric: None, factored: None, linear: None, cancel: None }
+        FluidSolver { problem, lu: SparseLu::new(), symmetric: None, symmetric_holds: None, linear: None, cancel: None }
     }
 
     /// [`SolveError::Cancelled`] when a stop was asked for ([`FluidSolver::cancel`]).
@@ -165,6 +159,16 @@ impl FluidSolver {
     }
 
     fn linear_solve(&mut self, c: f64, mut b: Vec<f64>) -> Result<(Vec<f64>, SolveReport), SolveError> {
+        self.factor_linear(c)?;
+        let values = &self.linear.as_ref().expect("cached").1;
+        let (elimination, ldlt) = self.symmetric.as_mut().expect("factorised");
+        elimination.lift(values, &mut b);
+        ldlt.solve_in_place(&mut b, &mut self.problem.counters)?;
+        Ok((b, SolveReport { iterations: 1, ..Default::default() }))
+    }
+
+    /// Factorises `c M + S` as `L D L^T` unless it already is (its analysis once per run).
+    fn factor_linear(&mut self, c: f64) -> Result<(), SolveError> {
         self.linear_operator(c);
         let values = &self.linear.as_ref().expect("cached").1;
         let problem = &mut self.problem;
@@ -177,20 +181,17 @@ impl FluidSolver {
             let order = saddle_point_order(&elimination.upper, &signs)?;
             ldlt.analyze(&elimination.upper, &order, &mut problem.counters)?;
         }
-        if self.factored != Some(Factored::Linear(c)) {
+        if self.symmetric_holds != Some(c) {
             ldlt.factorize(&elimination.upper, &elimination.values(values), &mut problem.counters)?;
-            self.factored = Some(Factored::Linear(c));
+            self.symmetric_holds = Some(c);
         }
-        elimination.lift(values, &mut b);
-        ldlt.solve_in_place(&mut b, &mut problem.counters)?;
-        Ok((b, SolveReport { iterations: 1, ..Default::default() }))
+        Ok(())
     }
 
     fn oseen_solve(&mut self, c: f64, mut b: Vec<f64>, w: &[f64]) -> Result<(Vec<f64>, SolveReport), SolveError> {
         let mut a = self.linear_operator(c).to_vec();
         self.problem.add_convection(Convection::Oseen(w), Some(&mut a), None);
         self.lu.factorize(&self.problem.pattern, &a, &mut self.problem.counters)?;
-        self.factored = Some(Factored::Other);
         self.lu.solve_in_place(&mut b, &mut self.problem.counters)?;
         self.problem.counters.newton_iterations += 1;
         Ok((b, SolveReport { iterations: 1, ..Default::default() }))
@@ -211,6 +212,9 @@ impl FluidSolver {
             if self.problem.is_dirichlet(i) {
                 u[i] = *bi;
             }
+        }
+        if let Some(done) = self.defect_correction(c, &b, &u, settings, velocity_scale)? {
+            return Ok(done);
         }
         let mut report = SolveReport::default();
         let mut f = vec![0.0; u.len()];
@@ -237,7 +241,6 @@ impl FluidSolver {
             let mut jac = lin;
             self.problem.add_convection(Convection::Newton(&u), Some(&mut jac), None);
             self.lu.factorize(&self.problem.pattern, &jac, &mut self.problem.counters)?;
-            self.factored = Some(Factored::Other);
             f.iter_mut().for_each(|v| *v = -*v);
             self.lu.solve_in_place(&mut f, &mut self.problem.counters)?;
             report.last_update = f[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -246,4 +249,68 @@ impl FluidSolver {
             self.problem.counters.newton_iterations += 1;
         }
     }
+
+    /// `F(u) = L u + N(u) - b` into `f`, and the norm of its free rows.
+    fn residual(&mut self, c: f64, b: &[f64], u: &[f64], f: &mut [f64]) -> f64 {
+        let lin = self.linear_operator(c).to_vec();
+        self.problem.pattern.mul_vec(&lin, u, f);
+        self.problem.add_convection(Convection::Newton(u), None, Some(f));
+        self.problem.counters.vector_assemblies += 1;
+        f.iter_mut().zip(b).for_each(|(f, b)| *f -= b);
+        self.problem.free_residual_norm(f)
+    }
+
+    /// The nonlinear system solved on the factor of its linear part: `u <- u - (c M + S)^-1 F(u)` (defect
+    /// correction, a fixed point of the Stokes or time-step operator with the convection lagged), each iteration
+    /// one residual and one back-substitution with the symmetric `L D L^T` the linear solves keep, instead of
+    /// Newton's assembly and unsymmetric LU of the Jacobian. It converges where the convection is small beside the
+    /// viscous and time-step terms (by a factor of about the Reynolds number of an element per iteration), which is
+    /// where capflow's flows are; it stops at the same test as Newton's method (the last update below the
+    /// tolerance times the velocity scale). `None` when an update does not shrink by half, or after
+    /// [`DEFECT_CORRECTION_ITERATIONS`]: Newton's method then starts again from `u0`.
+    fn defect_correction(
+        &mut self,
+        c: f64,
+        b: &[f64],
+        u0: &[f64],
+        settings: &NonlinearSettings,
+        velocity_scale: f64,
+    ) -> Result<Option<(Vec<f64>, SolveReport)>, SolveError> {
+        self.factor_linear(c)?;
+        let n_vel = self.problem.n_velocity_dofs();
+        let mut u = u0.to_vec();
+        let mut f = vec![0.0; u.len()];
+        let mut report = SolveReport::default();
+        loop {
+            let norm = self.residual(c, b, &u, &mut f);
+            report.residuals.push(norm);
+            if !norm.is_finite() {
+                return Ok(None);
+            }
+            let scale = velocity_scale.max(self.problem.max_speed(&u));
+            if report.iterations > 0 && (report.last_update <= settings.tolerance * scale || norm == 0.0) {
+                return Ok(Some((u, report)));
+            }
+            if report.iterations >= DEFECT_CORRECTION_ITERATIONS {
+                return Ok(None);
+            }
+            self.check_cancelled()?;
+            // The iterate holds the boundary values, so F is zero on the Dirichlet rows and so is the update:
+            // nothing to lift.
+            f.iter_mut().for_each(|v| *v = -*v);
+            let (_, ldlt) = self.symmetric.as_mut().expect("factorised");
+            ldlt.solve_in_place(&mut f, &mut self.problem.counters)?;
+            let update = f[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if report.iterations > 0 && update > 0.5 * report.last_update {
+                return Ok(None);
+            }
+            report.last_update = update;
+            u.iter_mut().zip(&f).for_each(|(u, d)| *u += d);
+            report.iterations += 1;
+        }
+    }
 }
+
+/// The most defect-correction iterations before Newton's method takes over: at the contraction by half that they
+/// must show, enough to reduce the first update by 1e-12.
+pub const DEFECT_CORRECTION_ITERATIONS: u32 = 40;
