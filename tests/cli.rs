@@ -148,25 +148,39 @@ fn bad_inputs_are_refused_with_the_field_and_the_limit() {
 fn a_failed_run_keeps_its_log_and_says_why() {
     let dir = temp_dir("failed");
     let mut s = scene();
-    // A fixed step with Newton allowed a single iteration at a tolerance it cannot meet in one: the first
-    // steps converge (the flow is tiny), a later one does not, nor do its halves.
-    s["numerics"]["time_step"] = json!({"kind": "fixed", "dt_s": 0.02});
-    s["numerics"]["nonlinear"] = json!({"scheme": "newton", "tolerance": 1e-12, "max_iterations": 1});
+    // A hundred times the paper's flow rate with the semi-implicit scheme forced at 5 ms: its explicit convection
+    // is far beyond its limit (dt U^2 / nu = 2600). The first steps hold (the inflow ramps up from rest), a later
+    // one blows up, and so do its halves (measured: 9 steps, failed at 0.041 s). (Newton allowed a single
+    // iteration once served here; the steady and Newton steps now converge on the Stokes factor first.)
+    s["inflow"]["flow_rate_mm2_per_s"] = json!(208.45);
+    s["numerics"]["time_step"] = json!({"kind": "fixed", "dt_s": 0.005});
+    s["numerics"]["nonlinear"]["scheme"] = json!("semi-implicit");
     let out = dir.join("run");
     let o = capflow(&["run", &write(&dir, &s), "--out", out.to_str().unwrap(), "--quiet"]);
     assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["status"], "failed");
     let reason = summary["reason"].as_str().unwrap();
-    assert!(reason.contains("Newton") && reason.contains("did not converge"), "{reason}");
+    assert!(reason.contains("the largest speed") && reason.contains("the semi-implicit scheme"), "{reason}");
     assert!(reason.contains("numerics.time_step.dt_s"), "the reason names the field to change: {reason}");
+    assert!(summary["steps"].as_u64().unwrap() > 0, "the steps before the failure are kept: {summary}");
     let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
     assert_eq!(log.lines().count() as u64, summary["steps"].as_u64().unwrap() + 1, "every accepted step is logged");
     // Its checkpoint is the last good step's: the failed one is not in it, nor the halvings of its size.
     let checkpoint: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint.json")).unwrap()).unwrap();
     assert_eq!((&checkpoint["steps"], &checkpoint["time_s"]), (&summary["steps"], &summary["time_s"]));
-    assert_eq!(checkpoint["dt_s"], 0.02);
+    // The size it holds for the next step is the last accepted step's (or that doubled back, after four calm
+    // steps, towards 5 ms), never a halving of the failed try's.
+    let last_dt: f64 = log.lines().last().unwrap().split(',').nth(2).unwrap().parse().unwrap();
+    let next = checkpoint["dt_s"].as_f64().unwrap();
+    let doubled = (2.0 * last_dt).min(0.005);
+    assert!(
+        (next - last_dt).abs() < 1e-6 * last_dt || (next - doubled).abs() < 1e-6 * doubled,
+        "{next} after {last_dt}"
+    );
+    let tried = summary["refused_steps"].as_array().unwrap().last().unwrap()["dt_s"].as_f64().unwrap();
+    assert!(next > tried, "{next} against the last refused try's {tried}");
 }
 
 #[test]

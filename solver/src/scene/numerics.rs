@@ -532,7 +532,10 @@ pub struct NonlinearSpec {
     pub scheme: SchemeChoice,
     /// Relative residual at which the iteration stops (dimensionless), 1e-8 by default.
     pub tolerance: f64,
-    /// Iterations allowed per step before the step is rejected, 20 by default.
+    /// Newton's (and the coupled step's) iterations allowed per step before the step is rejected, 20 by default.
+    /// A flow without capsules first iterates on the factor of its linear part, with a limit of its own
+    /// (`crate::fluid::solve::DEFECT_CORRECTION_ITERATIONS`), and hands over to Newton where that does not
+    /// contract.
     pub max_iterations: u32,
 }
 
