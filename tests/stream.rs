@@ -154,6 +154,11 @@ async fn the_mesh_once_then_frames_that_fit_it_and_advance_in_time() {
     assert!(frames.len() as f64 <= 30.0 * wall + 3.0, "{} frames in {wall} s: more than 30 per second", frames.len());
     let times: Vec<f64> = frames.iter().map(|f| f.header.time_s).collect();
     assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
+    // Each frame carries the solver's wall time so far (the page's simulated seconds per wall second): it grows,
+    // and no frame claims more than the test has waited.
+    let walls: Vec<f64> = frames.iter().map(|f| f.header.wall_time_s).collect();
+    assert!(walls.windows(2).all(|w| w[1] >= w[0]) && walls[1..].iter().all(|w| *w > 0.0), "{walls:?}");
+    assert!(*walls.last().unwrap() <= wall, "{walls:?} after {wall} s");
     assert!(frames.windows(2).all(|w| w[1].header.seq > w[0].header.seq));
     let last = frames.last().unwrap();
     assert_eq!(last.header.status, "completed");

@@ -9,6 +9,8 @@ import { Series, TimeChart } from "./chart.js";
 const FINISHED = new Set(["completed", "stopped", "failed", "interrupted"]);
 const POLL_MS = 2000;
 const CURRENT_COLOR = "#c2185b";
+/** Solver wall time (s) over which a running run's simulated seconds per wall second are measured. */
+const RATE_WINDOW_S = 3;
 const REFERENCE_COLOR = "#5f6368";
 const OVERLAY_COLORS = ["#1f77b4", "#e08a00", "#2ca02c", "#7b4fc9", "#8c564b", "#0097a7", "#6b8e23"];
 
@@ -306,6 +308,7 @@ class App {
     this.current = {
       id: info.id, info: { ...info }, status: info.status, statusAt: performance.now(), header: null,
       meshReceived: false, frames: 0, firstCentroid: null, centroid: null, frameTimes: [], connection: "connecting",
+      rateWindow: [],
     };
     this.view.reset();
     this.el.runTitle.textContent = `${info.name || info.id} (${info.id})`;
@@ -350,6 +353,7 @@ class App {
     const now = performance.now();
     c.frameTimes.push(now);
     while (c.frameTimes.length > 0 && now - c.frameTimes[0] > 1000) c.frameTimes.shift();
+    this.trackRate(c, h);
     if (c.status === "queued" && h.status) this.setCurrentStatus(h.status);
     // The readouts and charts follow the scene's first capsule; once it has left through the outlet it is no
     // longer in the frame.
@@ -858,12 +862,37 @@ class App {
     el.status.dataset.status = status;
   }
 
+  /**
+   * Keeps the last few seconds of (simulated time, solver wall time) of a running run's frames, for its
+   * simulated seconds per wall second. The solver's own clock runs on while a run is paused, so the window
+   * starts again at every frame that is not of a running run.
+   */
+  trackRate(c, h) {
+    if (h.status !== "running" || !Number.isFinite(h.wall_time_s) || !(h.wall_time_s > 0)) {
+      c.rateWindow = [];
+      return;
+    }
+    c.rateWindow.push([h.time_s, h.wall_time_s]);
+    while (c.rateWindow.length > 2 && h.wall_time_s - c.rateWindow[0][1] > RATE_WINDOW_S) c.rateWindow.shift();
+  }
+
+  /** Simulated seconds per wall second over the rate window, or null before two frames of it. */
+  simulatedPerWall(c) {
+    const w = c?.rateWindow ?? [];
+    if (w.length < 2) return null;
+    const [t0, w0] = w[0];
+    const [t1, w1] = w[w.length - 1];
+    return w1 > w0 && t1 > t0 ? (t1 - t0) / (w1 - w0) : null;
+  }
+
   renderStatusLine() {
     const c = this.current;
     if (!c) return;
     const fps = c.frameTimes.length;
     const parts = [`${c.id}: ${c.status}`, `stream ${c.connection}`];
     if (c.connection === "connected" && c.status === "running") parts.push(`${fps} frames/s`);
+    const rate = c.status === "running" ? this.simulatedPerWall(c) : null;
+    if (rate !== null) parts.push(`${sig(rate, 2)} simulated s per wall s`);
     if (c.info.reason && FINISHED.has(c.status)) parts.push(c.info.reason);
     if (this.pageErrors.length > 0) parts.unshift(`Page error: ${this.pageErrors[this.pageErrors.length - 1]}`);
     this.setStatusLine(parts.join(" · "));
@@ -898,6 +927,9 @@ class App {
           timeS: c?.header?.time_s ?? null,
           step: c?.header?.step ?? null,
           pressureDropPa: c?.header?.pressure_drop_pa ?? null,
+          wallTimeS: c?.header?.wall_time_s ?? null,
+          simulatedPerWall: app.simulatedPerWall(c),
+          statusLine: app.el.statusLine.textContent,
           firstCentroidMm: c?.firstCentroid ?? null,
           centroidMm: c?.centroid ?? null,
           capsuleOutlines: app.view.capsules().map((a) => Array.from(a)),

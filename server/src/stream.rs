@@ -133,6 +133,10 @@ pub struct FrameHeader {
     pub status: String,
     /// The run's end time (s).
     pub end_time_s: f64,
+    /// Wall time the solver has spent on the run so far (s), earlier sessions of a resumed run included: with
+    /// `time_s`, the page's simulated seconds per wall second.
+    #[serde(default)]
+    pub wall_time_s: f64,
     /// The capsules, in the scene's order.
     pub capsules: Vec<CapsuleFrame>,
     /// The arrays after the header, in order; filled in by [`encode_frame`].
@@ -150,6 +154,7 @@ impl Default for FrameHeader {
             inflow_velocity_mm_per_s: 0.0,
             status: "running".into(),
             end_time_s: 0.0,
+            wall_time_s: 0.0,
             capsules: Vec::new(),
             arrays: Vec::new(),
         }
@@ -206,6 +211,7 @@ pub fn simulation_frame(sim: &Simulation, seq: u64, step: u64, pressure_drop_pa:
         inflow_velocity_mm_per_s: sim.inflow_velocity(sim.time()) * MM_PER_M,
         status: status.into(),
         end_time_s: sim.end_time(),
+        wall_time_s: sim.statistics().wall_time_s(),
         capsules: capsule_frames(sim),
         ..FrameHeader::default()
     };

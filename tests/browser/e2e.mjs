@@ -263,6 +263,17 @@ async function main() {
     log(`${s.framesReceived} frames, ${s.dp.t.length} dp points, t = ${s.timeS.toFixed(4)} s, centroid moved ${moved(s).toFixed(4)} mm`);
     check(s.dp.t.every((t, k) => k === 0 || t > s.dp.t[k - 1]), "the dp chart's times do not increase");
 
+    // The running run's pace: simulated seconds per wall second of its solver, from the frames' times and the
+    // solver's clock, in the status line. This small run does a few simulated seconds per wall second or less
+    // on this machine; the bound only says it is a pace, not a time.
+    const paced = await waitFor("the simulated seconds per wall second in the status line", async () => {
+      const p = await snap();
+      return p.simulatedPerWall !== null && /simulated s per wall s/.test(p.statusLine) ? p : null;
+    }, 20000, brief);
+    check(paced.simulatedPerWall > 1e-3 && paced.simulatedPerWall < 1e3 && paced.wallTimeS > 0,
+      `simulated s per wall s ${paced.simulatedPerWall} (wall ${paced.wallTimeS} s)`);
+    log(`pace: ${paced.statusLine}`);
+
     // The page is drawn: the channel, its legend and the charts are not blank, the capsule's outline shows.
     await page.waitForTimeout(300);
     const channel = await canvasStats(page, "#channel", [0xc2, 0x18, 0x5b]);
