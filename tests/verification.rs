@@ -90,6 +90,11 @@ fn poiseuille(grading: serde_json::Value) {
         let mut s = common::scene_json("straight.json");
         common::set(&mut s, "fluid.model", json!(model));
         common::set(&mut s, "numerics.mesh.grading", grading.clone());
+        // Poiseuille flow is in the discrete space, so the discrete solution is exact up to the nonlinear solve's
+        // stopping test; at the default 1e-8 of the velocity scale the defect correction on the Stokes factor
+        // stops at errors of about 1e-9 of it (Newton, quadratic, had overshot to round-off). Asked for 1e-12,
+        // the check below is one of the discretisation, not of the tolerance.
+        common::set(&mut s, "numerics.nonlinear.tolerance", json!(1e-12));
         let scene = common::scene(&s);
         let q = scene.inflow.flow_rate_mm2_per_s.unwrap() * 1e-6;
         let mut sim = Simulation::new(scene);
