@@ -219,13 +219,7 @@ impl FluidSolver {
         let mut report = SolveReport::default();
         let mut f = vec![0.0; u.len()];
         loop {
-            // F(u) = L u + N(u) - b
-            let lin = self.linear_operator(c).to_vec();
-            self.problem.pattern.mul_vec(&lin, &u, &mut f);
-            self.problem.add_convection(Convection::Newton(&u), None, Some(&mut f));
-            self.problem.counters.vector_assemblies += 1;
-            f.iter_mut().zip(&b).for_each(|(f, b)| *f -= b);
-            let norm = self.problem.free_residual_norm(&f);
+            let norm = self.residual(c, &b, &u, &mut f);
             report.residuals.push(norm);
             if !norm.is_finite() {
                 return Err(SolveError::NotFinite);
@@ -238,7 +232,7 @@ impl FluidSolver {
                 return Err(SolveError::NotConverged { iterations: report.iterations, update: report.last_update });
             }
             self.check_cancelled()?;
-            let mut jac = lin;
+            let mut jac = self.linear_operator(c).to_vec();
             self.problem.add_convection(Convection::Newton(&u), Some(&mut jac), None);
             self.lu.factorize(&self.problem.pattern, &jac, &mut self.problem.counters)?;
             f.iter_mut().for_each(|v| *v = -*v);
@@ -252,8 +246,9 @@ impl FluidSolver {
 
     /// `F(u) = L u + N(u) - b` into `f`, and the norm of its free rows.
     fn residual(&mut self, c: f64, b: &[f64], u: &[f64], f: &mut [f64]) -> f64 {
-        let lin = self.linear_operator(c).to_vec();
-        self.problem.pattern.mul_vec(&lin, u, f);
+        self.linear_operator(c);
+        let lin = &self.linear.as_ref().expect("cached").1;
+        self.problem.pattern.mul_vec(lin, u, f);
         self.problem.add_convection(Convection::Newton(u), None, Some(f));
         self.problem.counters.vector_assemblies += 1;
         f.iter_mut().zip(b).for_each(|(f, b)| *f -= b);
