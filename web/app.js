@@ -146,7 +146,6 @@ function formField(field) {
       input.spellcheck = false;
       input.min = String(field.min);
       if (field.max !== null && field.max !== undefined) input.max = String(field.max);
-      input.step = field.step === null || field.step === undefined ? "any" : String(field.step);
     } else {
       input.type = "text";
       input.autocomplete = "off";

@@ -174,6 +174,11 @@ impl Mesh {
         self.columns_x[2 * ex + 2] - self.columns_x[2 * ex]
     }
 
+    /// The width (m) of the column of elements that holds `x` (m along the channel).
+    pub fn column_width_at(&self, x: f64) -> f64 {
+        self.column_width(self.column_of(x).0)
+    }
+
     /// Number of nodes in a row along the channel, `2 nx + 1`.
     pub fn node_columns(&self) -> usize {
         2 * self.nx + 1

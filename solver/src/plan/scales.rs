@@ -133,10 +133,7 @@ impl Scales {
             dt_s: dt,
             courant: dt.map(|dt| velocity * dt / element),
             column_m: column,
-            membrane_courant_step_s: plan
-                .membrane_courant
-                .filter(|_| velocity > 0.0 && !plan.is_steady())
-                .map(|c| c * column / velocity),
+            membrane_courant_step_s: plan.membrane_courant.filter(|_| velocity > 0.0).map(|c| c * column / velocity),
             convection: convection_number(scene).filter(|_| plan.inertia && dt.is_some()),
             explicit_coupling_limit_s: (stiffest > 0.0).then(|| mu * element / stiffest),
             ohnesorge: relaxation.iter().map(|r| r.0).collect(),

@@ -166,7 +166,7 @@ impl Simulation {
             let Ok(stencils) = capsule.stencils(mesh) else { continue };
             for (s, x) in stencils.iter().zip(capsule.membrane.points()) {
                 let v = s.interpolate(u);
-                fastest = fastest.max(v[0].hypot(v[1]) / mesh.column_width(mesh.column_of(x[0]).0));
+                fastest = fastest.max(v[0].hypot(v[1]) / mesh.column_width_at(x[0]));
             }
         }
         if fastest > 0.0 {
@@ -448,13 +448,12 @@ impl Simulation {
             }
             // Against the width of the column each point starts in: on a graded mesh the columns differ.
             let mesh = &problem.mesh;
-            let column_width = |x: f64| mesh.column_width(mesh.column_of(x).0);
             let (moved, element_m) = capsule
                 .membrane
                 .points()
                 .iter()
                 .zip(new)
-                .map(|(a, b)| ((b[0] - a[0]).hypot(b[1] - a[1]), column_width(a[0])))
+                .map(|(a, b)| ((b[0] - a[0]).hypot(b[1] - a[1]), mesh.column_width_at(a[0])))
                 .fold((0.0f64, f64::INFINITY), |m, (d, w)| if d / w > m.0 / m.1 { (d, w) } else { m });
             if moved > element_m {
                 return Err(format!(
