@@ -466,3 +466,44 @@ fn the_fluid_benchmark_runs_on_the_paper_mesh_whatever_mesh_the_embedded_scene_h
     let row = out.lines().find(|l| l.starts_with("| paper x1 (52x13) | 7698 |")).unwrap_or_else(|| panic!("{out}"));
     assert!(row.contains("| 0.2365148 |"), "{row}");
 }
+
+#[test]
+fn the_capsule_benchmark_runs_c4_on_the_named_meshes_and_accounts_for_its_time() {
+    // `capflow bench capsule`: C4 on each case for the given time. Its timings are measurements for the README, not
+    // asserted; what is: the case's mesh and step, a completed run whose peak is `capflow run`'s on the same
+    // scene (the draft preset's 26 x 7 mesh, 5 ms steps, to 0.05 s: both runs are the same computation), and
+    // phase shares that add up to the whole run (the last row takes the rest, so they sum to 100% up to rounding).
+    let o = capflow(&["bench", "capsule", "--cases", "draft", "--end-time-s", "0.05"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    let row = out.lines().find(|l| l.starts_with("| draft | 26 x 7 | 5 |")).unwrap_or_else(|| panic!("{out}"));
+    let bench_peak: f64 = row.trim_end_matches('|').rsplit('|').next().unwrap().trim().parse().unwrap();
+    let run = temp_dir("bench-capsule").join("run");
+    let o = capflow(&[
+        "run",
+        root().join("assets/scenes/c4.json").to_str().unwrap(),
+        "--preset",
+        "draft",
+        "--end-time-s",
+        "0.05",
+        "--out",
+        run.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let run_peak = summary["peak_pressure_drop_pa"].as_f64().unwrap();
+    assert!((bench_peak - run_peak).abs() <= 1e-4 * run_peak, "bench {bench_peak} Pa, run {run_peak} Pa");
+    let shares: f64 = out
+        .lines()
+        .skip_while(|l| !l.starts_with("| phase |"))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| {
+            let cell = l.split('|').nth(2).unwrap();
+            cell[cell.find('(').unwrap() + 1..cell.find('%').unwrap()].parse::<f64>().unwrap()
+        })
+        .sum();
+    // Twelve rows each rounded to a whole percent.
+    assert!((shares - 100.0).abs() <= 6.0, "{shares}% in\n{out}");
+}

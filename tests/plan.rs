@@ -233,3 +233,31 @@ fn a_stiff_membrane_gets_the_grad_div_term_and_the_implicit_convection() {
     common::set(&mut v, "numerics.grad_div", json!(0.0));
     assert_eq!(Plan::from_scene(&common::scene(&v)).grad_div_pa_s, 0.0);
 }
+
+#[test]
+fn the_phase_times_cover_a_capsule_run_and_time_only_the_work_that_was_done() {
+    // What `capflow bench capsule` tabulates. Each phase's clock runs exactly around its work: the coupled
+    // factorisations, analyses and solves are timed when the counters say they happened, and the flow-only steps
+    // not at all while the capsule is in the channel. The phases cover the steps; what they leave out is the run
+    // loop's own bookkeeping, well under a tenth of C4's step (the bound is loose because the machine is shared
+    // and a stall can land outside the phases).
+    let mut s = common::scene_json("c4.json");
+    common::set(&mut s, "numerics.end_time_s", json!(0.05));
+    let mut sim = Simulation::new(common::scene(&s));
+    let out = sim.run(&mut [], None);
+    assert_eq!(out.status, RunStatus::Completed, "{}", out.reason);
+    let (t, c) = (sim.times(), out.counters);
+    assert!(
+        c.numeric_factorisations >= out.steps && c.symbolic_factorisations >= 1 && c.solves > c.numeric_factorisations
+    );
+    assert!(t.factorisation_s > 0.0 && t.analysis_s > 0.0 && t.solves_s > 0.0 && t.assembly_s > 0.0, "{t:?}");
+    assert!(t.membrane_s > 0.0 && t.record_s > 0.0 && t.setup_s > 0.0 && t.reference_s > 0.0, "{t:?}");
+    assert_eq!(t.flow_only_s, 0.0);
+    assert!(t.total_s() <= out.wall_time_s && t.total_s() >= 0.8 * out.wall_time_s, "{t:?} in {} s", out.wall_time_s);
+
+    // Without a capsule every step is a flow-only step and no coupled phase is timed.
+    let (sim, out) = run(|s| common::set(s, "numerics.end_time_s", json!(0.05)));
+    let t = sim.times();
+    assert!(t.flow_only_s > 0.0 && t.flow_only_s <= out.wall_time_s, "{t:?}");
+    assert_eq!((t.factorisation_s, t.analysis_s, t.solves_s, t.assembly_s, t.membrane_s), (0.0, 0.0, 0.0, 0.0, 0.0));
+}

@@ -96,6 +96,16 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 4)]
         max_run_refinement: usize,
     },
+    /// C4 on the paper mesh, twice as fine, and the resolution presets: wall time, steps per second, simulated
+    /// seconds per wall second, and the share of each phase of a step.
+    Capsule {
+        /// The meshes and steps, comma-separated: draft, paper, paper-x2, standard, fine, reference.
+        #[arg(long, value_delimiter = ',', default_value = "paper,paper-x2,standard,fine")]
+        cases: Vec<String>,
+        /// Simulated time of each run (s).
+        #[arg(long, default_value_t = 1.0)]
+        end_time_s: f64,
+    },
     /// The server: frames per second delivered to a client, solver steps per second with 0, 1 and 5 clients
     /// and with a client that never reads (one process, so the ratios are meaningful).
     Serve {

@@ -1,4 +1,5 @@
-//! `capflow bench fluid`: what the flow solver costs on the paper mesh and its refinements.
+//! `capflow bench fluid`: what the flow solver costs on the paper mesh and its refinements; `capflow bench
+//! capsule`: what a capsule's passage costs, phase by phase.
 //!
 //! For each mesh: unknowns, matrix and factor sizes, the time of each phase of a steady Stokes solve (setup and
 //! assembly, symbolic analysis, numeric L D L^T factorisation, triangular solves) and of a whole steady Stokes
@@ -10,9 +11,9 @@ use crate::alloc;
 use capflow_solver::fem::SymmetricElimination;
 use capflow_solver::fluid::problem::Convection;
 use capflow_solver::linalg::{saddle_point_order, LuKind, SparseLdlt, SparseLu};
-use capflow_solver::plan::WorkCounters;
+use capflow_solver::plan::{PhaseTimes, WorkCounters};
 use capflow_solver::run::Simulation;
-use capflow_solver::scene::{MeshSpec, Resolution, Scene};
+use capflow_solver::scene::{MeshSpec, Preset, Resolution, Scene};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -205,6 +206,97 @@ pub fn fluid(max_refinement: usize, max_run_refinement: usize) -> anyhow::Result
     outln!(
         "\nL D L^T MiB: the values of L (8 bytes per entry); symbolic ms includes the elimination of the Dirichlet \
          columns and the ordering. Steady Stokes scene ms: Simulation::new and its one solve, end to end."
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The meshes and steps `capflow bench capsule` can run C4 on: the resolution presets, and the paper's uniform
+/// mesh twice as fine each way at the paper's step.
+pub const CAPSULE_CASES: [&str; 6] = ["draft", "paper", "paper-x2", "standard", "fine", "reference"];
+
+/// C4 (`assets/scenes/c4.json`) on the mesh and step that `case` names.
+fn capsule_scene(case: &str, end_time_s: f64) -> anyhow::Result<Scene> {
+    let mut s = Scene::from_json_str(capflow_server::assets::C4_SCENE)?;
+    match (case, Preset::from_name(case)) {
+        (_, Some(preset)) => preset.apply(&mut s),
+        ("paper-x2", None) => {
+            Preset::Paper.apply(&mut s);
+            s.numerics.mesh = MeshSpec { resolution: Some(Resolution::PaperX2), ..MeshSpec::default() };
+        }
+        _ => anyhow::bail!("case {case:?}: the benchmark runs {}", CAPSULE_CASES.join(", ")),
+    }
+    s.numerics.end_time_s = end_time_s;
+    s.validate()?;
+    Ok(s)
+}
+
+/// `capflow bench capsule`: C4 run for `end_time_s` on each of `cases`; for each, the wall time, steps per
+/// second, simulated seconds per wall second, the work done, and the share of each phase of a step.
+pub fn capsule(cases: &[String], end_time_s: f64) -> anyhow::Result<ExitCode> {
+    faer::set_global_parallelism(faer::Par::Seq);
+    outln!("capflow bench capsule: C4 for {end_time_s} s of flow on each mesh and step (one core)\n");
+    outln!(
+        "| case | elements | dt ms | unknowns | steps | wall s | steps/s | simulated s per wall s | factorisations \
+         (symbolic) | solves | ms per step | peak dp (Pa) |"
+    );
+    outln!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut shares = Vec::new();
+    for case in cases {
+        let scene = capsule_scene(case, end_time_s)?;
+        let (nx, ny) = scene.numerics.mesh.elements();
+        let dt_ms = match scene.numerics.time_step {
+            capflow_solver::scene::TimeStepSpec::Fixed { dt_s } => format!("{}", dt_s * 1e3),
+            _ => "adaptive".to_string(),
+        };
+        let t = Instant::now();
+        let mut sim = Simulation::new(scene);
+        let outcome = sim.run(&mut [], None);
+        let wall = t.elapsed().as_secs_f64();
+        if outcome.status != capflow_solver::run::RunStatus::Completed {
+            anyhow::bail!("case {case}: the run did not complete: {}", outcome.reason);
+        }
+        let c = outcome.counters;
+        let steps = outcome.steps as f64;
+        outln!(
+            "| {case} | {nx} x {ny} | {dt_ms} | {} | {} | {wall:.2} | {:.1} | {:.3} | {} ({}) | {} | {:.1} | {:.4} |",
+            sim.fluid.problem.n_dofs(),
+            outcome.steps,
+            steps / wall,
+            outcome.time_s / wall,
+            c.numeric_factorisations,
+            c.symbolic_factorisations,
+            c.solves,
+            1e3 * wall / steps,
+            outcome.peak_pressure_drop_pa,
+        );
+        shares.push((case.clone(), wall, steps, sim.times()));
+    }
+    outln!("\nWhere a step's time goes (ms per step, and % of the run's wall time):\n");
+    let names: Vec<&str> = PhaseTimes::default().phases().iter().map(|p| p.0).collect();
+    outln!("| phase | {} |", shares.iter().map(|s| s.0.as_str()).collect::<Vec<_>>().join(" | "));
+    outln!("|---|{}", "---|".repeat(shares.len()));
+    for (k, name) in names.iter().enumerate() {
+        let cells: Vec<String> = shares
+            .iter()
+            .map(|(_, wall, steps, times)| {
+                let s = times.phases()[k].1;
+                format!("{:.2} ({:.0}%)", 1e3 * s / steps, 100.0 * s / wall)
+            })
+            .collect();
+        outln!("| {name} | {} |", cells.join(" | "));
+    }
+    let rest: Vec<String> = shares
+        .iter()
+        .map(|(_, wall, steps, times)| {
+            let s = (wall - times.total_s()).max(0.0);
+            format!("{:.2} ({:.0}%)", 1e3 * s / steps, 100.0 * s / wall)
+        })
+        .collect();
+    outln!("| set-up of the run, time stepping, other | {} |", rest.join(" | "));
+    outln!(
+        "\nPhases as `capflow_solver::plan::PhaseTimes` names them: assembly is the coupled system's pattern, residual \
+         and matrix; the factorisations and solves are the coupled system's (the flow-only steps, with no capsule in \
+         the channel, count whole). One process, one core: the ratios between cases are measured under the same load."
     );
     Ok(ExitCode::SUCCESS)
 }

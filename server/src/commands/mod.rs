@@ -36,6 +36,9 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Bench { what: BenchCommand::Fluid { max_refinement, max_run_refinement } }) => {
             bench::fluid(max_refinement, max_run_refinement)
         }
+        Some(Command::Bench { what: BenchCommand::Capsule { cases, end_time_s } }) => {
+            bench::capsule(&cases, end_time_s)
+        }
         Some(Command::Bench { what: BenchCommand::Serve { repeats } }) => bench_serve::serve(repeats),
         // No subcommand: `serve`, with its defaults and environment variables.
         None => dispatch(<Cli as clap::Parser>::parse_from(["capflow", "serve"])),

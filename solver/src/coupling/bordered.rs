@@ -20,7 +20,9 @@ use crate::fem::element::Q2_NODES;
 use crate::fem::SparsityPattern;
 use crate::fluid::{Convection, FluidSolver, SolveError};
 use crate::linalg::SparseLu;
+use crate::plan::add_elapsed;
 use crate::scene::NonlinearScheme;
+use std::time::Instant;
 
 /// The bordered system, with the LU and the pattern it was analysed for.
 #[derive(Default)]
@@ -190,7 +192,13 @@ impl CoupledSystem for BorderedSystem {
 
     fn factorize(&mut self, fluid: &mut FluidSolver) -> Result<(), SolveError> {
         let pattern = self.pattern.as_ref().expect("prepared");
-        self.lu.factorize(pattern, &self.values, &mut fluid.problem.counters)?;
+        let (counters, times) = (&mut fluid.problem.counters, &mut fluid.problem.times);
+        let start = Instant::now();
+        self.lu.analyze(pattern, counters)?;
+        add_elapsed(&mut times.analysis_s, start);
+        let start = Instant::now();
+        self.lu.factorize(pattern, &self.values, counters)?;
+        add_elapsed(&mut times.factorisation_s, start);
         Ok(())
     }
 

@@ -37,7 +37,9 @@ use crate::fem::element::Q2_NODES;
 use crate::fem::{SparsityPattern, SymmetricElimination};
 use crate::fluid::{FluidSolver, SolveError};
 use crate::linalg::{saddle_point_order, SparseLdlt};
+use crate::plan::add_elapsed;
 use std::collections::BTreeMap;
+use std::time::Instant;
 
 /// The nodes of the element holding a point: what a stencil's dofs depend on.
 type Element = [usize; Q2_NODES];
@@ -192,13 +194,18 @@ impl CoupledSystem for CondensedSystem {
     fn factorize(&mut self, fluid: &mut FluidSolver) -> Result<(), SolveError> {
         let upper = self.upper.as_ref().expect("prepared");
         let counters = &mut fluid.problem.counters;
+        let times = &mut fluid.problem.times;
         if self.ldlt.needs_analysis() {
+            let start = Instant::now();
             let (n_f, n_c) = self.sizes;
             let mut full = self.fluid.as_ref().expect("prepared").1.clone();
             full.extend(n_f..n_f + n_c);
             self.ldlt.analyze(upper, &full, counters)?;
+            add_elapsed(&mut times.analysis_s, start);
         }
+        let start = Instant::now();
         self.ldlt.factorize(upper, &self.values, counters)?;
+        add_elapsed(&mut times.factorisation_s, start);
         Ok(())
     }
 

@@ -68,8 +68,10 @@ use super::{Stencil, WallContact};
 use crate::fem::element::Q2_NODES;
 use crate::fluid::{FluidProblem, FluidSolver, NonlinearSettings, SolveError, SolveReport, StepSystem};
 use crate::membrane::{JacobianBlock, Membrane};
+use crate::plan::add_elapsed;
 use crate::scene::{CouplingKind, NonlinearScheme};
 use std::collections::BTreeMap;
+use std::time::Instant;
 
 /// Most chord iterations in a row of a linearised step with points in wall contact, before the repulsion is
 /// linearised again.
@@ -261,17 +263,21 @@ fn drive<S: CoupledSystem>(
     let inertia = fluid.problem.params.inertia;
     let n_f = fluid.problem.n_dofs();
     let n_vel = fluid.problem.n_velocity_dofs();
+    let clock = Instant::now();
     let flux: Vec<Flux> = step.membranes.iter().zip(step.stencils).map(|(m, s)| flux_weights(s, m.points())).collect();
     let n_c = flux.len();
     let n = sys.prepare(fluid, c, &step, &flux)?;
     let p_offset = sys.pressure_offset();
+    add_elapsed(&mut fluid.problem.times.assembly_s, clock);
 
+    let clock = Instant::now();
     let mut b = rhs.to_vec();
     fluid.problem.set_dirichlet_values(t_s, &mut b);
     if inertia && settings.scheme == NonlinearScheme::SemiImplicit {
         fluid.problem.subtract_convection(extrapolated, &mut b);
     }
     fluid.problem.counters.vector_assemblies += 1;
+    add_elapsed(&mut fluid.problem.times.convection_s, clock);
     let mut u = guess.to_vec();
     for (i, bi) in b.iter().enumerate() {
         if fluid.problem.is_dirichlet(i) {
@@ -306,6 +312,7 @@ fn drive<S: CoupledSystem>(
     let mut f = vec![0.0; n];
     loop {
         let assemble = !chord;
+        let clock = Instant::now();
         let mut forces = Vec::with_capacity(step.membranes.len());
         for (mi, membrane) in step.membranes.iter().enumerate() {
             forces.push(match &fixed {
@@ -330,6 +337,7 @@ fn drive<S: CoupledSystem>(
             });
         }
         let kinematic = kinematic_residuals(&step, &u);
+        add_elapsed(&mut fluid.problem.times.membrane_s, clock);
         let it = Iterate {
             settings,
             u: &u,
@@ -343,7 +351,9 @@ fn drive<S: CoupledSystem>(
             flux: &flux,
             assemble,
         };
+        let clock = Instant::now();
         let norm = sys.residual(fluid, &it, &mut f);
+        add_elapsed(&mut fluid.problem.times.assembly_s, clock);
         fluid.problem.counters.vector_assemblies += 1;
         report.residuals.push(norm);
         if !norm.is_finite() {
@@ -362,7 +372,9 @@ fn drive<S: CoupledSystem>(
             sys.factorize(fluid)?;
             area_directions = None;
         }
+        let clock = Instant::now();
         sys.solve_update(fluid, &mut f)?;
+        add_elapsed(&mut fluid.problem.times.solves_s, clock);
         if f.iter().any(|v| !v.is_finite()) {
             return Err(SolveError::NotFinite);
         }
@@ -381,7 +393,9 @@ fn drive<S: CoupledSystem>(
                     let mut z = vec![0.0; n];
                     if target.is_some() {
                         z[p_offset + ci] = 1.0;
+                        let clock = Instant::now();
                         sys.solve_in_place(fluid, &mut z)?;
+                        add_elapsed(&mut fluid.problem.times.solves_s, clock);
                     }
                     directions.push(sys.displacements(&step, &z, None));
                     solutions.push(z);

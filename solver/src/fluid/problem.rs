@@ -20,7 +20,7 @@
 use super::boundary::BoundaryData;
 use crate::fem::{map_point, MappedPoint, PressureBasis, SparsityPattern, SquareRule, P1_MODES, Q2_NODES};
 use crate::mesh::{Boundary, Mesh};
-use crate::plan::WorkCounters;
+use crate::plan::{PhaseTimes, WorkCounters};
 
 /// Degrees of freedom per element: 9 nodes x 2 velocity components + 3 pressure modes.
 pub const ELEMENT_DOFS: usize = 2 * Q2_NODES + P1_MODES;
@@ -77,6 +77,8 @@ pub struct FluidProblem {
     pub pattern: SparsityPattern,
     /// Work counters.
     pub counters: WorkCounters,
+    /// Wall time by phase of the steps.
+    pub times: PhaseTimes,
     pub(crate) rule: SquareRule,
     pub(crate) phi: Vec<[f64; Q2_NODES]>,
     pub(crate) qp: Vec<QuadraturePoint>,
@@ -142,6 +144,7 @@ impl FluidProblem {
             stokes: pattern.zeros(),
             pattern,
             counters: WorkCounters::default(),
+            times: PhaseTimes::default(),
             rule,
             phi,
             qp,

@@ -157,3 +157,60 @@ pub struct WorkCounters {
     /// Rejected time steps (error estimate too large or a failed nonlinear solve).
     pub steps_rejected: u64,
 }
+
+/// Wall time (s) each phase of the time steps took so far, summed over the steps (refused tries included), for
+/// `capflow bench capsule`. A measurement of this machine, not a result: it is in no log or checkpoint.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// The steady reference flow without capsules, solved once (the extra pressure drop's baseline).
+    pub reference_s: f64,
+    /// The step's right-hand side, history and size (membrane Courant cap), and each point's stencil.
+    pub setup_s: f64,
+    /// The fluid's right-hand side of the coupled step: boundary values, the explicit convection.
+    pub convection_s: f64,
+    /// The membrane forces, their Jacobian and the kinematic residuals, at each iterate.
+    pub membrane_s: f64,
+    /// The linear system of each iterate: its pattern when the points change element, residual and matrix.
+    pub assembly_s: f64,
+    /// Symbolic analyses of the coupled matrix.
+    pub analysis_s: f64,
+    /// Numeric factorisations of the coupled matrix.
+    pub factorisation_s: f64,
+    /// Back-substitutions with the coupled factor (updates, area directions).
+    pub solves_s: f64,
+    /// The time-error estimate, the physical checks, moving and refining the membranes.
+    pub checks_s: f64,
+    /// The step's record: pressure drop, capsule diagnostics (mean pressures, through-flow, area).
+    pub record_s: f64,
+    /// The flow-only steps (no capsule in the channel), whole.
+    pub flow_only_s: f64,
+}
+
+impl PhaseTimes {
+    /// Each phase's name (as `capflow bench capsule` prints it) and time (s), in the order a step runs them.
+    pub fn phases(&self) -> [(&'static str, f64); 11] {
+        [
+            ("reference flow", self.reference_s),
+            ("step set-up", self.setup_s),
+            ("convection", self.convection_s),
+            ("membrane forces", self.membrane_s),
+            ("assembly", self.assembly_s),
+            ("symbolic analysis", self.analysis_s),
+            ("numeric factorisation", self.factorisation_s),
+            ("solves", self.solves_s),
+            ("checks and moves", self.checks_s),
+            ("record", self.record_s),
+            ("flow-only steps", self.flow_only_s),
+        ]
+    }
+
+    /// The sum of the phases (s).
+    pub fn total_s(&self) -> f64 {
+        self.phases().iter().map(|p| p.1).sum()
+    }
+}
+
+/// Adds the wall time since `start` to `slot` (s).
+pub(crate) fn add_elapsed(slot: &mut f64, start: std::time::Instant) {
+    *slot += start.elapsed().as_secs_f64();
+}

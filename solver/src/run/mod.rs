@@ -28,7 +28,7 @@ use crate::fluid::{
     BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, SolveError, StepSystem,
 };
 use crate::membrane::Membrane;
-use crate::plan::{Plan, TimeTreatment, WorkCounters};
+use crate::plan::{PhaseTimes, Plan, TimeTreatment, WorkCounters};
 use crate::scene::{NonlinearScheme, Scene, TimeStepSpec};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -265,6 +265,11 @@ impl Simulation {
     /// The work counters so far.
     pub fn counters(&self) -> WorkCounters {
         self.fluid.problem.counters
+    }
+
+    /// Wall time by phase of the steps so far (s), in this process (a resumed run starts again from zero).
+    pub fn times(&self) -> PhaseTimes {
+        self.fluid.problem.times
     }
 
     /// True when there is nothing left to compute.

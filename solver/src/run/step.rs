@@ -18,7 +18,9 @@ use crate::coupling::location::element_of;
 use crate::coupling::{Capsule, CapsuleDiagnostics, MembraneStep, Stencil, WallContact};
 use crate::fluid::time::History;
 use crate::fluid::{BoundaryData, SolveError, SolveReport, StepSystem};
+use crate::plan::add_elapsed;
 use crate::scene::{CouplingKind, TimeStepSpec};
+use std::time::Instant;
 
 /// How many times a fixed step may be halved to get past a step that failed, before the run fails: a 5 ms step
 /// down to 78 us.
@@ -104,10 +106,14 @@ impl Simulation {
         if self.plan.is_steady() {
             return self.steady_solve();
         }
+        let start = Instant::now();
         self.reference_solve()?;
+        add_elapsed(&mut self.fluid.problem.times.reference_s, start);
         let mut rejected = 0u32;
         loop {
+            let start = Instant::now();
             let trial = self.trial(self.step_size());
+            add_elapsed(&mut self.fluid.problem.times.setup_s, start);
             let solution = match self.solve(&trial) {
                 Ok(solution) => solution,
                 Err(SolveError::Cancelled) => return Err(RunError::Stopped { t_s: trial.t }),
@@ -117,22 +123,30 @@ impl Simulation {
                     continue;
                 }
             };
+            let start = Instant::now();
             let error = self.error_estimate(&trial, &solution.u, &solution.positions);
+            add_elapsed(&mut self.fluid.problem.times.checks_s, start);
             if !self.controller_accepts(&trial, error)? {
                 rejected += 1;
                 continue;
             }
+            let start = Instant::now();
             if let Err(cause) = self.check_physical(&trial, &solution) {
+                add_elapsed(&mut self.fluid.problem.times.checks_s, start);
                 rejected += 1;
                 self.retry_smaller(&trial, cause)?;
                 continue;
             }
             self.move_capsules(&trial, &solution)?;
+            add_elapsed(&mut self.fluid.problem.times.checks_s, start);
+            let start = Instant::now();
             let dp = self.fluid.problem.pressure_drop(&solution.u);
             self.history.push(trial.h, solution.u);
             self.calm_steps = if rejected == 0 { self.calm_steps.saturating_add(1) } else { 0 };
             self.restore_fixed_step();
-            return Ok(self.record(trial.h, dp, &solution.report, error, rejected));
+            let record = self.record(trial.h, dp, &solution.report, error, rejected);
+            add_elapsed(&mut self.fluid.problem.times.record_s, start);
+            return Ok(record);
         }
     }
 
@@ -201,7 +215,9 @@ impl Simulation {
     fn solve(&mut self, trial: &Trial) -> Result<Solution, SolveError> {
         let system = trial.system(self.velocity_scale);
         if !self.capsules.iter().any(Capsule::in_channel) {
+            let start = Instant::now();
             let (u, report) = self.fluid.solve(system, &self.plan.nonlinear)?;
+            add_elapsed(&mut self.fluid.problem.times.flow_only_s, start);
             return Ok(Solution { u, report, positions: Vec::new(), pressures: Vec::new() });
         }
         self.coupled_solve(trial)
@@ -211,6 +227,7 @@ impl Simulation {
     /// explicit: forces at `X_n`, then `X_{n+1} = X_n + dt U(X_n)`), both with the capsules' pressures (see
     /// [`crate::coupling::step`]). The capsules keep their positions; the new ones are returned.
     fn coupled_solve(&mut self, trial: &Trial) -> Result<Solution, SolveError> {
+        let start = Instant::now();
         let Trial { h, coefficients: [a0, a1, a2], .. } = *trial;
         let mesh = &self.fluid.problem.mesh;
         let explicit = self.plan.coupling == CouplingKind::Explicit;
@@ -254,6 +271,7 @@ impl Simulation {
         };
         let kind = self.plan.linear_system.expect("a plan with capsules names its linear system");
         let system = trial.system(self.velocity_scale);
+        add_elapsed(&mut self.fluid.problem.times.setup_s, start);
         let (u, pressures, report) =
             self.coupled.solve_by(kind, &mut self.fluid, system, &self.plan.nonlinear, step)?;
         Ok(Solution { u, report, positions: membranes.into_iter().map(|m| m.points().to_vec()).collect(), pressures })
