@@ -346,7 +346,8 @@ async fn a_run_from_creation_to_deletion() {
     names.sort();
     assert_eq!(
         names,
-        ["checkpoint.json", "log.csv", "run.json", "scene.json", "summary.json"].map(|f| format!("r-000001/{f}"))
+        ["checkpoint.json", "frames.bin", "log.csv", "run.json", "scene.json", "summary.json"]
+            .map(|f| format!("r-000001/{f}"))
     );
     let mut zipped_log = String::new();
     std::io::Read::read_to_string(&mut archive.by_name("r-000001/log.csv").unwrap(), &mut zipped_log).unwrap();
@@ -588,4 +589,52 @@ async fn a_stop_shows_stopping_until_the_solver_reaches_its_next_check() {
     assert_eq!(run.wait_until_final(Duration::from_secs(30)).await, capflow_server::runs::RunState::Stopped);
     assert_eq!(run.info().steps, 0, "{:?}", run.info());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_run_keeps_one_frame_per_interval_on_disk_and_serves_them_after_a_restart() {
+    let s = server("history", 2);
+    let id = s.create(r#"{"end_time_s": 0.1}"#).await["id"].as_str().unwrap().to_string();
+    let done = s.wait_for(&id, Duration::from_secs(120), is_final).await;
+    assert_eq!(done["status"], "completed", "{done}");
+    let list = s.get(&format!("/api/runs/{id}/frames")).await;
+    assert_eq!(list.status, StatusCode::OK, "{}", list.text());
+    let list = list.json();
+    // C4's scene keeps a frame every 10 ms: t = 0, 0.01, ..., 0.1 s, each at its step (5 ms steps).
+    assert_eq!(list["interval_s"], 0.01);
+    let frames = list["frames"].as_array().unwrap();
+    let times: Vec<f64> = frames.iter().map(|f| f["time_s"].as_f64().unwrap()).collect();
+    assert_eq!(times.len(), 11, "{times:?}");
+    for (k, (f, t)) in frames.iter().zip(&times).enumerate() {
+        assert!((t - 0.01 * k as f64).abs() < 1e-9, "{times:?}");
+        assert_eq!((f["index"].as_u64(), f["step"].as_u64()), (Some(k as u64), Some(2 * k as u64)), "{f}");
+    }
+    let bytes: u64 = frames.iter().map(|f| f["bytes"].as_u64().unwrap() + 4).sum();
+    assert_eq!(list["bytes"].as_u64(), Some(bytes));
+    assert_eq!(std::fs::metadata(s.dir.join(&id).join("frames.bin")).unwrap().len(), bytes);
+    // Each frame in the stream's format: its header's time and step are the list's; the mesh's nodes each have a
+    // pressure and a velocity; the capsule's outline is there.
+    for k in [0usize, 4, 10] {
+        let a = s.get(&format!("/api/runs/{id}/frames/{k}")).await;
+        assert_eq!((a.status, a.content_type.as_str()), (StatusCode::OK, "application/octet-stream"));
+        let f = capflow_server::stream::decode_frame(&a.body).unwrap();
+        assert!((f.header.time_s - times[k]).abs() < 1e-12 && f.header.step == 2 * k as u64, "{:?}", f.header);
+        assert_eq!(f.array("pressure_pa").unwrap().len(), 105 * 27);
+        assert_eq!(f.array("velocity_mm_per_s").unwrap().len(), 2 * 105 * 27);
+        assert!(f.array("capsule1_mm").is_some_and(|c| c.len() >= 48));
+        assert_eq!(f.header.status, if k == 10 { "completed" } else { "running" });
+    }
+    // Past the end, and not a number.
+    let past = s.get(&format!("/api/runs/{id}/frames/11")).await;
+    assert_eq!(past.status, StatusCode::NOT_FOUND);
+    assert_eq!(past.json()["errors"][0]["message"], "the run keeps 11 frames, numbered 0 to 10");
+    let bad = s.get(&format!("/api/runs/{id}/frames/-1")).await;
+    assert_eq!((bad.status, error_paths(&bad.json())), (StatusCode::BAD_REQUEST, vec!["index".to_string()]));
+    assert_eq!(s.get("/api/runs/r-000099/frames").await.status, StatusCode::NOT_FOUND);
+
+    // A restart reads the history back from the folder: the same list, the same bytes.
+    let last = s.get(&format!("/api/runs/{id}/frames/10")).await.body;
+    let again = Server { router: app::router(AppState::new(RunManager::open(&s.dir, 2).unwrap())), dir: s.dir.clone() };
+    assert_eq!(again.get(&format!("/api/runs/{id}/frames")).await.json(), list);
+    assert_eq!(again.get(&format!("/api/runs/{id}/frames/10")).await.body, last);
 }

@@ -69,6 +69,8 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/api/runs/{id}/resume", post(resume_run))
         .route("/api/runs/{id}/stop", post(stop_run))
         .route("/api/runs/{id}/stream", get(stream_run))
+        .route("/api/runs/{id}/frames", get(list_frames))
+        .route("/api/runs/{id}/frames/{index}", get(get_frame))
         .route("/api/runs/{id}/log.csv", get(download_log))
         .route("/api/runs/{id}/summary.json", get(download_summary))
         .route("/api/runs/{id}/scene.json", get(download_scene))
@@ -196,6 +198,70 @@ async fn stream_run(
     let ws = ws.map_err(|e| ApiError::one(e.status(), "Upgrade", "", e.body_text()))?;
     let closing = s.closing.subscribe();
     Ok(ws.on_upgrade(move |socket| socket::stream(socket, run, closing)))
+}
+
+/// The frames a run keeps on disk (`crate::runs::history`): one per frame interval of simulated time, for the
+/// page's timeline.
+#[derive(Serialize)]
+struct FrameList {
+    /// The interval between them (s): the scene's, or wider when its frames would not fit the budget.
+    interval_s: f64,
+    /// What they take on disk (bytes), and the most a run may keep.
+    bytes: u64,
+    budget_bytes: u64,
+    frames: Vec<crate::runs::history::FrameEntry>,
+}
+
+async fn list_frames(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Json<FrameList>, ApiError> {
+    let run = s.runs.get(&id)?;
+    let list = tokio::task::spawn_blocking(move || {
+        run.history(|h| FrameList {
+            interval_s: h.interval_s(),
+            bytes: h.bytes(),
+            budget_bytes: h.budget(),
+            frames: h.entries(),
+        })
+    })
+    .await
+    .map_err(|e| ApiError::internal("the frame history task", e))?
+    .map_err(|e| ApiError::internal("cannot read the frame history", e))?;
+    Ok(Json(list))
+}
+
+/// One kept frame, in the stream's binary format (`crate::stream`).
+async fn get_frame(
+    State(s): State<Arc<AppState>>,
+    Path((id, index)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    let run = s.runs.get(&id)?;
+    let k: usize = index.parse().map_err(|_| {
+        ApiError::one(StatusCode::BAD_REQUEST, "index", index.clone(), "a frame's index is a whole number from 0")
+    })?;
+    let task = run.clone();
+    let read = tokio::task::spawn_blocking(move || task.history(|h| (h.read(k), h.entries().len())))
+        .await
+        .map_err(|e| ApiError::internal("the frame history task", e))?
+        .map_err(|e| ApiError::internal("cannot read the frame history", e))?;
+    if run.is_deleted() {
+        return Err(deleted(&run));
+    }
+    match read {
+        (Ok(Some(bytes)), _) => Ok((
+            [
+                (header::CONTENT_TYPE, HeaderValue::from_static("application/octet-stream")),
+                (header::CACHE_CONTROL, HeaderValue::from_static("no-store")),
+            ],
+            bytes,
+        )
+            .into_response()),
+        (Ok(None), n) => Err(ApiError::one(
+            StatusCode::NOT_FOUND,
+            "index",
+            index,
+            format!("the run keeps {n} frames, numbered 0 to {}", n.saturating_sub(1)),
+        )),
+        (Err(e), _) => Err(ApiError::internal("cannot read the frame", e)),
+    }
 }
 
 /// 404 for a run deleted while its file was being read (the folder renamed away, or marked and going).

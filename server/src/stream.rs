@@ -238,6 +238,18 @@ pub fn encode_frame(mut header: FrameHeader, arrays: &[(&str, &[f32])]) -> Bytes
     out.freeze()
 }
 
+/// The simulated time (s) and step of an encoded frame, from its header alone (`bytes` may stop after it).
+pub fn frame_time(bytes: &[u8]) -> Option<(f64, u64)> {
+    #[derive(Deserialize)]
+    struct Time {
+        time_s: f64,
+        step: u64,
+    }
+    let n = u32::from_le_bytes(bytes.get(..4)?.try_into().ok()?) as usize;
+    let t: Time = serde_json::from_slice(bytes.get(4..4 + n)?).ok()?;
+    Some((t.time_s, t.step))
+}
+
 /// A decoded frame: the header and its arrays.
 #[derive(Clone, Debug)]
 pub struct DecodedFrame {

@@ -1,6 +1,6 @@
 //! The limit on the data folder's size: a new run is refused (507 Insufficient Storage) while the folder holds
-//! more than the limit, counting the VTK output the run would write ([`super::limits::vtk_bytes`]), so that
-//! runs cannot fill the server's disk. Its use is measured when a run is submitted, by walking the folder: the
+//! more than the limit, counting the VTK output the run would write ([`super::limits::vtk_bytes`]) and the frames it
+//! would keep ([`super::limits::kept_frame_bytes`]), so that runs cannot fill the server's disk. Its use is measured when a run is submitted, by walking the folder: the
 //! sizes of its files (bytes as listed, not disk blocks; symbolic links not followed), a few ms for hundreds of
 //! run folders. What a run writes besides VTK (its log: about 50 kB per simulated second of C4) is not counted
 //! ahead.
@@ -44,6 +44,8 @@ pub struct DataFull {
     pub used_bytes: u64,
     /// The VTK output the run would write (bytes, estimated).
     pub vtk_bytes: u64,
+    /// The frames the run would keep (bytes, estimated).
+    pub frame_bytes: u64,
     /// The limit (GB), as given to `--max-data-gb`.
     pub limit_gb: f64,
 }
@@ -58,12 +60,20 @@ impl DataFull {
         let limit = format!("this server's limit of {} (--max-data-gb {})", size(self.limit_bytes()), self.limit_gb);
         if self.used_bytes > self.limit_bytes() {
             format!("the data folder holds {}, more than {limit}; delete runs to make room", size(self.used_bytes))
+        } else if self.vtk_bytes > 0 {
+            format!(
+                "the data folder holds {} of {limit}, and this run's VTK output would add about {} and its kept \
+                 frames about {}; delete runs to make room, or ask for fewer VTK frames",
+                size(self.used_bytes),
+                size(self.vtk_bytes),
+                size(self.frame_bytes)
+            )
         } else {
             format!(
-                "the data folder holds {} of {limit}, and this run's VTK output would add about {}; delete runs to \
-                 make room, or ask for fewer VTK frames",
+                "the data folder holds {} of {limit}, and this run's kept frames would add about {}; delete runs to \
+                 make room",
                 size(self.used_bytes),
-                size(self.vtk_bytes)
+                size(self.frame_bytes)
             )
         }
     }
@@ -74,14 +84,15 @@ pub fn limit_bytes(gb: f64) -> u64 {
     (gb * 1e9).round() as u64
 }
 
-/// Refuses a run that would take the data folder beyond `limit_gb`: `used_bytes` now, plus its `vtk_bytes`.
+/// Refuses a run that would take the data folder beyond `limit_gb`: `used_bytes` now, plus its `vtk_bytes` and
+/// its kept `frame_bytes`.
 ///
 /// # Errors
 /// [`DataFull`] as said.
-pub fn check(used_bytes: u64, vtk_bytes: f64, limit_gb: f64) -> Result<(), DataFull> {
-    let vtk_bytes = vtk_bytes.max(0.0).ceil() as u64;
-    if used_bytes.saturating_add(vtk_bytes) > limit_bytes(limit_gb) {
-        return Err(DataFull { used_bytes, vtk_bytes, limit_gb });
+pub fn check(used_bytes: u64, vtk_bytes: f64, frame_bytes: f64, limit_gb: f64) -> Result<(), DataFull> {
+    let (vtk_bytes, frame_bytes) = (vtk_bytes.max(0.0).ceil() as u64, frame_bytes.max(0.0).ceil() as u64);
+    if used_bytes.saturating_add(vtk_bytes).saturating_add(frame_bytes) > limit_bytes(limit_gb) {
+        return Err(DataFull { used_bytes, vtk_bytes, frame_bytes, limit_gb });
     }
     Ok(())
 }
@@ -103,19 +114,27 @@ mod tests {
 
     #[test]
     fn the_limit_counts_what_is_there_and_the_vtk_to_come() {
-        assert_eq!(check(999, 0.0, 1e-6), Ok(()));
-        assert_eq!(check(1000, 0.0, 1e-6), Ok(()));
-        let full = check(1001, 0.0, 1e-6).unwrap_err();
+        assert_eq!(check(999, 0.0, 0.0, 1e-6), Ok(()));
+        assert_eq!(check(900, 0.0, 100.0, 1e-6), Ok(()));
+        assert!(check(900, 0.0, 101.0, 1e-6).is_err());
+        let full = check(1001, 0.0, 0.0, 1e-6).unwrap_err();
         assert_eq!(
             full.to_string(),
             "the data folder holds 1.0 kB, more than this server's limit of 1.0 kB (--max-data-gb 0.000001); \
              delete runs to make room"
         );
-        let vtk = check(5_000_000_000, 15.7e9, 20.0).unwrap_err();
+        let vtk = check(5_000_000_000, 15.7e9, 3.9e6, 20.0).unwrap_err();
         assert_eq!(
             vtk.to_string(),
             "the data folder holds 5.00 GB of this server's limit of 20.00 GB (--max-data-gb 20), and this run's \
-             VTK output would add about 15.70 GB; delete runs to make room, or ask for fewer VTK frames"
+             VTK output would add about 15.70 GB and its kept frames about 3.9 MB; delete runs to make room, or \
+             ask for fewer VTK frames"
+        );
+        let frames = check(19_999_000_000, 0.0, 3.9e6, 20.0).unwrap_err();
+        assert_eq!(
+            frames.to_string(),
+            "the data folder holds 20.00 GB of this server's limit of 20.00 GB (--max-data-gb 20), and this run's \
+             kept frames would add about 3.9 MB; delete runs to make room"
         );
     }
 

@@ -232,6 +232,18 @@ pub fn vtk_bytes(scene: &Scene) -> f64 {
     frames * vtk_frame_bytes(scene.numerics.mesh.elements())
 }
 
+/// The frames a run of `scene` keeps on disk (bytes, estimated; `crate::runs::history`): one per frame interval to
+/// the end time, the first and the last (two for a steady plan), each 12 bytes per mesh node, 8 per membrane point
+/// (256 points allowed per capsule, as the membranes refine) and 2 kB of header; at most the history's budget.
+pub fn kept_frame_bytes(scene: &Scene) -> f64 {
+    let plan = Plan::from_scene(scene);
+    let frames = if plan.is_steady() { 2.0 } else { (plan.end_time_s / plan.frame_interval_s).ceil() + 2.0 };
+    let (nx, ny) = scene.numerics.mesh.elements();
+    let nodes = (2.0 * nx as f64 + 1.0) * (2.0 * ny as f64 + 1.0);
+    let frame = 12.0 * nodes + 8.0 * 256.0 * scene.capsules.len() as f64 + 2048.0;
+    super::history::frames_bytes(frames, frame)
+}
+
 /// The scene format's errors and the server's, as one list. Where the server reports a field with the same
 /// value as the format does (an end time of 1e5 s is beyond both the format's 10,000 s and the server's 60 s),
 /// only the server's error is kept: it quotes the limit that applies here.

@@ -28,6 +28,7 @@
 
 pub mod archive;
 pub mod disk;
+pub mod history;
 pub mod limits;
 pub mod persist;
 mod publisher;
@@ -39,6 +40,7 @@ use bytes::Bytes;
 use capflow_solver::output::RunFolder;
 use capflow_solver::run::{Checkpoint, CheckpointError, RunOutcome, RunStatus, Simulation, CHECKPOINT_FILE};
 use capflow_solver::scene::Scene;
+use history::FrameHistory;
 use persist::{Ended, RunRecord};
 use request::Submission;
 use serde::{Deserialize, Serialize};
@@ -251,6 +253,8 @@ pub struct Run {
     status: watch::Sender<StatusKey>,
     mesh: OnceLock<Option<Bytes>>,
     deleted: AtomicBool,
+    /// The frames kept on disk, opened by the run's thread (or on the first request for them).
+    history: Mutex<Option<FrameHistory>>,
 }
 
 impl Run {
@@ -268,6 +272,7 @@ impl Run {
             status: watch::Sender::new(key),
             mesh: OnceLock::new(),
             deleted: AtomicBool::new(false),
+            history: Mutex::new(None),
         }
     }
 
@@ -372,6 +377,49 @@ impl Run {
     /// Publishes a frame; never waits for a reader.
     fn publish(&self, frame: Frame) {
         self.frames.send_replace(Some(frame));
+    }
+
+    /// Opens the run's frame history for a simulation at `sim_time_s` of a run to `end_time_s` keeping a frame
+    /// every `interval_s`: the frames after `sim_time_s` (a run resumed from an older checkpoint) are dropped.
+    fn open_history(&self, interval_s: f64, sim_time_s: f64, end_time_s: f64) {
+        let opened = FrameHistory::open(&self.dir, interval_s, end_time_s, history::FRAME_BUDGET_BYTES)
+            .and_then(|mut h| h.truncate_after(sim_time_s).map(|()| h));
+        match opened {
+            Ok(h) => *lock(&self.history) = Some(h),
+            Err(e) => tracing::warn!("cannot open the frame history of {}, no frames are kept: {e}", self.id),
+        }
+    }
+
+    /// Whether the frame history wants a frame at `time_s` (`last` for the run's final frame).
+    fn history_wants(&self, time_s: f64, last: bool) -> bool {
+        !self.is_deleted() && lock(&self.history).as_ref().is_some_and(|h| h.wants(time_s, last))
+    }
+
+    /// Keeps `frame` in the history; a failure to write is logged and ends the history (the run goes on).
+    fn keep(&self, frame: &Frame) {
+        let mut history = lock(&self.history);
+        if let Some(h) = history.as_mut() {
+            if let Err(e) = h.append(frame) {
+                tracing::warn!("cannot write a frame of {} to its history, no more are kept: {e}", self.id);
+                *history = None;
+            }
+        }
+    }
+
+    /// The frames kept on disk and the history's figures; read from the folder when no thread has opened it.
+    ///
+    /// # Errors
+    /// When the history file cannot be read.
+    pub fn history<T>(&self, read: impl FnOnce(&FrameHistory) -> T) -> std::io::Result<T> {
+        let mut history = lock(&self.history);
+        if history.is_none() {
+            let (interval, end) = self
+                .scene
+                .as_ref()
+                .map_or((f64::INFINITY, 0.0), |s| (s.output.frame_interval_s, s.numerics.end_time_s));
+            *history = Some(FrameHistory::open(&self.dir, interval, end, history::FRAME_BUDGET_BYTES)?);
+        }
+        Ok(read(history.as_ref().expect("just opened")))
     }
 
     /// Blocks the solver thread while the run is paused (and not stopped), after recording in `run.json` where
@@ -508,7 +556,7 @@ impl RunManager {
         if let Some(gb) = max_data_gb {
             let used = disk::usage(&self.inner.data_dir)
                 .map_err(|source| RunsError::Io { what: "cannot measure the data folder".into(), source })?;
-            disk::check(used, limits::vtk_bytes(&scene), gb)?;
+            disk::check(used, limits::vtk_bytes(&scene), limits::kept_frame_bytes(&scene), gb)?;
         }
         let mut reg = lock(&self.inner.registry);
         if reg.active >= self.inner.max_active && reg.queue.len() >= self.inner.max_queued.load(Ordering::Relaxed) {
@@ -799,6 +847,7 @@ impl Inner {
                 Simulation::new(scene)
             };
             sim.cancel_with(run.control.stop.clone());
+            run.open_history(sim.plan.frame_interval_s, sim.time(), sim.end_time());
             let mut folder = RunFolder::new(&run.dir, sim.plan.vtk, sim.plan.frame_interval_s);
             let mut publisher = publisher::Publisher::new(&run);
             Ok(sim.run(&mut [&mut folder, &mut publisher], Some(&*run.control.stop)))

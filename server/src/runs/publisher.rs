@@ -1,7 +1,7 @@
 //! The observer that connects a simulation to its run: it records the progress after every step, builds and
-//! publishes a frame at most [`FRAMES_PER_S`] times a second (plus the first and the last), and holds the
-//! solver thread while the run is paused, its checkpoint written first so that a restart meanwhile can resume
-//! it where it waits.
+//! publishes a frame at most [`FRAMES_PER_S`] times a second (plus the first and the last), keeps one per frame
+//! interval of simulated time on disk ([`super::history`]), and holds the solver thread while the run is paused,
+//! its checkpoint written first so that a restart meanwhile can resume it where it waits.
 
 use super::{Frame, Progress, Run};
 use crate::stream::simulation_frame;
@@ -37,12 +37,28 @@ impl<'a> Publisher<'a> {
         }
     }
 
-    fn publish(&mut self, sim: &Simulation, status: &str) {
+    /// Builds the frame of the simulation's state; publishes it when `live`, keeps it in the run's history when
+    /// the history wants it (`last` for the run's final frame).
+    fn frame(&mut self, sim: &Simulation, status: &str, live: bool, last: bool) {
+        let keep = self.run.history_wants(sim.time(), last);
+        if !live && !keep {
+            return;
+        }
         let bytes = simulation_frame(sim, self.seq, self.step, self.pressure_drop_pa, status);
-        self.run.publish(Frame { seq: self.seq, time_s: sim.time(), bytes });
+        let frame = Frame { seq: self.seq, time_s: sim.time(), bytes };
         self.seq += 1;
-        self.last_frame = Some(Instant::now());
-        self.framed_step = Some(self.step);
+        if keep {
+            self.run.keep(&frame);
+        }
+        if live {
+            self.run.publish(frame);
+            self.last_frame = Some(Instant::now());
+            self.framed_step = Some(self.step);
+        }
+    }
+
+    fn publish(&mut self, sim: &Simulation, status: &str) {
+        self.frame(sim, status, true, false);
     }
 }
 
@@ -61,8 +77,9 @@ impl Observer for Publisher<'_> {
         self.run.record_progress(self.progress);
         let interval = Duration::from_secs_f64(1.0 / FRAMES_PER_S);
         // The last step's frame is left to `finished`, which gives it the final status.
-        if !sim.is_finished() && self.last_frame.is_none_or(|t| t.elapsed() >= interval) {
-            self.publish(sim, "running");
+        let live = !sim.is_finished() && self.last_frame.is_none_or(|t| t.elapsed() >= interval);
+        if !sim.is_finished() {
+            self.frame(sim, "running", live, false);
         }
         if self.run.is_pause_requested() {
             // The page shows the state the run is paused in.
@@ -88,7 +105,7 @@ impl Observer for Publisher<'_> {
             RunStatus::Stopped => "stopped",
             RunStatus::Running | RunStatus::Failed => "failed",
         };
-        self.publish(sim, status);
+        self.frame(sim, status, true, true);
         Ok(())
     }
 }
