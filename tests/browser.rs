@@ -6,7 +6,10 @@
 //! tries to create, stop, resume and delete runs, open the stream and read the run list (`tests/browser/attacker.mjs`:
 //! the server must refuse every change with 403 or the browser must not send it, and nothing may reach that page;
 //! the run list and the paused run must be unchanged), resumes, downloads log.csv through the page and checks
-//! it against the charts, and saves `OUTDIR/page.png` (printed below: look at it).
+//! it against the charts, checks the colour and arrow scales on the last frame (`tests/browser/scales.mjs`: the
+//! modes and their labels, a typed range and a refused "0,5", the frame re-opened drawn pixel for pixel as it was
+//! live, the canvas's colour under the probe against the colour map), and saves `OUTDIR/page.png` (printed
+//! below: look at it).
 //!
 //! Needs Node 20, Debian's Chromium at /usr/bin/chromium (or `CHROMIUM`) and playwright-core in
 //! `tests/browser/node_modules`. `tests/browser/install.sh` installs them (`.ci/run` calls it). The test runs

@@ -114,6 +114,28 @@ export function parseNumber(text) {
   return Number.isFinite(value) ? { value } : { error: `"${t}" is too large` };
 }
 
+/**
+ * The typed colour range, read as `parseNumber` reads the form: `{value: [min, max]}` (Pa, min < max), or
+ * `{errors: [{field, message}]}` with `field` "min", "max" or "both".
+ */
+export function parseTypedRange(minText, maxText) {
+  const min = parseNumber(minText);
+  const max = parseNumber(maxText);
+  const errors = [];
+  if (min.error) errors.push({ field: "min", message: `min: ${min.error}` });
+  if (max.error) errors.push({ field: "max", message: `max: ${max.error}` });
+  if (errors.length === 0 && !(min.value < max.value)) {
+    errors.push({ field: "both", message: `min (${min.value}) must be below max (${max.value})` });
+  }
+  return errors.length > 0 ? { errors } : { value: [min.value, max.value] };
+}
+
+/** A range rounded to 3 significant digits for the typed inputs, unrounded where rounding would close it. */
+function roundedRange([lo, hi]) {
+  const r = (v) => Number(v.toPrecision(3));
+  return r(lo) < r(hi) ? [String(r(lo)), String(r(hi))] : [String(lo), String(hi)];
+}
+
 /** One field of the new-run form, built from its description in GET /api/defaults. */
 function formField(field) {
   const box = document.createElement("div");
@@ -261,9 +283,11 @@ class App {
       centroid: $("big-centroid"), status: $("big-status"), probe: $("probe"), form: $("new-run"),
       formErrors: $("form-errors"), start: $("start"), runsBody: $("runs-body"), runsEmpty: $("runs-empty"),
       arrows: $("opt-arrows"), points: $("opt-points"), range: $("opt-range"), channel: $("channel"),
-      health: $("health"), formFields: $("form-fields"), formHint: $("form-hint"),
+      health: $("health"), formFields: $("form-fields"), formHint: $("form-hint"), scale: $("opt-scale"),
+      typedRange: $("typed-range"), rangeMin: $("range-min"), rangeMax: $("range-max"), rangeError: $("range-error"),
+      scaleLabel: $("scale-label"),
     };
-    this.view = new ChannelView(this.el.channel, $("legend"));
+    this.view = new ChannelView(this.el.channel, $("legend"), this.el.scaleLabel);
     this.dpChart = new TimeChart($("dp-chart"), {
       xLabel: "t (s)", yLabel: "Δp (Pa)", unit: "Pa", legend: $("dp-legend"), readout: $("dp-readout"),
       emptyText: "no steps yet",
@@ -494,9 +518,13 @@ class App {
     el.arrows.addEventListener("change", () => this.view.setOption("arrows", el.arrows.checked));
     el.points.addEventListener("change", () => this.view.setOption("points", el.points.checked));
     el.range.addEventListener("change", () => this.view.setOption("range", el.range.value));
+    el.scale.addEventListener("change", () => this.setScaleMode(el.scale.value));
+    el.rangeMin.addEventListener("input", () => this.applyTypedRange());
+    el.rangeMax.addEventListener("input", () => this.applyTypedRange());
     this.view.setOption("arrows", el.arrows.checked);
     this.view.setOption("points", el.points.checked);
     this.view.setOption("range", el.range.value);
+    this.setScaleMode(el.scale.value);
 
     // The probe: the pointer, or the arrow keys when the channel has the focus.
     const canvas = el.channel;
@@ -519,6 +547,42 @@ class App {
       const p = this.view.probe ?? { x: 1.5, y: 0 };
       this.probeAt({ x: p.x + move[0], y: p.y + move[1] });
     });
+  }
+
+  /** The colour and arrow scales' mode; "typed" shows the min and max inputs. */
+  setScaleMode(mode) {
+    const { el } = this;
+    if (mode === "typed" && !el.rangeMin.value.trim() && !el.rangeMax.value.trim()) {
+      // The range on screen is where a typed one usually starts from: adjusting it beats guessing one.
+      const range = this.view.currentScale().range;
+      if (range) [el.rangeMin.value, el.rangeMax.value] = roundedRange(range);
+    }
+    el.typedRange.hidden = mode !== "typed";
+    if (mode === "typed") this.applyTypedRange();
+    else el.rangeError.textContent = "";
+    this.view.setScaleMode(mode);
+  }
+
+  /**
+   * Applies the typed range, or refuses it beside the inputs: a refused range (a decimal comma, not a number,
+   * min not below max) leaves the scale on the last range applied, and the message says which.
+   */
+  applyTypedRange() {
+    const { el } = this;
+    const parsed = parseTypedRange(el.rangeMin.value, el.rangeMax.value);
+    const bad = (name) => parsed.errors?.some((e) => e.field === name || e.field === "both");
+    for (const [input, name] of [[el.rangeMin, "min"], [el.rangeMax, "max"]]) {
+      if (bad(name)) input.setAttribute("aria-invalid", "true");
+      else input.removeAttribute("aria-invalid");
+    }
+    if (parsed.errors) {
+      const kept = this.view.scales.typed;
+      const keeps = kept ? `the scale stays at ${kept[0]} to ${kept[1]} Pa` : "the scale stays robust, per frame";
+      el.rangeError.textContent = `${parsed.errors.map((e) => e.message).join("; ")} (${keeps})`;
+      return;
+    }
+    el.rangeError.textContent = "";
+    this.view.setTypedRange(parsed.value);
   }
 
   probeAt(point) {
@@ -932,6 +996,9 @@ class App {
           firstCentroidMm: c?.firstCentroid ?? null,
           centroidMm: c?.centroid ?? null,
           capsuleOutlines: app.view.capsules().map((a) => Array.from(a)),
+          scale: { ...app.view.currentScale(), frames: app.view.scales.frames, label: app.el.scaleLabel.textContent },
+          scaleStats: app.view.stats,
+          probe: app.view.probeReading(),
           dp: points(app.dpChart.get("current")),
           areaChange: points(app.areaChart.get("current")),
           chartSeries: [...app.dpChart.series.keys()],

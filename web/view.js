@@ -6,8 +6,10 @@
 // Every quad of the 9-node grid (an element's four sub-quads) is therefore bounded by two vertical lines, and a
 // point is located by its column (a bisection over the x_i) and a short walk up the column.
 // Inside a sub-quad, fields are interpolated bilinearly, which is what the colour map and the probe both use.
+// What sets the colour and arrow scales (robust per frame, fixed for the run, typed) is scale.js's.
 
 import { niceTicks, formatTick } from "./chart.js";
+import { Scales, colorIndex, formatScaleValue, frameStats } from "./scale.js";
 
 // Viridis (matplotlib's perceptually uniform map), tabulated at 17 stops and interpolated to 256 entries.
 const VIRIDIS_STOPS = [
@@ -46,32 +48,6 @@ function niceFloor(v) {
   return (n >= 5 ? 5 : n >= 2 ? 2 : 1) * mag;
 }
 
-/** Even-odd point-in-polygon test on interleaved (x, y). */
-function insidePolygon(x, y, xy) {
-  let inside = false;
-  const n = xy.length / 2;
-  for (let k = 0, m = n - 1; k < n; m = k++) {
-    const xk = xy[2 * k];
-    const yk = xy[2 * k + 1];
-    const xm = xy[2 * m];
-    const ym = xy[2 * m + 1];
-    if (yk > y !== ym > y && x < ((xm - xk) * (y - yk)) / (ym - yk) + xk) inside = !inside;
-  }
-  return inside;
-}
-
-/** [xMin, yMin, xMax, yMax] of interleaved (x, y). */
-function boundingBox(xy) {
-  const box = [Infinity, Infinity, -Infinity, -Infinity];
-  for (let k = 0; k < xy.length; k += 2) {
-    box[0] = Math.min(box[0], xy[k]);
-    box[1] = Math.min(box[1], xy[k + 1]);
-    box[2] = Math.max(box[2], xy[k]);
-    box[3] = Math.max(box[3], xy[k + 1]);
-  }
-  return box;
-}
-
 /** Adds a closed Catmull-Rom spline through the points (as cubic Beziers) to the current path. */
 function closedCurve(ctx, pts) {
   const n = pts.length / 2;
@@ -88,20 +64,28 @@ function closedCurve(ctx, pts) {
   ctx.closePath();
 }
 
+/** A scale's ends as the labels show them: a typed range as typed, a computed one to 4 significant digits. */
+function rangeTexts(scale) {
+  const f = scale.typed ? String : formatScaleValue;
+  return scale.range.map(f);
+}
+
 export class ChannelView {
   /**
    * @param {HTMLCanvasElement} canvas the channel
    * @param {HTMLCanvasElement} legend the colour bar and the arrow scale
+   * @param {HTMLElement} scaleLabel the words under the colour bar: the range used and what set it
    */
-  constructor(canvas, legend) {
+  constructor(canvas, legend, scaleLabel) {
     this.canvas = canvas;
     this.legend = legend;
+    this.scaleLabel = scaleLabel;
     this.ctx = canvas.getContext("2d");
     this.mesh = null;
     this.frame = null;
+    this.stats = null; // the current frame's robust statistics (scale.js), both regions
     this.options = { arrows: true, points: false, range: "fluid" };
-    this.range = null; // [min, max] Pa, widened as frames come, reset by reset()
-    this.speedMax = null; // mm/s, the largest |u| seen: its arrow spans 0.95 of the arrow spacing
+    this.scales = new Scales();
     this.probe = null; // {x, y} in mm
     this.placeholder = "waiting for the first frame…";
     this.pending = false;
@@ -117,12 +101,12 @@ export class ChannelView {
     }).observe(canvas.parentElement);
   }
 
-  /** Forgets the frame and the colour and arrow scales (a new run). */
+  /** Forgets the frame and the run's frames the "run" scale was widened over (a new run). */
   reset() {
     this.frame = null;
+    this.stats = null;
     this.placeholder = "waiting for the first frame…";
-    this.range = null;
-    this.speedMax = null;
+    this.scales.reset();
     this.requestDraw();
   }
 
@@ -146,7 +130,8 @@ export class ChannelView {
   /** @param {{header: object, arrays: Object<string, Float32Array>}} frame */
   setFrame(frame) {
     this.frame = frame;
-    this.widenScales();
+    this.stats = this.mesh ? frameStats(this.mesh.nodes, frame.arrays, this.capsules()) : null;
+    this.scales.add(this.stats);
     this.requestDraw();
   }
 
@@ -158,9 +143,23 @@ export class ChannelView {
 
   setOption(name, value) {
     this.options[name] = value;
-    if (name === "range") this.range = null;
-    this.widenScales();
     this.requestDraw();
+  }
+
+  /** "frame", "run" or "typed" (scale.js); a typed range is [min, max] Pa with min < max. */
+  setScaleMode(mode) {
+    this.scales.mode = mode;
+    this.requestDraw();
+  }
+
+  setTypedRange(range) {
+    this.scales.typed = range ? [range[0], range[1]] : null;
+    this.requestDraw();
+  }
+
+  /** The colour and arrow scales the current frame is drawn with (`Scales.resolve`). */
+  currentScale() {
+    return this.scales.resolve(this.stats, this.options.range);
   }
 
   /** The capsules' outlines of the current frame, as interleaved mm coordinates. */
@@ -169,40 +168,6 @@ export class ChannelView {
     const out = [];
     for (let i = 1; this.frame.arrays[`capsule${i}_mm`]; i++) out.push(this.frame.arrays[`capsule${i}_mm`]);
     return out;
-  }
-
-  /** The scales only widen during a run, so colours and arrows stay comparable from frame to frame. */
-  widenScales() {
-    const f = this.frame;
-    if (!f || !this.mesh) return;
-    const p = f.arrays.pressure_pa;
-    const u = f.arrays.velocity_mm_per_s;
-    const capsules = (this.options.range === "fluid" ? this.capsules() : []).map((c) => ({ xy: c, box: boundingBox(c) }));
-    const nodes = this.mesh.nodes;
-    const inCapsule = (x, y) =>
-      capsules.some(({ xy, box }) => x >= box[0] && x <= box[2] && y >= box[1] && y <= box[3] && insidePolygon(x, y, xy));
-    let lo = Infinity;
-    let hi = -Infinity;
-    if (p) {
-      for (let k = 0; k < p.length; k++) {
-        if (inCapsule(nodes[2 * k], nodes[2 * k + 1])) continue;
-        lo = Math.min(lo, p[k]);
-        hi = Math.max(hi, p[k]);
-      }
-    }
-    if (Number.isFinite(lo)) {
-      if (this.range) {
-        lo = Math.min(lo, this.range[0]);
-        hi = Math.max(hi, this.range[1]);
-      }
-      if (hi - lo < 1e-9) hi = lo + 1e-9;
-      this.range = [lo, hi];
-    }
-    if (u) {
-      let umax = 0;
-      for (let k = 0; k < u.length; k += 2) umax = Math.max(umax, Math.hypot(u[k], u[k + 1]));
-      this.speedMax = Math.max(this.speedMax ?? 0, umax);
-    }
   }
 
   resize() {
@@ -283,6 +248,13 @@ export class ChannelView {
     return { p: p ? this.interpolate(p, loc) : NaN, ux, uy, speed: Math.hypot(ux, uy) };
   }
 
+  /** The probe's point (mm), where it is drawn (CSS px of the canvas) and what it reads, or null. */
+  probeReading() {
+    if (!this.probe || !this.mesh) return null;
+    const [px, py] = this.toPx(this.probe.x, this.probe.y);
+    return { x: this.probe.x, y: this.probe.y, px, py, sample: this.sample(this.probe.x, this.probe.y) };
+  }
+
   setProbe(point) {
     this.probe = point;
     this.requestDraw();
@@ -300,6 +272,7 @@ export class ChannelView {
   draw() {
     const { ctx, mesh } = this;
     if (!this.cssW) return;
+    this.drawnScale = this.currentScale();
     const style = getComputedStyle(this.canvas);
     this.colors = {
       ink: style.getPropertyValue("--ink").trim() || "#222",
@@ -307,22 +280,29 @@ export class ChannelView {
       bg: style.getPropertyValue("--panel").trim() || "#fff",
       font: `12px ${style.fontFamily}`,
     };
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
-    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
-    if (!mesh) {
-      ctx.fillStyle = this.colors.ink;
-      ctx.font = this.colors.font;
-      ctx.fillText("waiting for the mesh…", MARGIN.left, MARGIN.top + 20);
-      this.drawLegend();
-      return;
+    // Every draw starts from the context's default state (line caps and joins, alignments): left over from the
+    // draw before, they would make a frame's picture depend on what was drawn before it, so that the same frame
+    // looked different watched live and re-opened (a resize resets the state).
+    ctx.save();
+    try {
+      ctx.setTransform(1, 0, 0, 1, 0, 0);
+      ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
+      ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+      if (!mesh) {
+        ctx.fillStyle = this.colors.ink;
+        ctx.font = this.colors.font;
+        ctx.fillText("waiting for the mesh…", MARGIN.left, MARGIN.top + 20);
+      } else {
+        if (this.frame?.arrays.pressure_pa && this.drawnScale.range) this.drawPressure();
+        this.drawWalls();
+        if (this.options.arrows && this.frame?.arrays.velocity_mm_per_s) this.drawArrows();
+        this.drawCapsules();
+        this.drawAxes();
+        this.drawProbe();
+      }
+    } finally {
+      ctx.restore();
     }
-    if (this.frame?.arrays.pressure_pa && this.range) this.drawPressure();
-    this.drawWalls();
-    if (this.options.arrows && this.frame?.arrays.velocity_mm_per_s) this.drawArrows();
-    this.drawCapsules();
-    this.drawAxes();
-    this.drawProbe();
     this.drawLegend();
   }
 
@@ -342,8 +322,7 @@ export class ChannelView {
     }
     const data = this.image.data;
     data.fill(0);
-    const [lo, hi] = this.range;
-    const k = 255 / (hi - lo);
+    const [lo, hi] = this.drawnScale.range;
     const scale = this.scale * dpr;
     const ys = new Float64Array(m.rows);
     const ps = new Float64Array(m.rows);
@@ -368,7 +347,7 @@ export class ChannelView {
         while (j > 0 && y < ys[j]) j -= 1;
         const w = (y - ys[j]) / (ys[j + 1] - ys[j] || 1);
         const v = (1 - w) * ps[j] + w * ps[j + 1];
-        const c = 3 * Math.max(0, Math.min(255, Math.round((v - lo) * k)));
+        const c = 3 * colorIndex(v, lo, hi);
         const o = 4 * (px + width * py);
         data[o] = COLORMAP[c];
         data[o + 1] = COLORMAP[c + 1];
@@ -442,7 +421,8 @@ export class ChannelView {
 
   /** CSS px per mm/s of the arrows, or 0 before any flow. */
   arrowScale() {
-    return this.speedMax > 0 ? (0.95 * ARROW_SPACING_PX) / this.speedMax : 0;
+    const speed = this.drawnScale?.speed;
+    return speed > 0 ? (0.95 * ARROW_SPACING_PX) / speed : 0;
   }
 
   arrowPath(x, y, dx, dy) {
@@ -545,8 +525,12 @@ export class ChannelView {
     }
   }
 
-  /** The colour bar with ticks in Pa (triangles mark values beyond it), and the reference arrow in mm/s. */
+  /**
+   * The colour bar between the range's ends, with ticks in Pa (triangles mark values beyond it, drawn in the end
+   * colours), the reference arrow in mm/s, and in words under it the range and what set it.
+   */
   drawLegend() {
+    this.showScaleLabel();
     const canvas = this.legend;
     const ctx = canvas.getContext("2d");
     const dpr = window.devicePixelRatio || 1;
@@ -555,26 +539,45 @@ export class ChannelView {
     if (!cssW) return;
     if (canvas.width !== Math.round(cssW * dpr)) canvas.width = Math.round(cssW * dpr);
     if (canvas.height !== Math.round(cssH * dpr)) canvas.height = Math.round(cssH * dpr);
-    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    ctx.clearRect(0, 0, cssW, cssH);
+    // From the default state every time, as the channel is (see draw).
+    ctx.save();
+    try {
+      ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+      ctx.clearRect(0, 0, cssW, cssH);
+      this.drawLegendOn(ctx, cssW);
+    } finally {
+      ctx.restore();
+    }
+  }
+
+  /** The legend's content on its context, in CSS px, `cssW` wide. */
+  drawLegendOn(ctx, cssW) {
     const colors = this.colors ?? { ink: "#222", font: "12px sans-serif" };
     ctx.font = colors.font;
     ctx.fillStyle = colors.ink;
     ctx.strokeStyle = colors.ink;
     ctx.textBaseline = "middle";
 
+    const scale = this.drawnScale ?? this.currentScale();
     const arrowW = this.options.arrows && this.arrowScale() > 0 ? 170 : 0;
     const label = "p (Pa)";
     const labelW = ctx.measureText(label).width + 10;
-    const barX = labelW + 12;
-    const barW = Math.max(60, cssW - barX - arrowW - 24);
     const barY = 6;
     const barH = 14;
     ctx.fillText(label, 0, barY + barH / 2);
-    if (!this.range) {
-      ctx.fillText(this.mesh ? "(no field to show)" : "(no frame yet)", barX, barY + barH / 2);
+    if (!scale.range) {
+      ctx.fillText(this.mesh ? "(no field to show)" : "(no frame yet)", labelW + 12, barY + barH / 2);
       return;
     }
+    const [lo, hi] = scale.range;
+    // The range's ends as numbers beside the bar, clear of the triangles (9 px) at its ends.
+    const [loText, hiText] = rangeTexts(scale);
+    const barX = labelW + ctx.measureText(loText).width + 24;
+    const barW = Math.max(60, cssW - barX - ctx.measureText(hiText).width - arrowW - 36);
+    ctx.textAlign = "right";
+    ctx.fillText(loText, barX - 12, barY + barH / 2);
+    ctx.textAlign = "start";
+    ctx.fillText(hiText, barX + barW + 12, barY + barH / 2);
     const grad = ctx.createLinearGradient(barX, 0, barX + barW, 0);
     for (let k = 0; k <= 16; k++) {
       const c = 3 * Math.round((k / 16) * 255);
@@ -585,16 +588,10 @@ export class ChannelView {
     ctx.lineWidth = 1;
     ctx.strokeRect(barX + 0.5, barY + 0.5, barW - 1, barH - 1);
 
-    // Triangles where the current frame's field goes beyond the scale (inside the capsules, in "fluid" mode).
-    const p = this.frame?.arrays.pressure_pa;
-    const [lo, hi] = this.range;
-    if (p) {
-      let pMin = Infinity;
-      let pMax = -Infinity;
-      for (const v of p) {
-        pMin = Math.min(pMin, v);
-        pMax = Math.max(pMax, v);
-      }
+    // Triangles where the current frame's field, capsules included, goes beyond the scale.
+    const pMin = this.stats?.all.min ?? null;
+    const pMax = this.stats?.all.max ?? null;
+    if (pMin !== null) {
       const tri = (x, dir, c) => {
         ctx.beginPath();
         ctx.moveTo(x, barY);
@@ -624,8 +621,8 @@ export class ChannelView {
     ctx.stroke();
 
     if (arrowW) {
-      // The key: an arrow of a round speed at most the largest seen, at the arrows' scale.
-      const ref = niceFloor(this.speedMax);
+      // The key: an arrow of a round speed at most the one the scale is set by, at the arrows' scale.
+      const ref = niceFloor(scale.speed);
       const len = ref * this.arrowScale();
       const ax = cssW - arrowW + 10;
       const ay = barY + barH / 2;
@@ -637,8 +634,19 @@ export class ChannelView {
       ctx.textBaseline = "middle";
       ctx.fillText(`|u| = ${formatTick(ref, ref)} mm/s`, ax + len + 8, ay);
     }
-    ctx.textAlign = "start";
-    ctx.textBaseline = "alphabetic";
+  }
+
+  /** The scale in words under the colour bar; the DOM is touched only when they change. */
+  showScaleLabel() {
+    if (!this.scaleLabel) return;
+    const s = this.drawnScale ?? this.currentScale();
+    let text = "";
+    if (s.range) {
+      const [lo, hi] = rangeTexts(s);
+      text = `p from ${lo} to ${hi} Pa: ${s.rangeSource}`;
+      if (this.options.arrows && s.speed) text += ` · arrows: ${s.speedSource} = ${formatScaleValue(s.speed)} mm/s`;
+    }
+    if (this.scaleLabel.textContent !== text) this.scaleLabel.textContent = text;
   }
 
   arrowPathOn(ctx, x, y, len) {

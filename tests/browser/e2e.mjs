@@ -9,9 +9,11 @@
 // try to create, stop, resume and delete runs, open the stream and read the run list (attacker.mjs: the server
 // must refuse all of it and the browser must keep every answer from that page), resumes (time advances),
 // waits for the run to end, downloads log.csv through the page's link and checks its rows against what the
-// charts showed, reads p and |u| with the probe, and saves OUTDIR/page.png. A blank or broken page fails it:
-// the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and there
-// must be no console error, page error, failed request or HTTP error response.
+// charts showed, reads p and |u| with the probe, checks the colour and arrow scales on the run's last frame
+// (scales.mjs: the modes, their labels, a refused typed range, the same picture re-opened, the colour under the
+// probe), and saves OUTDIR/page.png. The page's pure scale functions are checked first. A blank or broken page
+// fails it: the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and
+// there must be no console error, page error, failed request or HTTP error response.
 //
 // Environment: CHROMIUM (default /usr/bin/chromium), E2E_END_TIME_S (default 0.5), E2E_TIMEOUT_S (default 300,
 // the whole run's budget). --allow-static-membrane skips the "membrane moved" check (for a solver whose
@@ -22,6 +24,7 @@ import { tmpdir } from "node:os";
 import path from "node:path";
 import { chromium } from "playwright-core";
 import { attackerProbes } from "./attacker.mjs";
+import { scaleChecks, scaleUnitChecks } from "./scales.mjs";
 
 const args = process.argv.slice(2);
 const allowStaticMembrane = args.includes("--allow-static-membrane");
@@ -162,6 +165,7 @@ async function main() {
     await page.goto(baseUrl, { waitUntil: "load" });
     await waitFor("the page's state (window.capflow)", () => page.evaluate(() => Boolean(window.capflow)), 10000);
     check((await page.title()).includes("capflow"), `unexpected page title ${await page.title()}`);
+    await scaleUnitChecks({ page, check, log });
     const runsBefore = new Set(((await api("/api/runs")).json?.runs ?? []).map((r) => r.id));
 
     // The form is built from the server's description of the short form: each field, its default and limits.
@@ -377,6 +381,9 @@ async function main() {
       return /p = .*Pa.*\|u\| = .*mm\/s/.test(text) ? text : null;
     }, 5000);
     log(`probe: ${readout.trim()}`);
+
+    // The colour and arrow scales on the completed run's last frame (scales.mjs says what is checked).
+    await scaleChecks({ page, snap, check, log, waitFor, runId });
 
     await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: path.join(outDir, "page.png"), fullPage: true });

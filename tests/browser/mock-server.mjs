@@ -411,7 +411,7 @@ class Run {
     const header = {
       type: "frame", seq: this.seq++, time_s: s.time, step: s.step, pressure_drop_pa: s.dp,
       inflow_velocity_mm_per_s: ramp(this.params.ramp, s.time).r * FLOW_RATE_MM2_PER_S,
-      status: this.status, end_time_s: this.params.end_time_s,
+      status: this.status, end_time_s: this.params.end_time_s, wall_time_s: (Date.now() - s.wallStart) / 1000,
       capsules: [d],
       arrays: [
         { name: "pressure_pa", len: pressure.length },
@@ -721,6 +721,7 @@ const STATIC_FILES = {
   "/app.js": ["app.js", "text/javascript; charset=utf-8"],
   "/view.js": ["view.js", "text/javascript; charset=utf-8"],
   "/chart.js": ["chart.js", "text/javascript; charset=utf-8"],
+  "/scale.js": ["scale.js", "text/javascript; charset=utf-8"],
   "/style.css": ["style.css", "text/css; charset=utf-8"],
 };
 
