@@ -35,7 +35,9 @@ pub struct SparseLdlt {
     symbolic: Option<SymbolicCholesky<usize>>,
     factor: Vec<f64>,
     factorised: bool,
-    scratch: Option<MemBuffer>,
+    /// Work space of the factorisations and solves, and its size (bytes): kept across analyses, as the coupled
+    /// step analyses a new pattern at most steps and a fresh buffer costs its pages again.
+    scratch: Option<(MemBuffer, usize)>,
 }
 
 impl SparseLdlt {
@@ -74,9 +76,10 @@ impl SparseLdlt {
         )
         .map_err(|e| LinalgError::Symbolic(format!("{e:?}")))?;
         counters.symbolic_factorisations += 1;
-        self.factor = vec![0.0; s.len_val()];
+        // The numeric factorisation zeroes the values itself; a buffer of the right length is all it needs, and
+        // the last analysis's (about the same length for the coupled step) saves a fresh 8 MB each step.
+        self.factor.resize(s.len_val(), 0.0);
         self.symbolic = Some(s);
-        self.scratch = None;
         Ok(())
     }
 
@@ -100,7 +103,11 @@ impl SparseLdlt {
         let req = symbolic
             .factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default())
             .or(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
-        let scratch = self.scratch.get_or_insert_with(|| MemBuffer::new(req));
+        let bytes = req.unaligned_bytes_required();
+        if self.scratch.as_ref().is_none_or(|s| s.1 < bytes) {
+            self.scratch = Some((MemBuffer::new(req), bytes));
+        }
+        let scratch = &mut self.scratch.as_mut().expect("just made").0;
         self.factorised = false;
         symbolic
             .factorize_numeric_ldlt(
@@ -129,7 +136,7 @@ impl SparseLdlt {
     /// [`LinalgError::NotFactorised`] before the first factorisation.
     pub fn solve_in_place(&mut self, x: &mut [f64], counters: &mut WorkCounters) -> Result<(), LinalgError> {
         let symbolic = self.symbolic.as_ref().filter(|_| self.factorised).ok_or(LinalgError::NotFactorised)?;
-        let scratch = self.scratch.as_mut().ok_or(LinalgError::NotFactorised)?;
+        let scratch = &mut self.scratch.as_mut().ok_or(LinalgError::NotFactorised)?.0;
         let n = x.len();
         let rhs = faer::MatMut::from_column_major_slice_mut(x, n, 1);
         LdltRef::new(symbolic, &self.factor).solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(scratch));
