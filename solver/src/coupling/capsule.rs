@@ -299,6 +299,7 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
     let grow = [0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])];
     let (glo, ghi) = ([lo[0] - grow[0], lo[1] - grow[1]], [hi[0] + grow[0], hi[1] + grow[1]]);
     let first_p = problem.n_velocity_dofs();
+    let segments = Segments::new(pts);
     let (mut pin, mut ain, mut pout, mut aout) = (0.0, 0.0, 0.0, 0.0);
     for e in 0..problem.mesh.elements.len() {
         let qps = problem.element_qp(e);
@@ -311,14 +312,14 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
         // centre is far from the membrane is entirely on one side of it and farther than `size` (one distance
         // and one containment test instead of nine), and one whose centre is near is entirely within `size`.
         let reach = problem.mesh.element_nodes(e).iter().map(|n| dist(*n, centre)).fold(0.0, f64::max);
-        let from_centre = distance_to_polygon(pts, centre);
+        let from_centre = segments.distance(centre);
         if from_centre + reach < size {
             continue;
         }
         let whole = (from_centre - reach >= size).then(|| membrane.contains(centre));
         for q in qps {
             let y = q.x;
-            if whole.is_none() && distance_to_polygon(pts, y) < size {
+            if whole.is_none() && segments.distance(y) < size {
                 continue;
             }
             let p: f64 = (0..P1_MODES).map(|k| q.psi[k] * x[first_p + P1_MODES * e + k]).sum();
@@ -339,16 +340,36 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 /// Distance (m) from `x` to the closed polygon `pts`.
-fn distance_to_polygon(pts: &[[f64; 2]], x: [f64; 2]) -> f64 {
-    let n = pts.len();
-    (0..n)
-        .map(|k| {
-            let (a, b) = (pts[k], pts[(k + 1) % n]);
-            let (d, w) = ([b[0] - a[0], b[1] - a[1]], [x[0] - a[0], x[1] - a[1]]);
-            let t = ((w[0] * d[0] + w[1] * d[1]) / (d[0] * d[0] + d[1] * d[1])).clamp(0.0, 1.0);
-            let (ex, ey) = (w[0] - t * d[0], w[1] - t * d[1]);
-            ex * ex + ey * ey
-        })
-        .fold(f64::INFINITY, f64::min)
-        .sqrt()
+/// A closed polygon's segments, each as its start, direction and inverse squared length, for the distances the mean
+/// pressures ask for at every step (a division less per segment and query; the diagnostics were 6% of C4's run).
+struct Segments(Vec<([f64; 2], [f64; 2], f64)>);
+
+impl Segments {
+    fn new(pts: &[[f64; 2]]) -> Self {
+        let n = pts.len();
+        Segments(
+            (0..n)
+                .map(|k| {
+                    let (a, b) = (pts[k], pts[(k + 1) % n]);
+                    let d = [b[0] - a[0], b[1] - a[1]];
+                    let len2 = d[0] * d[0] + d[1] * d[1];
+                    (a, d, if len2 > 0.0 { 1.0 / len2 } else { 0.0 })
+                })
+                .collect(),
+        )
+    }
+
+    /// The distance (m) from `x` to the polygon's outline.
+    fn distance(&self, x: [f64; 2]) -> f64 {
+        self.0
+            .iter()
+            .map(|&(a, d, inv)| {
+                let w = [x[0] - a[0], x[1] - a[1]];
+                let t = ((w[0] * d[0] + w[1] * d[1]) * inv).clamp(0.0, 1.0);
+                let (ex, ey) = (w[0] - t * d[0], w[1] - t * d[1]);
+                ex * ex + ey * ey
+            })
+            .fold(f64::INFINITY, f64::min)
+            .sqrt()
+    }
 }
