@@ -8,8 +8,10 @@
 //! the run list and the paused run must be unchanged), resumes, downloads log.csv through the page and checks
 //! it against the charts, checks the colour and arrow scales on the last frame (`tests/browser/scales.mjs`: the
 //! modes and their labels, a typed range and a refused "0,5", the frame re-opened drawn pixel for pixel as it was
-//! live, the canvas's colour under the probe against the colour map), and saves `OUTDIR/page.png` (printed
-//! below: look at it).
+//! live, the canvas's colour under the probe against the colour map), checks the timeline of the run's kept
+//! frames while paused and once ended (`tests/browser/timeline.mjs`: the slider against `GET
+//! /api/runs/{id}/frames`, a middle frame shown and marked in the charts, play to the last frame), and saves
+//! `OUTDIR/page.png` (printed below: look at it).
 //!
 //! Needs Node 20, Debian's Chromium at /usr/bin/chromium (or `CHROMIUM`) and playwright-core in
 //! `tests/browser/node_modules`. `tests/browser/install.sh` installs them (`.ci/run` calls it). The test runs

@@ -8,6 +8,8 @@ import { Series, TimeChart } from "./chart.js";
 
 const FINISHED = new Set(["completed", "stopped", "failed", "interrupted"]);
 const POLL_MS = 2000;
+/** Kept frames fetched per second at most while the slider moves or the timeline plays. */
+const FRAME_FETCHES_PER_S = 20;
 const CURRENT_COLOR = "#c2185b";
 /** Solver wall time (s) over which a running run's simulated seconds per wall second are measured. */
 const RATE_WINDOW_S = 3;
@@ -218,6 +220,45 @@ function defaultsHint(base) {
     `channel with a ${Number(base.throat_gap_mm.toPrecision(6))} mm throat.`;
 }
 
+/** The index of the last kept frame at or before `timeS` (0 before the first, -1 for none); `list` in time order. */
+export function keptIndexAt(list, timeS) {
+  let lo = 0;
+  let hi = list.length - 1;
+  if (hi < 0) return -1;
+  // Within round-off of a frame's time counts as at it: playback adds up wall time in floating point.
+  const t = timeS + 1e-9 * Math.max(1, Math.abs(timeS));
+  if (list[hi].time_s <= t) return hi;
+  while (hi - lo > 1) {
+    const mid = (lo + hi) >> 1;
+    if (list[mid].time_s <= t) lo = mid;
+    else hi = mid;
+  }
+  return lo;
+}
+
+/**
+ * The timeline of a watched run: its kept frames (GET /api/runs/{id}/frames) and which one the channel shows.
+ * `live` means the channel follows the stream; otherwise it shows kept frame `wanted` once fetched (`shown`).
+ */
+function newTimeline() {
+  return {
+    list: null, // [{index, time_s, step, bytes}] once listed
+    listing: false,
+    final: false, // listed after the run ended: the list will not grow
+    error: null,
+    live: true,
+    wanted: null,
+    shown: null, // {index, frame}
+    // Bumped whenever the user moves (slider, play, live): a frame answered for an older value is dropped.
+    generation: 0,
+    playing: false,
+    playToken: null,
+    playTime: 0, // simulated s of the playhead
+    lastTick: 0,
+    noStreamFrame: false, // the stream said the run ended without sending a frame (a restart since)
+  };
+}
+
 // ---------------------------------------------------------------------------------------------------------------
 // The stream of one run
 
@@ -285,7 +326,9 @@ class App {
       arrows: $("opt-arrows"), points: $("opt-points"), range: $("opt-range"), channel: $("channel"),
       health: $("health"), formFields: $("form-fields"), formHint: $("form-hint"), scale: $("opt-scale"),
       typedRange: $("typed-range"), rangeMin: $("range-min"), rangeMax: $("range-max"), rangeError: $("range-error"),
-      scaleLabel: $("scale-label"),
+      scaleLabel: $("scale-label"), tlControls: $("tl-controls"), tlPlay: $("tl-play"), tlSlider: $("tl-slider"),
+      tlReadout: $("tl-readout"), tlSpeed: $("tl-speed"), tlLive: $("tl-live"), tlNote: $("tl-note"),
+      replayNote: $("replay-note"), bigNumbers: document.querySelector(".big-numbers"),
     };
     this.view = new ChannelView(this.el.channel, $("legend"), this.el.scaleLabel);
     this.dpChart = new TimeChart($("dp-chart"), {
@@ -304,6 +347,8 @@ class App {
     this.stream = null;
     this.pageErrors = [];
     this.formFields = []; // the short form's fields, from GET /api/defaults
+    // One kept frame in flight at a time, for all runs: a switch of run waits for the answer it will drop.
+    this.frameFetch = { busy: false, lastStart: -Infinity, timer: null, started: 0 };
     this.bindControls();
     this.exposeForTests();
   }
@@ -327,11 +372,12 @@ class App {
   /** Shows `info`'s run: resets the view and the current series, loads its history, connects its stream. */
   watch(info) {
     this.stream?.close();
+    if (this.current) this.current.timeline.playing = false;
     const previous = this.current?.id;
     this.current = {
       id: info.id, info: { ...info }, status: info.status, statusAt: performance.now(), header: null,
       meshReceived: false, frames: 0, firstCentroid: null, centroid: null, frameTimes: [], connection: "connecting",
-      rateWindow: [],
+      rateWindow: [], latestFrame: null, timeline: newTimeline(),
     };
     this.view.reset();
     this.el.runTitle.textContent = `${info.name || info.id} (${info.id})`;
@@ -349,6 +395,8 @@ class App {
     this.renderNumbers();
     this.renderControls();
     this.markCurrentRow();
+    this.renderTimeline();
+    this.loadFrames();
     const id = info.id;
     this.stream = new Stream(id, {
       onConnection: (state) => this.current?.id === id && this.onConnection(state),
@@ -372,6 +420,7 @@ class App {
     const c = this.current;
     const h = frame.header;
     c.header = h;
+    c.latestFrame = frame;
     c.frames += 1;
     const now = performance.now();
     c.frameTimes.push(now);
@@ -393,17 +442,27 @@ class App {
       this.dpChart.requestDraw();
       this.areaChart.requestDraw();
     }
-    this.view.setFrame(frame);
-    this.updateProbe();
+    // Off live, the picture stays on the kept frame chosen; the charts and the run's numbers go on.
+    if (c.timeline.live) {
+      this.view.setFrame(frame);
+      this.updateProbe();
+    } else {
+      this.pumpFetch(); // the kept frame wanted may be this one
+    }
     this.renderNumbers();
     this.renderStatusLine();
+    this.renderTimeline();
   }
 
   onStatus(message) {
     this.setCurrentStatus(message.status);
     Object.assign(this.current.info, message);
     if (FINISHED.has(message.status) && this.current.frames === 0) {
+      // The stream sends its current frame before its status: none means a restart since the run ended. Its kept
+      // frames (if its folder has them) stand in, the last one first.
       this.view.setPlaceholder("no field kept for this run (it ended before the server restarted): its log is charted below");
+      this.current.timeline.noStreamFrame = true;
+      this.showLastKeptWithoutStream();
     }
     if (FINISHED.has(message.status) || message.status === "running") this.refreshRuns();
   }
@@ -457,6 +516,285 @@ class App {
     for (const { info } of this.overlays.values()) end = Math.max(end, info.end_time_s ?? 0);
     this.dpChart.setXMax(end);
     this.areaChart.setXMax(end);
+  }
+
+  // --- the timeline of the kept frames ---------------------------------------------------------------------
+
+  /** Lists the watched run's kept frames (again: the list grows while the run goes); one request at a time. */
+  async loadFrames() {
+    const c = this.current;
+    const t = c?.timeline;
+    if (!t || t.listing) return;
+    t.listing = true;
+    // Asked after the run's end, the list has its last frame and is final.
+    const ended = FINISHED.has(c.status);
+    const r = await request("GET", `/api/runs/${encodeURIComponent(c.id)}/frames`);
+    t.listing = false;
+    if (this.current !== c) return;
+    if (!r.ok || !Array.isArray(r.data?.frames)) {
+      t.error = `the kept frames cannot be listed (${r.status || "no answer"}): ${errorText(r.data, "unexpected answer")}`;
+      this.renderTimeline();
+      return;
+    }
+    t.list = r.data.frames;
+    t.final = ended;
+    if (t.error?.startsWith("the kept frames")) t.error = null;
+    const n = t.list.length;
+    // A run resumed from a checkpoint older than its last frames loses those after it.
+    if (t.wanted !== null && t.wanted >= n) t.wanted = n > 0 ? n - 1 : null;
+    if (t.shown && t.shown.index >= n) t.shown = null;
+    if (!t.live && t.wanted === null) t.live = true;
+    this.showLastKeptWithoutStream();
+    this.pumpFetch();
+    this.renderTimeline();
+  }
+
+  /** A run that ended before a restart has no stream frame: its last kept frame is shown instead. */
+  showLastKeptWithoutStream() {
+    const t = this.current?.timeline;
+    if (t?.noStreamFrame && t.live && t.list?.length) this.seek(t.list.length - 1, false);
+  }
+
+  /**
+   * Shows kept frame `index` (clamped to the list) and leaves live: the stream then updates the charts and the
+   * run's numbers, not the picture. `user` says the user moved there, so that answers for an earlier place are
+   * dropped.
+   */
+  seek(index, user = true) {
+    const t = this.current?.timeline;
+    if (!t?.list?.length) return;
+    const k = Math.max(0, Math.min(t.list.length - 1, Math.round(index)));
+    if (user) t.generation += 1;
+    t.live = false;
+    t.wanted = k;
+    if (t.playing && user) {
+      t.playTime = t.list[k].time_s;
+      t.lastTick = performance.now();
+    }
+    this.pumpFetch();
+    this.renderTimeline();
+    this.renderNumbers();
+    this.renderStatusLine();
+  }
+
+  /** Back to the stream: the latest frame received, then every frame as it comes. */
+  goLive() {
+    const c = this.current;
+    const t = c?.timeline;
+    if (!t) return;
+    t.generation += 1;
+    t.live = true;
+    t.playing = false;
+    t.wanted = null;
+    t.shown = null;
+    if (c.latestFrame) {
+      this.view.setFrame(c.latestFrame);
+      this.updateProbe();
+    }
+    this.renderTimeline();
+    this.renderNumbers();
+    this.renderStatusLine();
+  }
+
+  /** Plays from the slider's place (from the first frame when at the end or live), or holds where it is. */
+  togglePlay() {
+    const c = this.current;
+    const t = c?.timeline;
+    const n = t?.list?.length ?? 0;
+    if (n < 2) return;
+    if (t.playing) {
+      t.playing = false;
+      this.renderTimeline();
+      return;
+    }
+    let k = t.live || t.wanted === null ? n - 1 : t.wanted;
+    if (k >= n - 1) k = 0;
+    t.generation += 1;
+    t.live = false;
+    t.wanted = k;
+    t.playing = true;
+    t.playTime = t.list[k].time_s;
+    t.lastTick = performance.now();
+    const token = {};
+    t.playToken = token;
+    const tick = () => {
+      if (this.current !== c || !t.playing || t.playToken !== token) return;
+      this.advancePlayback(c);
+      if (t.playing) requestAnimationFrame(tick);
+    };
+    requestAnimationFrame(tick);
+    this.pumpFetch();
+    this.renderTimeline();
+    this.renderNumbers();
+    this.renderStatusLine();
+  }
+
+  /**
+   * Moves the playhead by the speed times the wall time since the last tick and asks for the kept frame there
+   * (frames in between are skipped when fetching is slower). At the end a finished run stops on its last frame
+   * and a running one goes live.
+   */
+  advancePlayback(c) {
+    const t = c.timeline;
+    const now = performance.now();
+    const speed = Number(this.el.tlSpeed.value) || 1;
+    t.playTime += (speed * (now - t.lastTick)) / 1000;
+    t.lastTick = now;
+    const n = t.list.length;
+    if (t.playTime >= t.list[n - 1].time_s) {
+      t.playing = false;
+      if (!FINISHED.has(c.status)) {
+        this.goLive();
+        return;
+      }
+      t.wanted = n - 1;
+    } else {
+      t.wanted = keptIndexAt(t.list, t.playTime);
+    }
+    this.pumpFetch();
+    this.renderTimeline();
+  }
+
+  /**
+   * Fetches the kept frame wanted, unless it is shown or is the stream's latest frame: never two requests at
+   * once, at most FRAME_FETCHES_PER_S a second; what was asked in between is skipped for the latest wish.
+   */
+  pumpFetch() {
+    const c = this.current;
+    const t = c?.timeline;
+    const f = this.frameFetch;
+    if (!t || t.live || t.wanted === null || !t.list?.[t.wanted]) return;
+    const k = t.wanted;
+    if (t.shown?.index === k) return;
+    const entry = t.list[k];
+    const h = c.latestFrame?.header;
+    // The stream's frame is that kept frame (a run's last one is both): no need to fetch it.
+    if (h && h.step === entry.step && h.time_s === entry.time_s) {
+      this.showKept(k, c.latestFrame);
+      return;
+    }
+    if (f.busy || f.timer) return;
+    const wait = f.lastStart + 1000 / FRAME_FETCHES_PER_S - performance.now();
+    if (wait > 0) {
+      f.timer = setTimeout(() => {
+        f.timer = null;
+        this.pumpFetch();
+      }, wait);
+      return;
+    }
+    f.busy = true;
+    f.lastStart = performance.now();
+    f.started += 1;
+    const generation = t.generation;
+    this.fetchKept(c.id, k).then((result) => {
+      f.busy = false;
+      // Dropped when another run is watched, or the user has moved (or gone live) since it was asked for.
+      if (this.current === c && t.generation === generation && !t.live) {
+        if (result.frame) this.showKept(k, result.frame);
+        else {
+          t.error = result.error;
+          t.playing = false;
+          this.renderTimeline();
+        }
+      }
+      this.pumpFetch();
+    });
+  }
+
+  /** One kept frame, decoded: `{frame}` or `{error}`. */
+  async fetchKept(id, index) {
+    try {
+      const response = await fetch(`/api/runs/${encodeURIComponent(id)}/frames/${index}`);
+      if (!response.ok) {
+        const data = (response.headers.get("content-type") ?? "").includes("json") ? await response.json().catch(() => null) : null;
+        if (!data) await response.text().catch(() => "");
+        return { error: `kept frame ${index + 1} cannot be read (${response.status}): ${errorText(data, "no reason given")}` };
+      }
+      return { frame: decodeFrame(await response.arrayBuffer()) };
+    } catch (err) {
+      return { error: `kept frame ${index + 1} cannot be read (${err.message})` };
+    }
+  }
+
+  showKept(index, frame) {
+    const t = this.current.timeline;
+    t.shown = { index, frame };
+    if (t.error?.startsWith("kept frame")) t.error = null;
+    this.view.setFrame(frame);
+    this.updateProbe();
+    this.renderNumbers();
+    this.renderStatusLine();
+    this.renderTimeline();
+  }
+
+  /**
+   * Where the timeline is: `index` of the kept frame on the channel (null for a stream frame that is not one),
+   * its time and step, and whether that is the live stream's.
+   */
+  shownPosition() {
+    const c = this.current;
+    const t = c?.timeline;
+    if (!t) return null;
+    if (!t.live) {
+      if (t.shown) {
+        const h = t.shown.frame.header;
+        return { live: false, index: t.shown.index, timeS: h.time_s, step: h.step, loading: t.shown.index !== t.wanted };
+      }
+      const e = t.list?.[t.wanted];
+      if (e) return { live: false, index: null, timeS: null, step: null, loading: true };
+    }
+    const h = c.header;
+    if (!h) return { live: true, index: null, timeS: c.info.time_s ?? null, step: null, loading: false };
+    let index = null;
+    const list = t.list ?? [];
+    for (let k = list.length - 1; k >= 0 && list[k].time_s >= h.time_s; k--) {
+      if (list[k].time_s === h.time_s && list[k].step === h.step) index = k;
+    }
+    return { live: true, index, timeS: h.time_s, step: h.step, loading: false };
+  }
+
+  /** The slider, readout, buttons, note and the charts' markers, from the watched run's timeline. */
+  renderTimeline() {
+    const { el } = this;
+    const c = this.current;
+    const t = c?.timeline;
+    const n = t?.list?.length ?? 0;
+    const finished = c ? FINISHED.has(c.status) : false;
+    let note = "";
+    if (!c) note = "No run watched.";
+    else if (!t.list) note = t.error ? `The timeline is unavailable: ${t.error}.` : "Listing the kept frames…";
+    else if (n === 0) {
+      note = finished
+        ? "This run kept no frames (its folder is from an earlier capflow): nothing to scrub; its log is charted below."
+        : "No frame kept yet: the timeline starts with the run's first frame.";
+    } else if (t.error) note = `${t.error}.`;
+    if (el.tlNote.textContent !== note) el.tlNote.textContent = note;
+    el.tlControls.hidden = n === 0;
+    const pos = n > 0 ? this.shownPosition() : null;
+    const markerAt = pos && (!t.live || finished) ? pos.timeS : null;
+    this.dpChart.setMarker(markerAt);
+    this.areaChart.setMarker(markerAt);
+    if (n === 0) return;
+
+    const value = t.live ? n - 1 : t.wanted;
+    if (el.tlSlider.max !== String(n - 1)) el.tlSlider.max = String(n - 1);
+    if (el.tlSlider.value !== String(value)) el.tlSlider.value = String(value);
+    const at = t.list[value];
+    el.tlSlider.setAttribute("aria-valuetext", `t = ${at.time_s.toFixed(3)} s, frame ${value + 1} of ${n}`);
+    let readout;
+    if (pos.timeS === null) readout = `loading frame ${value + 1} of ${n}…`;
+    else if (pos.index !== null) readout = `t = ${pos.timeS.toFixed(3)} s · frame ${pos.index + 1} of ${n}`;
+    else readout = `t = ${fmt(pos.timeS, 3)} s · ${n} frames kept`;
+    if (t.live && !finished) readout = `live · ${readout}`;
+    if (el.tlReadout.textContent !== readout) el.tlReadout.textContent = readout;
+    el.tlPlay.disabled = n < 2;
+    el.tlPlay.setAttribute("aria-pressed", String(t.playing));
+    const icon = el.tlPlay.querySelector(".tl-icon");
+    const glyph = t.playing ? "❚❚" : "▶";
+    if (icon.textContent !== glyph) icon.textContent = glyph;
+    // Live is where a running run's stream is; a finished run's last frame is reached with the slider or play.
+    el.tlLive.disabled = t.live || finished;
+    el.tlLive.setAttribute("aria-pressed", String(t.live && !finished));
   }
 
   // --- overlays of earlier runs -----------------------------------------------------------------------------
@@ -521,6 +859,9 @@ class App {
     el.scale.addEventListener("change", () => this.setScaleMode(el.scale.value));
     el.rangeMin.addEventListener("input", () => this.applyTypedRange());
     el.rangeMax.addEventListener("input", () => this.applyTypedRange());
+    el.tlSlider.addEventListener("input", () => this.seek(Number(el.tlSlider.value)));
+    el.tlPlay.addEventListener("click", () => this.togglePlay());
+    el.tlLive.addEventListener("click", () => this.goLive());
     this.view.setOption("arrows", el.arrows.checked);
     this.view.setOption("points", el.points.checked);
     this.view.setOption("range", el.range.value);
@@ -740,6 +1081,8 @@ class App {
         const recentLocal = performance.now() - c.statusAt < POLL_MS;
         if (trustPoll && !recentLocal && info.status !== c.status) this.setCurrentStatus(info.status);
       }
+      // The kept frames grow while the run goes; once listed after its end, they are all there.
+      if (!c.timeline.final) this.loadFrames();
     }
     for (const [id, overlay] of this.overlays) {
       const info = this.runs.find((x) => x.id === id);
@@ -887,6 +1230,7 @@ class App {
       this.el.runTitle.textContent = "—";
       this.renderControls();
       this.renderNumbers();
+      this.renderTimeline();
     }
     await this.refreshRuns();
   }
@@ -904,21 +1248,33 @@ class App {
   renderNumbers() {
     const { el } = this;
     const c = this.current;
-    const h = c?.header;
+    // Off live, the time, dp, area and centroid are the shown kept frame's; the progress bar stays the run's.
+    const replay = c && !c.timeline.live ? (c.timeline.shown?.frame.header ?? null) : null;
+    const h = replay ?? c?.header;
     const end = h?.end_time_s ?? c?.info.end_time_s;
     // Without a frame (a run that ended before a restart of the server), the log's last row stands in.
     const dpSeries = this.dpChart.get("current");
     const areaSeries = this.areaChart.get("current");
-    const last = (series) => (series?.length ? series.ys[series.length - 1] : null);
+    const last = (series) => (replay ? null : series?.length ? series.ys[series.length - 1] : null);
     const time = h ? h.time_s : (c?.info.time_s ?? null);
+    const runTime = c?.header ? c.header.time_s : (c?.info.time_s ?? null);
     el.time.textContent = fmt(time, 3);
     el.end.textContent = end ? `of ${fmt(end, 2)} s` : "";
     el.progress.max = end || 1;
-    el.progress.value = Number.isFinite(time) ? Math.min(time, end || 1) : 0;
+    el.progress.value = Number.isFinite(runTime) ? Math.min(runTime, end || 1) : 0;
     el.dp.textContent = sig(h && h.step > 0 ? h.pressure_drop_pa : last(dpSeries), 4);
     const cap = h?.capsules?.find((k) => (k.capsule ?? 1) === 1);
     el.area.textContent = fmt(cap ? cap.area_change_pct : last(areaSeries), 3);
     el.centroid.textContent = cap?.centroid_mm ? fmt(cap.centroid_mm[0], 3) : "—";
+    el.bigNumbers.classList.toggle("replaying", Boolean(replay));
+    el.replayNote.hidden = !replay;
+    if (replay) {
+      const n = c.timeline.list?.length ?? 0;
+      const where = FINISHED.has(c.status) ? `the run ended at t = ${fmt(runTime, 3)} s` : `the run is at t = ${fmt(runTime, 3)} s`;
+      const text = `Replay: time, Δp, area and centroid are those of kept frame ${c.timeline.shown.index + 1} of ${n} ` +
+        `(step ${replay.step}); ${where} (${c.status}), and the charts and status follow it.`;
+      if (el.replayNote.textContent !== text) el.replayNote.textContent = text;
+    }
     const status = c?.status ?? "none";
     const label = status === "queued" && c?.info.queue_position ? `queued #${c.info.queue_position}` : status;
     if (el.status.textContent !== label) el.status.textContent = label;
@@ -954,6 +1310,9 @@ class App {
     const fps = c.frameTimes.length;
     const parts = [`${c.id}: ${c.status}`, `stream ${c.connection}`];
     if (c.connection === "connected" && c.status === "running") parts.push(`${fps} frames/s`);
+    if (!c.timeline.live && c.timeline.shown) {
+      parts.push(`replaying kept frame ${c.timeline.shown.index + 1} of ${c.timeline.list?.length ?? 0}`);
+    }
     const rate = c.status === "running" ? this.simulatedPerWall(c) : null;
     if (rate !== null) parts.push(`${sig(rate, 2)} simulated s per wall s`);
     if (c.info.reason && FINISHED.has(c.status)) parts.push(c.info.reason);
@@ -971,6 +1330,30 @@ class App {
   }
 
   // --- a read-only view of the state, for the end-to-end test and for curious users ------------------------
+
+  /** The timeline as the tests read it: the slider, the frame shown and the charts' markers. */
+  timelineSnapshot() {
+    const { el } = this;
+    const t = this.current?.timeline;
+    return {
+      count: t?.list?.length ?? null,
+      hidden: el.tlControls.hidden,
+      note: el.tlNote.textContent,
+      sliderMax: Number(el.tlSlider.max),
+      sliderValue: Number(el.tlSlider.value),
+      readout: el.tlReadout.textContent,
+      live: t?.live ?? null,
+      playing: t?.playing ?? false,
+      speed: Number(el.tlSpeed.value),
+      wanted: t?.wanted ?? null,
+      shown: this.shownPosition(),
+      replayNote: el.replayNote.hidden ? null : el.replayNote.textContent,
+      markers: { dp: this.dpChart.marker, area: this.areaChart.marker },
+      markerPx: { dp: this.dpChart.markerPx, area: this.areaChart.markerPx },
+      fetchesStarted: this.frameFetch.started,
+      error: t?.error ?? null,
+    };
+  }
 
   exposeForTests() {
     const app = this;
@@ -1002,6 +1385,7 @@ class App {
           dp: points(app.dpChart.get("current")),
           areaChange: points(app.areaChart.get("current")),
           chartSeries: [...app.dpChart.series.keys()],
+          timeline: app.timelineSnapshot(),
           runs: app.runs.map((r) => ({ ...r })),
           pageErrors: [...app.pageErrors],
         };

@@ -91,6 +91,8 @@ export class TimeChart {
     this.series = new Map();
     this.xMax = 1;
     this.hoverX = null;
+    this.marker = null; // the time (s) of the frame the channel shows, when it is not the latest
+    this.markerPx = null; // where the marker was last drawn (CSS px from the canvas's left), for tests
     this.pending = false;
     this.legendDirty = true;
     new ResizeObserver(() => this.requestDraw()).observe(canvas);
@@ -126,6 +128,17 @@ export class TimeChart {
       this.xMax = xMax;
       this.requestDraw();
     }
+  }
+
+  /**
+   * Marks the time (s) of the frame the channel view shows with a vertical line, or none for `null`, so that
+   * the chart says where a replay is.
+   */
+  setMarker(x) {
+    const value = Number.isFinite(x) ? x : null;
+    if (value === this.marker) return;
+    this.marker = value;
+    this.requestDraw();
   }
 
   requestDraw() {
@@ -272,6 +285,27 @@ export class TimeChart {
       ctx.fillText(this.options.emptyText, MARGIN.left + w / 2, MARGIN.top + h / 2);
     }
 
+    // The shown frame's time: solid, in the axes' ink, with a small tab on top, so that it is told apart from
+    // the dashed hover line and never taken for a series.
+    this.markerPx = null;
+    if (this.marker !== null && this.marker >= 0 && this.marker <= this.xMax) {
+      const x = Math.round(px(this.marker)) + 0.5;
+      ctx.strokeStyle = ink;
+      ctx.fillStyle = ink;
+      ctx.lineWidth = 1;
+      ctx.beginPath();
+      ctx.moveTo(x, MARGIN.top);
+      ctx.lineTo(x, MARGIN.top + h);
+      ctx.stroke();
+      ctx.beginPath();
+      ctx.moveTo(x - 4, MARGIN.top);
+      ctx.lineTo(x + 4, MARGIN.top);
+      ctx.lineTo(x, MARGIN.top + 6);
+      ctx.closePath();
+      ctx.fill();
+      this.markerPx = x;
+    }
+
     if (this.hoverX !== null) {
       const x = Math.round(px(this.hoverX)) + 0.5;
       ctx.strokeStyle = ink;
@@ -285,7 +319,10 @@ export class TimeChart {
     this.drawLegend();
   }
 
-  /** The legend is HTML (legible, selectable); its values follow the hover line, or the latest points. */
+  /**
+   * The legend is HTML (legible, selectable); its values follow the hover line, else the marker, else the
+   * latest points.
+   */
   drawLegend() {
     const { legend, readout } = this.options;
     if (this.legendDirty) {
@@ -312,9 +349,12 @@ export class TimeChart {
       if (!s) continue;
       let v = null;
       if (this.hoverX !== null) v = s.valueAt(this.hoverX);
+      else if (this.marker !== null) v = s.valueAt(this.marker);
       else if (s.length > 0 && li.dataset.key === "current") v = s.ys[s.length - 1];
       li.querySelector(".value").textContent = v === null ? "" : `${Math.abs(v) < 5e-7 ? "0" : v.toPrecision(4)} ${unit}`;
     }
-    readout.textContent = this.hoverX === null ? "" : `t = ${this.hoverX.toFixed(3)} s`;
+    const at = this.hoverX ?? this.marker;
+    const text = at === null ? "" : `${this.hoverX === null ? "▾ " : ""}t = ${at.toFixed(3)} s`;
+    if (readout.textContent !== text) readout.textContent = text;
   }
 }

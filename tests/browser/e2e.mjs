@@ -11,7 +11,9 @@
 // waits for the run to end, downloads log.csv through the page's link and checks its rows against what the
 // charts showed, reads p and |u| with the probe, checks the colour and arrow scales on the run's last frame
 // (scales.mjs: the modes, their labels, a refused typed range, the same picture re-opened, the colour under the
-// probe), and saves OUTDIR/page.png. The page's pure scale functions are checked first. A blank or broken page
+// probe), checks the timeline of the run's kept frames while paused and once ended (timeline.mjs: the slider
+// against GET /api/runs/{id}/frames, a middle frame shown, the charts' markers, play to the last frame), and
+// saves OUTDIR/page.png. The page's pure scale functions are checked first. A blank or broken page
 // fails it: the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and
 // there must be no console error, page error, failed request or HTTP error response.
 //
@@ -25,6 +27,7 @@ import path from "node:path";
 import { chromium } from "playwright-core";
 import { attackerProbes } from "./attacker.mjs";
 import { scaleChecks, scaleUnitChecks } from "./scales.mjs";
+import { pausedTimelineChecks, timelineChecks } from "./timeline.mjs";
 
 const args = process.argv.slice(2);
 const allowStaticMembrane = args.includes("--allow-static-membrane");
@@ -318,6 +321,9 @@ async function main() {
     await attackerProbes({ context, baseUrl, runId, api, check, log });
     check((await api(`/api/runs/${runId}`)).json.status === "paused", "the run is no longer paused after the attacker page");
 
+    // The paused run's kept frames: one shown off live, then back to live (timeline.mjs).
+    await pausedTimelineChecks({ page, snap, check, log, waitFor, runId, api });
+
     // Resume: time moves on.
     await resume.click();
     await waitFor("status running after resume", async () => (await snap()).status === "running", 15000, brief);
@@ -367,7 +373,8 @@ async function main() {
       `(largest dp difference ${worstDp.toExponential(2)} Pa, area change ${
         s.areaChange.t.length > 0 ? `${worstArea.toExponential(2)} %` : "not reported by the server"})`);
 
-    // The probe reads p and |u| in the throat.
+    // The probe reads p and |u| in the throat (the channel scrolled into view: the download's link scrolled down).
+    await page.locator("#channel").scrollIntoViewIfNeeded();
     const box = await page.locator("#channel").boundingBox();
     const at = await page.evaluate(() => {
       const canvas = document.querySelector("#channel");
@@ -384,6 +391,10 @@ async function main() {
 
     // The colour and arrow scales on the completed run's last frame (scales.mjs says what is checked).
     await scaleChecks({ page, snap, check, log, waitFor, runId });
+
+    // The ended run's kept frames on the timeline: the slider, a middle frame, the charts' markers, play to the
+    // end (timeline.mjs says what is checked).
+    await timelineChecks({ page, snap, check, log, waitFor, runId, api, baseUrl });
 
     await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: path.join(outDir, "page.png"), fullPage: true });

@@ -25,6 +25,10 @@ let webDir = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../../w
 const MAX_CONCURRENT_RUNS = 2;
 const MAX_BODY_BYTES = 1 << 20;
 const FRAME_MIN_INTERVAL_MS = 1000 / 30;
+// The kept frames (GET /api/runs/{id}/frames), as the server keeps them: the first, then one per 10 ms of
+// simulated time (C4's output.frame_interval_s), and the last; each the bytes the stream sends.
+const KEPT_INTERVAL_S = 0.01;
+const KEPT_BUDGET_BYTES = 200_000_000;
 
 // ---------------------------------------------------------------------------------------------------------------
 // The channel and its mesh (mm)
@@ -335,6 +339,7 @@ class Run {
     this.peak = { dp: null, time: null };
     this.clients = new Set();
     this.latestFrame = null;
+    this.kept = []; // [{entry: {index, time_s, step, bytes}, bytes: Buffer}]
     this.seq = 0;
     this.timer = null;
   }
@@ -375,6 +380,8 @@ class Run {
       this.sim.advance();
       this.recordRow();
       if (this.sim.time >= this.params.end_time_s - 1e-12) break;
+      // The last step's frame is kept by finish(), with the final status, as the server keeps it.
+      if (this.wantsKeep(false)) this.keep(this.buildFrame());
     }
     this.publishFrame();
     if (this.sim.time >= this.params.end_time_s - 1e-12) this.finish("completed", "reached the end time");
@@ -398,12 +405,44 @@ class Run {
     this.timer = null;
     this.status = status;
     this.reason = reason;
-    this.publishFrame();
+    this.publishFrame(true);
     this.broadcastStatus();
     startQueued();
   }
 
-  publishFrame() {
+  /** Whether the frame of the current state is to be kept: the first, one per interval, and the last. */
+  wantsKeep(last) {
+    const previous = this.kept[this.kept.length - 1]?.entry;
+    if (!previous) return true;
+    if (last) return this.sim.time >= previous.time_s;
+    return this.sim.time >= previous.time_s + KEPT_INTERVAL_S * (1 - 1e-6);
+  }
+
+  keep(frame) {
+    const bytes = this.kept.reduce((n, k) => n + 4 + k.bytes.length, 0);
+    if (bytes + 4 + frame.length > KEPT_BUDGET_BYTES) return;
+    const entry = { index: this.kept.length, time_s: this.sim.time, step: this.sim.step, bytes: frame.length };
+    this.kept.push({ entry, bytes: frame });
+  }
+
+  /**
+   * Publishes the current state's frame: the one just kept when it is of this step (so that a stream frame and
+   * a kept frame of the same step are the same bytes, as the server's are), else a new one; `last` keeps it too.
+   */
+  publishFrame(last = false) {
+    const kept = this.kept[this.kept.length - 1];
+    let frame;
+    if (!last && kept && kept.entry.step === this.sim.step && kept.entry.time_s === this.sim.time) frame = kept.bytes;
+    else {
+      frame = this.buildFrame();
+      if (last ? this.wantsKeep(true) : this.kept.length === 0) this.keep(frame);
+    }
+    this.latestFrame = frame;
+    for (const client of this.clients) client.offer(this.latestFrame);
+  }
+
+  /** The binary frame of the current state, as the stream sends it. */
+  buildFrame() {
     const s = this.sim;
     const { pressure, velocity } = s.fields();
     const d = s.diagnostics();
@@ -419,8 +458,15 @@ class Run {
         { name: "capsule1_mm", len: capsule.length },
       ],
     };
-    this.latestFrame = encodeFrame(header, [pressure, velocity, capsule]);
-    for (const client of this.clients) client.offer(this.latestFrame);
+    return encodeFrame(header, [pressure, velocity, capsule]);
+  }
+
+  /** GET /api/runs/{id}/frames. */
+  frameList() {
+    return {
+      interval_s: KEPT_INTERVAL_S, bytes: this.kept.reduce((n, k) => n + 4 + k.bytes.length, 0),
+      budget_bytes: KEPT_BUDGET_BYTES, frames: this.kept.map((k) => k.entry),
+    };
   }
 
   broadcastStatus() {
@@ -876,6 +922,19 @@ async function handle(req, res) {
     } else if (method === "POST") {
       await postRun(req, res);
     } else sendError(res, 405, "method", method, "not allowed");
+    return;
+  }
+  const kept = /^\/api\/runs\/([^/]+)\/frames(?:\/([^/]*))?$/.exec(p);
+  if (kept && method === "GET") {
+    const run = runs.get(kept[1]);
+    if (!run) return sendError(res, 404, "id", kept[1], "no run with this id");
+    if (kept[2] === undefined) return sendJson(res, 200, run.frameList());
+    if (!/^\d+$/.test(kept[2])) return sendError(res, 400, "index", kept[2], "a frame's index is a whole number from 0");
+    const frame = run.kept[Number(kept[2])];
+    const n = run.kept.length;
+    if (!frame) return sendError(res, 404, "index", kept[2], `the run keeps ${n} frames, numbered 0 to ${Math.max(0, n - 1)}`);
+    res.writeHead(200, { "content-type": "application/octet-stream", "content-length": frame.bytes.length, "cache-control": "no-store" });
+    res.end(frame.bytes);
     return;
   }
   const m = /^\/api\/runs\/([^/]+)(?:\/([a-z.]+))?$/.exec(p);
