@@ -274,17 +274,17 @@ fn folder_bytes(dir: &Path) -> u64 {
 #[test]
 fn a_full_data_folder_refuses_new_runs_with_507() {
     let dir = data_dir("full");
-    // 120 kB: room for the first run's kept frames (114 kB estimated: 3 of the paper mesh's 2835 nodes), not for
-    // its folder once it has run (its checkpoint alone is about 560 kB).
-    let server = Server::start_with(&dir, "full.log", &["--no-default-run", "--max-data-gb", "0.00012"]);
+    // 150 kB: room for the first run's kept frames (142 kB estimated: 3 frames of the paper mesh's 2835 nodes and
+    // 676 elements), not for its folder once it has run (its checkpoint alone is about 560 kB).
+    let server = Server::start_with(&dir, "full.log", &["--no-default-run", "--max-data-gb", "0.00015"]);
     let first = server.create(r#"{"end_time_s": 0.01}"#);
     server.wait_for(&first, completed);
     let used = folder_bytes(&dir);
-    assert!(used > 120_000, "{used} bytes");
+    assert!(used > 150_000, "{used} bytes");
     let (status, v) = server.post("api/runs", r#"{"end_time_s": 0.01}"#);
     assert_eq!(status, 507, "{v}");
     let message = format!(
-        "the data folder holds {:.1} kB, more than this server's limit of 120.0 kB (--max-data-gb 0.00012); \
+        "the data folder holds {:.1} kB, more than this server's limit of 150.0 kB (--max-data-gb 0.00015); \
          delete runs to make room",
         used as f64 / 1e3
     );
@@ -298,7 +298,7 @@ fn a_full_data_folder_refuses_new_runs_with_507() {
 
     // 10 MB, and an empty folder: a run whose VTK frames would take more is refused, the same run without them
     // is not. C4 to 1 s every 10 ms: 100 frames of 105 x 27 nodes at 101 bytes a node, 28.6 MB; the frames it keeps
-    // for the page's timeline, 102 of 12 bytes a node and 4 kB, 3.9 MB.
+    // for the page's timeline, 102 of 12 bytes a node, an element and a membrane point and 2 kB, 4.8 MB.
     let dir = data_dir("full-vtk");
     let server = Server::start_with(&dir, "full-vtk.log", &["--no-default-run", "--max-data-gb", "0.01"]);
     let mut scene = common::scene_json("c4.json");
@@ -308,7 +308,7 @@ fn a_full_data_folder_refuses_new_runs_with_507() {
     assert_eq!(
         v["errors"][0]["message"],
         "the data folder holds 0 bytes of this server's limit of 10.0 MB (--max-data-gb 0.01), and this run's VTK \
-         output would add about 28.6 MB and its kept frames about 3.9 MB; delete runs to make room, or ask for fewer \
+         output would add about 28.6 MB and its kept frames about 4.8 MB; delete runs to make room, or ask for fewer \
          VTK frames"
     );
     common::set(&mut scene, "output.vtk", json!(false));

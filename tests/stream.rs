@@ -167,7 +167,10 @@ async fn the_mesh_once_then_frames_that_fit_it_and_advance_in_time() {
 
     for f in &frames[1..] {
         let names: Vec<&str> = f.header.arrays.iter().map(|a| a.name.as_str()).collect();
-        assert_eq!(names, ["pressure_pa", "velocity_mm_per_s", "capsule1_mm"]);
+        assert_eq!(
+            names,
+            ["pressure_pa", "velocity_mm_per_s", "element_pressure_pa", "capsule1_mm", "capsule1_tension_n_per_m"]
+        );
         let (p, u, c) =
             (f.array("pressure_pa").unwrap(), f.array("velocity_mm_per_s").unwrap(), f.array("capsule1_mm").unwrap());
         assert_eq!((p.len(), u.len()), (n, 2 * n));
@@ -213,7 +216,56 @@ async fn the_mesh_once_then_frames_that_fit_it_and_advance_in_time() {
             / (6.0 * area);
         assert!((cx - capsule.centroid_mm[0]).abs() < 1e-4, "{cx} vs {:?}", capsule.centroid_mm);
         assert!(capsule.pressure_inside_pa.is_none() || capsule.pressure_inside_pa.unwrap().is_finite());
+        // One tension per segment, within the header's range, which they make; the paper's law T = E |dX/ds0|, with
+        // E = 0.01 N/m, is positive, and the stretch stays well below tenfold.
+        let tension = f.array("capsule1_tension_n_per_m").unwrap();
+        assert_eq!(tension.len(), capsule.points);
+        let (lo, hi) = tension.iter().fold((f64::MAX, f64::MIN), |(a, b), &t| (a.min(t.into()), b.max(t.into())));
+        assert!((lo - capsule.tension_min_n_per_m).abs() < 1e-9 && (hi - capsule.tension_max_n_per_m).abs() < 1e-9);
+        assert!(lo > 0.0 && hi < 0.1, "{lo} to {hi} N/m");
+        // The element pressures are the solver's own field: each element's linear pressure evaluated at its nodes
+        // and averaged over the elements around each node, plus the capsule's jump p_c at the nodes inside its
+        // outline, is the nodal pressure, to the f32 rounding of the values sent.
+        let ep = f.array("element_pressure_pa").unwrap();
+        assert_eq!(ep.len(), 3 * elements.len());
+        let jump = capsule.pressure_jump_pa.expect("the capsule's pressure");
+        let n_nodes = nodes.len() / 2;
+        let (mut sum, mut count) = (vec![0.0f64; n_nodes], vec![0.0f64; n_nodes]);
+        for (e, element) in elements.iter().enumerate() {
+            let node = |k: usize| element[k].as_u64().unwrap() as usize;
+            let centre = node(4);
+            for k in 0..9 {
+                let m = node(k);
+                let (dx, dy) = (nodes[2 * m] - nodes[2 * centre], nodes[2 * m + 1] - nodes[2 * centre + 1]);
+                let [c, gx, gy] = [ep[3 * e], ep[3 * e + 1], ep[3 * e + 2]].map(f64::from);
+                sum[m] += c + gx * dx + gy * dy;
+                count[m] += 1.0;
+            }
+        }
+        let scale = p.iter().map(|v| f64::from(v.abs())).fold(1.0, f64::max);
+        let mut inside = 0;
+        for k in 0..n_nodes {
+            let within = inside_polygon(nodes[2 * k], nodes[2 * k + 1], c);
+            inside += usize::from(within);
+            let expected = sum[k] / count[k] + if within { jump } else { 0.0 };
+            assert!((expected - f64::from(p[k])).abs() < 1e-5 * scale, "node {k}: {expected} vs {}", p[k]);
+        }
+        assert!(inside > 20, "{inside} nodes inside the capsule");
     }
+}
+
+/// Even-odd point-in-polygon test on an interleaved (x, y) outline (mm).
+fn inside_polygon(x: f64, y: f64, xy: &[f32]) -> bool {
+    let n = xy.len() / 2;
+    let mut inside = false;
+    for k in 0..n {
+        let m = (k + n - 1) % n;
+        let [xk, yk, xm, ym] = [xy[2 * k], xy[2 * k + 1], xy[2 * m], xy[2 * m + 1]].map(f64::from);
+        if (yk > y) != (ym > y) && x < (xm - xk) * (y - yk) / (ym - yk) + xk {
+            inside = !inside;
+        }
+    }
+    inside
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

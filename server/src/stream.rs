@@ -102,6 +102,10 @@ pub struct CapsuleFrame {
     pub pressure_inside_pa: Option<f64>,
     /// Mean pressure just outside it (Pa).
     pub pressure_outside_pa: Option<f64>,
+    /// The capsule's own pressure `p_c` (Pa): what the pressure jumps by across its membrane, added inside it to the
+    /// element pressures of `element_pressure_pa` (`None` in frames of an earlier capflow).
+    #[serde(default)]
+    pub pressure_jump_pa: Option<f64>,
 }
 
 /// One array of a frame: its name and number of `f32` values.
@@ -179,6 +183,12 @@ fn capsule_frames(sim: &Simulation) -> Vec<CapsuleFrame> {
                 tension_min_n_per_m: d.min_tension_n_per_m,
                 pressure_inside_pa: c.pressure_inside_pa.is_finite().then_some(c.pressure_inside_pa),
                 pressure_outside_pa: c.pressure_outside_pa.is_finite().then_some(c.pressure_outside_pa),
+                pressure_jump_pa: c
+                    .capsule
+                    .checked_sub(1)
+                    .and_then(|k| sim.capsule_pressures().get(k))
+                    .copied()
+                    .filter(|p| p.is_finite()),
             }
         })
         .collect()
@@ -189,20 +199,47 @@ fn nodal_pressure(sim: &Simulation) -> Vec<f32> {
     sim.nodal_pressure().into_iter().map(|p| p as f32).collect()
 }
 
+/// The element pressures as the solver has them, linear in each element and discontinuous across element edges:
+/// for each element its value at the element's centre node (Pa) and its gradient (Pa/mm), three values per element.
+/// With each capsule's `pressure_jump_pa` added inside its membrane, this is the pressure the solver computed,
+/// where `pressure_pa`'s nodal means blur the Laplace jump over the elements the membrane cuts.
+fn element_pressure(sim: &Simulation) -> Vec<f32> {
+    let p = sim.problem();
+    let x = sim.solution();
+    let mut out = Vec::with_capacity(3 * p.mesh.elements.len());
+    for (e, nodes) in p.mesh.elements.iter().enumerate() {
+        let centre = p.mesh.nodes[nodes[4]];
+        let at = |dx: f64, dy: f64| p.pressure_at(x, e, [centre[0] + dx, centre[1] + dy]);
+        // The field is linear: one-sided differences over a micrometre are exact to round-off.
+        let (h, c) = (1e-6, at(0.0, 0.0));
+        out.extend([c, (at(h, 0.0) - c) / (h * MM_PER_M), (at(0.0, h) - c) / (h * MM_PER_M)].map(|v| v as f32));
+    }
+    out
+}
+
 /// The frame of the simulation's current state, encoded. `step` and `pressure_drop_pa` come from the last
 /// accepted step (0 before the first).
 pub fn simulation_frame(sim: &Simulation, seq: u64, step: u64, pressure_drop_pa: f64, status: &str) -> Bytes {
     let n = sim.problem().mesh.nodes.len();
     let velocity: Vec<f32> = sim.solution()[..2 * n].iter().map(|&u| (u * MM_PER_M) as f32).collect();
     let pressure = nodal_pressure(sim);
+    let element = element_pressure(sim);
     let outlines: Vec<Vec<f32>> = sim
         .membranes()
         .iter()
         .map(|m| m.points().iter().flat_map(|p| [(p[0] * MM_PER_M) as f32, (p[1] * MM_PER_M) as f32]).collect())
         .collect();
+    // Segment k joins point k to point k + 1 (the last closes the outline).
+    let tensions: Vec<Vec<f32>> =
+        sim.membranes().iter().map(|m| m.segment_tensions().into_iter().map(|t| t as f32).collect()).collect();
     let names: Vec<String> = (1..=outlines.len()).map(|i| format!("capsule{i}_mm")).collect();
-    let mut arrays: Vec<(&str, &[f32])> = vec![("pressure_pa", &pressure), ("velocity_mm_per_s", &velocity)];
-    arrays.extend(names.iter().map(String::as_str).zip(outlines.iter().map(Vec::as_slice)));
+    let tension_names: Vec<String> = (1..=outlines.len()).map(|i| format!("capsule{i}_tension_n_per_m")).collect();
+    let mut arrays: Vec<(&str, &[f32])> =
+        vec![("pressure_pa", &pressure), ("velocity_mm_per_s", &velocity), ("element_pressure_pa", &element)];
+    for (k, (outline, tension)) in outlines.iter().zip(&tensions).enumerate() {
+        arrays.push((&names[k], outline));
+        arrays.push((&tension_names[k], tension));
+    }
     let header = FrameHeader {
         seq,
         time_s: sim.time(),

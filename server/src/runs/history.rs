@@ -8,8 +8,9 @@
 //! to, and is read back at start-up by walking the lengths; a frame cut short by a crash is dropped and the file
 //! cut back to the last whole one.
 //!
-//! *What it costs*: a frame is 12 bytes per mesh node (pressure and two velocity components, `f32`), 8 per membrane
-//! point and a header of about 2 kB: 37 kB on the paper mesh, so C4's second of flow keeps 101 frames, 3.8 MB.
+//! *What it costs*: a frame is 12 bytes per mesh node (pressure and two velocity components, `f32`), 12 per element
+//! (its own linear pressure), 12 per membrane point (its position and its segment's tension) and a header of about 2 kB: 45 kB on the paper mesh, so C4's
+//! second of flow keeps 101 frames, 4.6 MB.
 //! Each run has a budget ([`FRAME_BUDGET_BYTES`]): when the first frame shows that one per interval to the end time
 //! would not fit in nine tenths of it, the interval is widened to fit, so a long run on a fine mesh keeps frames
 //! evenly over its whole time, more thinly, and never passes the budget. The data folder's limit counts a run's
@@ -27,7 +28,7 @@ use std::path::{Path, PathBuf};
 pub const FRAMES_FILE: &str = "frames.bin";
 
 /// The most bytes of frames one run keeps (200 MB): C4's second on paper-x4 (16 times the paper mesh's nodes,
-/// 0.53 MB a frame) keeps one frame every 10 ms, 53 MB.
+/// 0.66 MB a frame) keeps one frame every 10 ms, 67 MB.
 pub const FRAME_BUDGET_BYTES: u64 = 200_000_000;
 
 /// One kept frame, as `GET /api/runs/{id}/frames` lists it.

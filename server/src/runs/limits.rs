@@ -233,14 +233,15 @@ pub fn vtk_bytes(scene: &Scene) -> f64 {
 }
 
 /// The frames a run of `scene` keeps on disk (bytes, estimated; `crate::runs::history`): one per frame interval to
-/// the end time, the first and the last (two for a steady plan), each 12 bytes per mesh node, 8 per membrane point
-/// (256 points allowed per capsule, as the membranes refine) and 2 kB of header; at most the history's budget.
+/// the end time, the first and the last (two for a steady plan), each 12 bytes per mesh node, per element and per
+/// membrane point (256 points allowed per capsule, as the membranes refine) and 2 kB of header; at most the
+/// history's budget.
 pub fn kept_frame_bytes(scene: &Scene) -> f64 {
     let plan = Plan::from_scene(scene);
     let frames = if plan.is_steady() { 2.0 } else { (plan.end_time_s / plan.frame_interval_s).ceil() + 2.0 };
     let (nx, ny) = scene.numerics.mesh.elements();
     let nodes = (2.0 * nx as f64 + 1.0) * (2.0 * ny as f64 + 1.0);
-    let frame = 12.0 * nodes + 8.0 * 256.0 * scene.capsules.len() as f64 + 2048.0;
+    let frame = 12.0 * (nodes + (nx * ny) as f64 + 256.0 * scene.capsules.len() as f64) + 2048.0;
     super::history::frames_bytes(frames, frame)
 }
 
