@@ -433,8 +433,11 @@ fn a_slack_membrane_that_crumples_says_so_and_bending_rigidity_holds_it() {
     // the point spacing, and the same capsule passes the throat at 5 ms (measured with `capflow run`: tension
     // down to -0.029 N/m, the centroid at 2.12 mm at 0.59 s). So does the plan's small grad-div term in the
     // elements the membrane crosses (30 mu): with it and without the projection the capsule reaches 0.4 s. The
-    // failure path is tested without either, on the paper's uniform mesh, where the membrane folds at 0.506 s
-    // (smallest tension -0.062 N/m; measured with `capflow run`). On the scene's rows graded towards the walls
+    // failure path is tested without either, on the paper's uniform mesh, where the membrane folds at 0.378 s
+    // (smallest tension -0.061 N/m; measured with `capflow run`). Where such a membrane folds is decided by
+    // round-off: solving the step's update and its area direction together instead of one after the other (only
+    // the order of the sums differs; C4's peak the same to the digits printed) let it pass the throat with 10
+    // refused steps and complete 1 s at the same compression. On the scene's rows graded towards the walls
     // the same slack membrane passes the throat and runs to 0.8 s (24 refused steps on the way).
     let mut v = scene_json("c2.json");
     set(&mut v, "numerics.mesh", json!({"resolution": "paper"}));
