@@ -78,9 +78,9 @@ use std::time::Instant;
 pub const MAX_CHORD: u32 = 8;
 /// The chord iterations' stopping test: the largest update, relative to the velocity scale.
 ///
-/// Why 1e-4: the iterations contract by about five per iteration, so the error left is a quarter of the last
-/// update, 2.5e-5 of the velocity scale, far below the step's own error (0.3-5% on C4's peak against a 1.25 ms
-/// step). Measured against 1e-6 (`capflow sweep assets/sweeps/table1.json` and `capflow study stability`): every
+/// Why 1e-4: the iterations contract by about fifteen each (the two decades from 1e-6 cost C4's 45 contact steps
+/// 1.7 iterations each), so the error left is about a fifteenth of the last update, below 1e-5 of the velocity
+/// scale, far below the step's own error (0.3-5% on C4's peak against a 1.25 ms step). Measured against 1e-6 (`capflow sweep assets/sweeps/table1.json` and `capflow study stability`): every
 /// peak the same to the digits the tables show (C4 18.753286 against 18.753329 Pa, 2e-6), the same steps and
 /// refusals in every case; C4's contact steps take 458 iterations instead of 534, its second 6.1 s against 7.0 s.
 /// At 1e-3 C4's peak moved by 2e-5 for 2% more.
