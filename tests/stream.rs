@@ -458,3 +458,46 @@ async fn a_frame_of_the_steady_straight_channel_carries_poiseuille_flow() {
         f.header.pressure_drop_pa
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_run_says_what_it_does_before_its_first_step() {
+    // On the finest meshes the set-up and the first step take seconds (23 s on paper-x4) with nothing to show
+    // but the t = 0 frame: the status messages say which phase the run is in. Watched from the queue, so that the
+    // stream sees the run start: C4 on paper-x2, whose set-up and first step take about a second each, behind a
+    // run that holds the one slot until it is stopped.
+    let dir = std::env::temp_dir().join(format!("capflow-stream-phase-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let manager = RunManager::open(&dir, 1).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(axum::serve(listener, app::router(AppState::new(manager.clone()))).into_future());
+    let holder = submit(&manager, r#"{"end_time_s": 1.0}"#);
+    let id = submit(&manager, r#"{"end_time_s": 0.01, "resolution": "paper-x2"}"#);
+    let mut ws = connect(addr, &id).await;
+    let _ = mesh(&mut ws).await;
+    manager.stop(&holder).unwrap();
+    let mut seen: Vec<String> = Vec::new(); // each status message's phase ("-" for none), and "frame N" per frame
+    loop {
+        match next(&mut ws).await {
+            Msg::Frame(f) => seen.push(format!("frame {}", f.header.step)),
+            Msg::Status(s) => {
+                seen.push(s["phase"].as_str().unwrap_or("-").to_string());
+                if is_final(s["status"].as_str().unwrap()) {
+                    assert_eq!(s["status"], "completed", "{s}");
+                    break;
+                }
+            }
+            Msg::Mesh(_) => panic!("a second mesh message"),
+        }
+    }
+    println!("status phases and frames of the queued run: {seen:?}");
+    let first_step = capflow_server::runs::FIRST_STEP;
+    let at = |what: &str| seen.iter().position(|s| s == what);
+    let phase = at(first_step).unwrap_or_else(|| panic!("no '{first_step}' in {seen:?}"));
+    let stepped = seen.iter().position(|s| s.starts_with("frame ") && s != "frame 0").expect("a frame after a step");
+    assert!(phase < stepped, "{seen:?}");
+    assert_eq!(seen.last().map(String::as_str), Some("-"), "the final status has no phase: {seen:?}");
+    if let Some(setting_up) = at(capflow_server::runs::SETTING_UP) {
+        assert!(setting_up < phase, "{seen:?}");
+    }
+}

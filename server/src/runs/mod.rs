@@ -135,6 +135,9 @@ pub struct RunInfo {
     pub peak_time_s: f64,
     /// Why it ended (or why it waits); while it runs, `None`, or from where it was resumed.
     pub reason: Option<String>,
+    /// What a running run does before its first step ([`SETTING_UP`], [`FIRST_STEP`]); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase: Option<String>,
     /// Membrane modulus E of the first capsule (N/m).
     pub modulus_n_per_m: Option<f64>,
     /// Diameter of the first capsule (mm).
@@ -148,14 +151,24 @@ pub struct RunInfo {
     pub preset: Option<String>,
 }
 
-/// What a stream watches to send status messages: the state and the place in the queue.
+/// What a stream watches to send status messages: the state, the place in the queue and the set-up phase.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct StatusKey {
     /// The state.
     pub state: RunState,
     /// The place in the queue.
     pub queue_position: Option<usize>,
+    /// What a running run does before its first step ([`SETTING_UP`], [`FIRST_STEP`]).
+    pub phase: Option<&'static str>,
 }
+
+/// The phase of a run between its start and the end of `Simulation::new` (or of reading its checkpoint): the mesh,
+/// the operators and their analysis, seconds on the finest meshes.
+pub const SETTING_UP: &str = "setting up: the mesh, the operators and their factorisation";
+/// The phase between the end of the set-up and the first accepted step: the steady no-capsule reference flow and
+/// the first step's factorisation (23 s together on paper-x4, where the page had shown nothing but its t = 0
+/// frame).
+pub const FIRST_STEP: &str = "the first step: the steady no-capsule reference flow and the step's factorisation";
 
 /// One encoded frame, shared by every client.
 #[derive(Clone, Debug)]
@@ -216,11 +229,13 @@ struct Live {
     thread: bool,
     /// Queued to continue from its checkpoint, for this reason (kept as its reason while it runs).
     resuming: Option<String>,
+    /// The set-up phase, while the run's thread has not made its first step.
+    phase: Option<&'static str>,
 }
 
 impl Live {
     fn new(state: RunState, progress: Progress, reason: Option<String>) -> Self {
-        Live { state, queue_position: None, progress, reason, thread: false, resuming: None }
+        Live { state, queue_position: None, progress, reason, thread: false, resuming: None, phase: None }
     }
 }
 
@@ -259,7 +274,7 @@ pub struct Run {
 
 impl Run {
     fn new(number: u64, dir: PathBuf, record: RunRecord, scene: Option<Scene>, live: Live) -> Self {
-        let key = StatusKey { state: live.state, queue_position: live.queue_position };
+        let key = StatusKey { state: live.state, queue_position: live.queue_position, phase: None };
         Run {
             number,
             id: record.id.clone(),
@@ -303,6 +318,7 @@ impl Run {
             peak_pressure_drop_pa: live.progress.peak_pressure_drop_pa,
             peak_time_s: live.progress.peak_time_s,
             reason: live.reason.clone(),
+            phase: live.phase.map(str::to_string),
             modulus_n_per_m: p.form.modulus_n_per_m,
             diameter_mm: p.form.diameter_mm,
             ramp: p.ramp(),
@@ -345,14 +361,14 @@ impl Run {
         if state != RunState::Queued {
             live.queue_position = None;
         }
-        let key = StatusKey { state, queue_position: live.queue_position };
+        let key = StatusKey { state, queue_position: live.queue_position, phase: live.phase };
         self.status.send_if_modified(|k| std::mem::replace(k, key) != key);
     }
 
     fn set_queue_position(&self, position: usize) {
         let mut live = lock(&self.live);
         live.queue_position = Some(position);
-        let key = StatusKey { state: live.state, queue_position: Some(position) };
+        let key = StatusKey { state: live.state, queue_position: Some(position), phase: live.phase };
         self.status.send_if_modified(|k| std::mem::replace(k, key) != key);
     }
 
@@ -372,6 +388,18 @@ impl Run {
     /// Called by the publisher after every accepted step.
     fn record_progress(&self, progress: Progress) {
         lock(&self.live).progress = progress;
+        self.set_phase(None);
+    }
+
+    /// Sets the set-up phase, telling the streams when it changes.
+    fn set_phase(&self, phase: Option<&'static str>) {
+        let mut live = lock(&self.live);
+        if live.phase == phase {
+            return;
+        }
+        live.phase = phase;
+        let key = StatusKey { state: live.state, queue_position: live.queue_position, phase };
+        self.status.send_if_modified(|k| std::mem::replace(k, key) != key);
     }
 
     /// Publishes a frame; never waits for a reader.
@@ -837,6 +865,7 @@ impl Inner {
     /// watched by its run folder and its frame publisher, then the bookkeeping, whatever happened (a panic of
     /// the solver, or a checkpoint that does not fit the scene, is reported as a failure).
     fn simulate(self: Arc<Self>, run: Arc<Run>, scene: Scene, resuming: bool) {
+        run.set_phase(Some(SETTING_UP));
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<RunOutcome, String> {
             let mut sim = if resuming {
                 let path = run.dir.join(CHECKPOINT_FILE);
@@ -847,6 +876,7 @@ impl Inner {
                 Simulation::new(scene)
             };
             sim.cancel_with(run.control.stop.clone());
+            run.set_phase(Some(FIRST_STEP));
             run.open_history(sim.plan.frame_interval_s, sim.time(), sim.end_time());
             let mut folder = RunFolder::new(&run.dir, sim.plan.vtk, sim.plan.frame_interval_s);
             let mut publisher = publisher::Publisher::new(&run);
@@ -903,6 +933,7 @@ impl Inner {
         {
             let mut live = lock(&run.live);
             live.thread = false;
+            live.phase = None;
             run.set_state(&mut live, state, Some(reason));
         }
         reg.active -= 1;
