@@ -10,8 +10,11 @@
 //! modes and their labels, a typed range and a refused "0,5", the frame re-opened drawn pixel for pixel as it was
 //! live, the canvas's colour under the probe against the colour map), checks the timeline of the run's kept
 //! frames while paused and once ended (`tests/browser/timeline.mjs`: the slider against `GET
-//! /api/runs/{id}/frames`, a middle frame shown and marked in the charts, play to the last frame), and saves
-//! `OUTDIR/page.png` (printed below: look at it).
+//! /api/runs/{id}/frames`, a middle frame shown and marked in the charts, play to the last frame), checks the
+//! fields on the last kept frame (`tests/browser/fields.mjs`: the pressure's jump exactly at the membrane against
+//! the element pressures plus p_c, speed and vorticity with their labels and maps, the membrane coloured by
+//! tension against the header's range, the centroid trail), and saves `OUTDIR/page.png` (printed below: look at
+//! it).
 //!
 //! Needs Node 20, Debian's Chromium at /usr/bin/chromium (or `CHROMIUM`) and playwright-core in
 //! `tests/browser/node_modules`. `tests/browser/install.sh` installs them (`.ci/run` calls it). The test runs

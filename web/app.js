@@ -3,7 +3,7 @@
 // README ("The server"): a mesh message once, then binary frames (u32 LE header length, JSON header padded to
 // a multiple of 4 bytes, then little-endian f32 arrays named in the header), and status messages.
 
-import { ChannelView } from "./view.js";
+import { ChannelView, FIELDS } from "./view.js";
 import { Series, TimeChart } from "./chart.js";
 
 const FINISHED = new Set(["completed", "stopped", "failed", "interrupted"]);
@@ -328,9 +328,14 @@ class App {
       typedRange: $("typed-range"), rangeMin: $("range-min"), rangeMax: $("range-max"), rangeError: $("range-error"),
       scaleLabel: $("scale-label"), tlControls: $("tl-controls"), tlPlay: $("tl-play"), tlSlider: $("tl-slider"),
       tlReadout: $("tl-readout"), tlSpeed: $("tl-speed"), tlLive: $("tl-live"), tlNote: $("tl-note"),
-      replayNote: $("replay-note"), bigNumbers: document.querySelector(".big-numbers"),
+      replayNote: $("replay-note"), bigNumbers: document.querySelector(".big-numbers"), field: $("opt-field"),
+      membrane: $("opt-membrane"), trail: $("opt-trail"), legend: $("legend"), tensionLabel: $("tension-label"),
+      rangeUnits: [...document.querySelectorAll("#typed-range .range-unit")],
     };
-    this.view = new ChannelView(this.el.channel, $("legend"), this.el.scaleLabel);
+    this.view = new ChannelView(this.el.channel, this.el.legend, this.el.scaleLabel,
+      { canvas: $("tension-legend"), label: this.el.tensionLabel });
+    // What was typed in the range inputs, per field (each field has its own typed range, in its own unit).
+    this.typedTexts = {};
     this.dpChart = new TimeChart($("dp-chart"), {
       xLabel: "t (s)", yLabel: "Δp (Pa)", unit: "Pa", legend: $("dp-legend"), readout: $("dp-readout"),
       emptyText: "no steps yet",
@@ -377,9 +382,10 @@ class App {
     this.current = {
       id: info.id, info: { ...info }, status: info.status, statusAt: performance.now(), header: null,
       meshReceived: false, frames: 0, firstCentroid: null, centroid: null, frameTimes: [], connection: "connecting",
-      rateWindow: [], latestFrame: null, timeline: newTimeline(),
+      rateWindow: [], latestFrame: null, timeline: newTimeline(), trail: [],
     };
     this.view.reset();
+    this.view.setTrail(this.current.trail);
     this.el.runTitle.textContent = `${info.name || info.id} (${info.id})`;
     const label = `this run: E ${info.modulus_n_per_m ?? "?"} N/m, d ${info.diameter_mm ?? "?"} mm`;
     this.dpChart.setSeries("current", new Series({ label, color: CURRENT_COLOR, width: 2 }));
@@ -434,6 +440,7 @@ class App {
       c.centroid = [...capsule.centroid_mm];
       c.firstCentroid ??= [...capsule.centroid_mm];
     }
+    this.addTrailPoint(c, h);
     // A frame before the first step carries a placeholder dp (the log starts with the first step): not charted.
     if (h.step > 0) {
       this.dpChart.get("current").push(h.time_s, h.pressure_drop_pa);
@@ -452,6 +459,22 @@ class App {
     this.renderNumbers();
     this.renderStatusLine();
     this.renderTimeline();
+  }
+
+  /**
+   * Adds a frame's first-capsule centroid to the run's trail, in time order, once per time: the trail is what the
+   * page has received on the stream and fetched of the kept frames, so a run watched from the start has every
+   * streamed frame's point, and a run re-opened has the points of the frames fetched since.
+   */
+  addTrailPoint(c, h) {
+    const centroid = h.capsules?.find((k) => (k.capsule ?? 1) === 1)?.centroid_mm;
+    if (!centroid || !Number.isFinite(h.time_s)) return;
+    const trail = c.trail;
+    let k = trail.length;
+    while (k > 0 && trail[k - 1][0] > h.time_s) k -= 1;
+    if (k > 0 && trail[k - 1][0] === h.time_s) return;
+    trail.splice(k, 0, [h.time_s, centroid[0], centroid[1]]);
+    if (this.view.options.trail) this.view.requestDraw();
   }
 
   onStatus(message) {
@@ -720,6 +743,7 @@ class App {
     const t = this.current.timeline;
     t.shown = { index, frame };
     if (t.error?.startsWith("kept frame")) t.error = null;
+    this.addTrailPoint(this.current, frame.header);
     this.view.setFrame(frame);
     this.updateProbe();
     this.renderNumbers();
@@ -856,6 +880,9 @@ class App {
     el.arrows.addEventListener("change", () => this.view.setOption("arrows", el.arrows.checked));
     el.points.addEventListener("change", () => this.view.setOption("points", el.points.checked));
     el.range.addEventListener("change", () => this.view.setOption("range", el.range.value));
+    el.field.addEventListener("change", () => this.setField(el.field.value));
+    el.membrane.addEventListener("change", () => this.view.setOption("membrane", el.membrane.value));
+    el.trail.addEventListener("change", () => this.view.setOption("trail", el.trail.checked));
     el.scale.addEventListener("change", () => this.setScaleMode(el.scale.value));
     el.rangeMin.addEventListener("input", () => this.applyTypedRange());
     el.rangeMax.addEventListener("input", () => this.applyTypedRange());
@@ -865,6 +892,9 @@ class App {
     this.view.setOption("arrows", el.arrows.checked);
     this.view.setOption("points", el.points.checked);
     this.view.setOption("range", el.range.value);
+    this.view.setOption("membrane", el.membrane.value);
+    this.view.setOption("trail", el.trail.checked);
+    this.setField(el.field.value);
     this.setScaleMode(el.scale.value);
 
     // The probe: the pointer, or the arrow keys when the channel has the focus.
@@ -888,6 +918,24 @@ class App {
       const p = this.view.probe ?? { x: 1.5, y: 0 };
       this.probeAt({ x: p.x + move[0], y: p.y + move[1] });
     });
+  }
+
+  /**
+   * The field the channel shows. Each field keeps its own typed range: the inputs show what was typed for it (in
+   * its unit, which the inputs' labels say), or, in the typed mode with nothing typed for it yet, start from its
+   * range on screen.
+   */
+  setField(field) {
+    const { el } = this;
+    const f = FIELDS[field] ?? FIELDS.pressure;
+    const previous = this.view.options.field;
+    if (previous !== field) this.typedTexts[previous] = [el.rangeMin.value, el.rangeMax.value];
+    this.view.setOption("field", field);
+    [el.rangeMin.value, el.rangeMax.value] = this.typedTexts[field] ?? ["", ""];
+    for (const span of el.rangeUnits) span.textContent = f.unit;
+    el.legend.setAttribute("aria-label", `Colour scale of the ${f.name} in ${f.unit} and the velocity arrow scale in mm/s`);
+    if (el.scale.value === "typed") this.setScaleMode("typed");
+    this.updateProbe();
   }
 
   /** The colour and arrow scales' mode; "typed" shows the min and max inputs. */
@@ -918,7 +966,8 @@ class App {
     }
     if (parsed.errors) {
       const kept = this.view.scales.typed;
-      const keeps = kept ? `the scale stays at ${kept[0]} to ${kept[1]} Pa` : "the scale stays robust, per frame";
+      const unit = this.view.field.unit;
+      const keeps = kept ? `the scale stays at ${kept[0]} to ${kept[1]} ${unit}` : "the scale stays robust, per frame";
       el.rangeError.textContent = `${parsed.errors.map((e) => e.message).join("; ")} (${keeps})`;
       return;
     }
@@ -935,7 +984,7 @@ class App {
     const p = this.view.probe;
     const out = this.el.probe;
     if (!p) {
-      out.textContent = "Point at the channel (or focus it and use the arrow keys) to read p and |u|.";
+      out.textContent = "Point at the channel (or focus it and use the arrow keys) to read p, |u| and ω.";
       return;
     }
     const where = `x = ${p.x.toFixed(3)} mm, y = ${p.y.toFixed(3)} mm`;
@@ -944,7 +993,15 @@ class App {
       out.textContent = `${where}: outside the fluid`;
       return;
     }
-    out.textContent = `${where}:  p = ${sig(s.p)} Pa,  |u| = ${sig(s.speed, 3)} mm/s  (u = ${sig(s.ux, 3)}, v = ${sig(s.uy, 3)} mm/s)`;
+    // The field shown first, named with its unit; then the others.
+    const readings = {
+      pressure: `p = ${sig(s.p)} Pa`,
+      speed: `|u| = ${sig(s.speed, 3)} mm/s  (u = ${sig(s.ux, 3)}, v = ${sig(s.uy, 3)} mm/s)`,
+      vorticity: `ω = ${sig(s.vorticity, 3)} 1/s`,
+    };
+    const shown = FIELDS[s.field] ?? FIELDS.pressure;
+    const others = Object.keys(readings).filter((k) => k !== s.field).map((k) => readings[k]);
+    out.textContent = `${where}:  ${shown.name} ${readings[s.field]};  ${others.join(",  ")}`;
   }
 
   /** Pause, resume or stop the watched run. */
@@ -1380,7 +1437,17 @@ class App {
           centroidMm: c?.centroid ?? null,
           capsuleOutlines: app.view.capsules().map((a) => Array.from(a)),
           scale: { ...app.view.currentScale(), frames: app.view.scales.frames, label: app.el.scaleLabel.textContent },
-          scaleStats: app.view.stats,
+          scaleStats: app.view.currentStats(),
+          field: app.view.options.field,
+          legendLabel: app.view.legendText ?? null,
+          probeText: app.el.probe.textContent,
+          typedUnits: app.el.rangeUnits.map((u) => u.textContent),
+          elementPressure: Boolean(app.view.fieldData?.elementPressure),
+          shownHeader: app.view.frame?.header ?? null,
+          tension: {
+            range: app.view.tensionRange(), label: app.el.tensionLabel.textContent, hidden: app.el.tensionLabel.hidden,
+          },
+          trail: (c?.trail ?? []).map((p) => [...p]),
           probe: app.view.probeReading(),
           dp: points(app.dpChart.get("current")),
           areaChange: points(app.areaChart.get("current")),
@@ -1389,6 +1456,16 @@ class App {
           runs: app.runs.map((r) => ({ ...r })),
           pageErrors: [...app.pageErrors],
         };
+      },
+      /** CSS px of the channel canvas of a point in mm, and back. */
+      toPx: (x, y) => app.view.toPx(x, y),
+      toMm: (px, py) => app.view.toMm(px, py),
+      /** The mesh and the drawn frame's arrays, as plain arrays, for tests that evaluate the fields themselves. */
+      frameData() {
+        const { mesh, frame } = app.view;
+        if (!mesh || !frame) return null;
+        const arrays = Object.fromEntries(Object.entries(frame.arrays).map(([k, a]) => [k, Array.from(a)]));
+        return { cols: mesh.cols, rows: mesh.rows, nodes: Array.from(mesh.nodes), elements: mesh.elements, header: frame.header, arrays };
       },
     });
   }

@@ -11,6 +11,15 @@
 // of the run) and "typed" (a range the user typed; the arrows then keep the frame's scale). "frame" and "typed"
 // depend on the frame alone, so a frame looks the same watched live and replayed; "run" depends on how many
 // frames the page saw, and says so.
+//
+// Each field the channel can show (pressure, speed, vorticity) has its own Scales: its own run-wide range and its
+// own typed range, in its own unit. The vorticity's range is symmetric about 0 (the 98th percentile of |omega|),
+// so that its diverging map has white at 0.
+//
+// The pressure's robust range is taken over the nodal means (`pressure_pa`) even when the frame carries the
+// elements' own pressures, which the picture is drawn from: outside the capsules the two differ only at the
+// nodes next to a membrane, a few nodes which the 2-98 % percentiles leave out anyway, and the nodal values give
+// the same range for a frame of an older run (no element pressures) as for a new one, and cost nothing to find.
 
 export const LOW_QUANTILE = 0.02;
 export const HIGH_QUANTILE = 0.98;
@@ -103,6 +112,26 @@ export function frameStats(nodes, arrays, capsules) {
   return { fluid: robustStats(p, u, outsideCapsules(nodes, capsules)), all: robustStats(p, u, null) };
 }
 
+/**
+ * The statistics of a field symmetric about 0 (vorticity) over the values `keep` marks (all when null): `lo`,
+ * `hi` = -/+ the 98th percentile of |v|, `min`, `max` its extremes and `samples` how many were counted.
+ */
+export function symmetricStats(values, keep) {
+  const n = values ? values.length : 0;
+  const mags = new Float64Array(n);
+  let m = 0;
+  let min = Infinity;
+  let max = -Infinity;
+  for (let k = 0; k < n; k++) {
+    if ((keep && !keep[k]) || !Number.isFinite(values[k])) continue;
+    mags[m++] = Math.abs(values[k]);
+    min = Math.min(min, values[k]);
+    max = Math.max(max, values[k]);
+  }
+  const a = quantile(mags.subarray(0, m).sort(), HIGH_QUANTILE);
+  return { lo: a === null ? null : -a, hi: a, min: m ? min : null, max: m ? max : null, nodes: m };
+}
+
 /** A range that can be drawn: a uniform field gets a small span around its value (it shows mid-map). */
 export function drawableRange(lo, hi) {
   if (hi - lo > 1e-12 * Math.max(1, Math.abs(lo), Math.abs(hi))) return { range: [lo, hi], uniform: false };
@@ -125,9 +154,11 @@ export function formatScaleValue(v) {
 
 /** The mode, the typed range and the widest robust statistics over the frames received of the watched run. */
 export class Scales {
-  constructor() {
+  /** @param {string} [quantiles] the words for how the robust range is taken, "2–98 %" unless told */
+  constructor(quantiles = "2–98 %") {
+    this.quantiles = quantiles;
     this.mode = "frame";
-    this.typed = null; // [min, max] Pa, kept from run to run so that runs can be compared on one scale
+    this.typed = null; // [min, max] in the field's unit, kept from run to run so that runs can be compared on one scale
     this.reset();
   }
 
@@ -170,10 +201,10 @@ export class Scales {
       rangeSource = "typed";
     } else if (useRun && widest.lo !== null) {
       raw = [widest.lo, widest.hi];
-      rangeSource = `widest 2–98 % of ${where} ${over}`;
+      rangeSource = `widest ${this.quantiles} of ${where} ${over}`;
     } else if (frame?.lo !== null && frame?.lo !== undefined) {
       raw = [frame.lo, frame.hi];
-      rangeSource = `2–98 % of ${where} in this frame`;
+      rangeSource = `${this.quantiles} of ${where} in this frame`;
     }
     let range = null;
     if (raw) {

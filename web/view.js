@@ -1,15 +1,24 @@
-// The channel drawn to scale on a Canvas2D: the pressure on the FE nodes as a colour map, the walls, velocity
-// arrows, the capsules as smooth closed curves, mm axes, and a probe that reads p and |u| under the cursor.
+// The channel drawn to scale on a Canvas2D: a field (pressure, speed or vorticity) as a colour map, the walls,
+// velocity arrows, the capsules as smooth closed curves (plain, or coloured by their segments' tension), the first
+// capsule's centroid trail, mm axes, and a probe that reads the fields under the cursor.
 //
 // The mesh is structured: node (i, j) has index i + columns * j, each node column is a vertical line x = x_i
 // (uniform, or packed towards the throat on a graded mesh) and, within a column, the nodes sit at y = s_j h(x).
 // Every quad of the 9-node grid (an element's four sub-quads) is therefore bounded by two vertical lines, and a
 // point is located by its column (a bisection over the x_i) and a short walk up the column.
-// Inside a sub-quad, fields are interpolated bilinearly, which is what the colour map and the probe both use.
+// Inside a sub-quad, nodal fields are interpolated bilinearly; the vorticity is the derivative of that bilinear
+// velocity (so it is continuous inside a sub-quad, not across its edges). The pressure, when the frame carries the
+// elements' own linear pressures, is drawn from them and not from the nodal means: the element of a sub-quad is
+// (column / 2, row / 2), and p_c is added inside each capsule's outline, so the Laplace jump sits on the membrane
+// instead of being smeared over the elements it cuts. The colour map and the probe use the same function of
+// (x, y) and the located sub-quad, so a pixel reads as the probe at its centre does.
 // What sets the colour and arrow scales (robust per frame, fixed for the run, typed) is scale.js's.
 
 import { niceTicks, formatTick } from "./chart.js";
-import { Scales, colorIndex, formatScaleValue, frameStats } from "./scale.js";
+import {
+  Scales, boundingBox, colorIndex, drawableRange, formatScaleValue, frameStats, outsideCapsules, robustStats,
+  symmetricStats,
+} from "./scale.js";
 
 // Viridis (matplotlib's perceptually uniform map), tabulated at 17 stops and interpolated to 256 entries.
 const VIRIDIS_STOPS = [
@@ -21,20 +30,47 @@ const VIRIDIS_STOPS = [
   [0.845561, 0.887322, 0.099702], [0.993248, 0.906157, 0.143936],
 ];
 
-/** 256 RGB entries, 3 bytes each. */
-export const COLORMAP = (() => {
+// ColorBrewer's RdBu reversed: blue below 0, white at 0 (entry 127.5), red above; for the vorticity's sign.
+const DIVERGING_STOPS = [
+  [5, 48, 97], [33, 102, 172], [67, 147, 195], [146, 197, 222], [209, 229, 240], [247, 247, 247],
+  [253, 219, 199], [244, 165, 130], [214, 96, 77], [178, 24, 43], [103, 0, 31],
+].map((c) => c.map((v) => v / 255));
+
+// Plasma (matplotlib), for the membrane's tension: unlike viridis, so a membrane reads against the field under it.
+const TENSION_STOPS = [
+  [13, 8, 135], [75, 3, 161], [125, 3, 168], [168, 34, 150], [203, 70, 121], [229, 107, 93], [248, 148, 65],
+  [253, 195, 40], [240, 249, 33],
+].map((c) => c.map((v) => v / 255));
+
+/** 256 RGB entries (3 bytes each) interpolated linearly between evenly spaced stops (RGB in 0..1). */
+function tabulate(stops) {
   const lut = new Uint8Array(256 * 3);
-  const last = VIRIDIS_STOPS.length - 1;
+  const last = stops.length - 1;
   for (let k = 0; k < 256; k++) {
     const f = (k / 255) * last;
     const i = Math.min(last - 1, Math.floor(f));
     const w = f - i;
-    for (let c = 0; c < 3; c++) {
-      lut[3 * k + c] = Math.round(255 * ((1 - w) * VIRIDIS_STOPS[i][c] + w * VIRIDIS_STOPS[i + 1][c]));
-    }
+    for (let c = 0; c < 3; c++) lut[3 * k + c] = Math.round(255 * ((1 - w) * stops[i][c] + w * stops[i + 1][c]));
   }
   return lut;
-})();
+}
+
+/** Viridis: 256 RGB entries, 3 bytes each (the pressure's and the speed's map). */
+export const COLORMAP = tabulate(VIRIDIS_STOPS);
+/** The diverging map of the vorticity, 256 RGB entries: white in the middle. */
+export const DIVERGING = tabulate(DIVERGING_STOPS);
+/** The membrane tension's map, 256 RGB entries. */
+export const TENSION_COLORMAP = tabulate(TENSION_STOPS);
+
+/**
+ * The fields the channel can show: the symbol and unit the colour bar, its label and the probe name them by, the
+ * colour map, and how the robust range is taken (scale.js).
+ */
+export const FIELDS = {
+  pressure: { symbol: "p", unit: "Pa", name: "pressure", colormap: COLORMAP, quantiles: "2–98 %" },
+  speed: { symbol: "|u|", unit: "mm/s", name: "speed", colormap: COLORMAP, quantiles: "2–98 %" },
+  vorticity: { symbol: "ω", unit: "1/s", name: "vorticity", colormap: DIVERGING, quantiles: "−/+ 98 % of |ω|" },
+};
 
 const MARGIN = { left: 56, right: 12, top: 10, bottom: 38 };
 const WALL_MM = 0.08; // drawn thickness of the walls beyond the channel's extreme heights
@@ -64,6 +100,44 @@ function closedCurve(ctx, pts) {
   ctx.closePath();
 }
 
+/**
+ * Adds piece k of closedCurve's spline (from point k to point k + 1) to the current path, moving to its start
+ * first unless it continues the piece before.
+ */
+function curvePiece(ctx, pts, k, move = true) {
+  const n = pts.length / 2;
+  const p = (m) => [pts[2 * ((m + n) % n)], pts[2 * ((m + n) % n) + 1]];
+  const [x0, y0] = p(k - 1);
+  const [x1, y1] = p(k);
+  const [x2, y2] = p(k + 1);
+  const [x3, y3] = p(k + 2);
+  if (move) ctx.moveTo(x1, y1);
+  ctx.bezierCurveTo(x1 + (x2 - x0) / 6, y1 + (y2 - y0) / 6, x2 - (x3 - x1) / 6, y2 - (y3 - y1) / 6, x2, y2);
+}
+
+/**
+ * The heights (mm) at which the vertical line at x crosses the edges of the closed polygon xy (interleaved).
+ * A point (x, y) is inside by the even-odd rule when an odd number of them are above y (`insideColumn`). The
+ * pixels of a column share them, and the probe computes them the same way, so both place the jump alike.
+ */
+function columnCrossings(x, xy) {
+  const out = [];
+  const n = xy.length / 2;
+  for (let k = 0, m = n - 1; k < n; m = k++) {
+    const xk = xy[2 * k];
+    const xm = xy[2 * m];
+    if (xk > x !== xm > x) out.push(xy[2 * k + 1] + ((xy[2 * m + 1] - xy[2 * k + 1]) * (x - xk)) / (xm - xk));
+  }
+  return out;
+}
+
+/** Whether y is below an odd number of a column's crossings: inside the polygon. */
+function insideColumn(y, crossings) {
+  let inside = false;
+  for (const c of crossings) if (y < c) inside = !inside;
+  return inside;
+}
+
 /** A scale's ends as the labels show them: a typed range as typed, a computed one to 4 significant digits. */
 function rangeTexts(scale) {
   const f = scale.typed ? String : formatScaleValue;
@@ -75,17 +149,22 @@ export class ChannelView {
    * @param {HTMLCanvasElement} canvas the channel
    * @param {HTMLCanvasElement} legend the colour bar and the arrow scale
    * @param {HTMLElement} scaleLabel the words under the colour bar: the range used and what set it
+   * @param {{canvas: HTMLCanvasElement, label: HTMLElement}} [tension] the membrane tension's colour bar and words
    */
-  constructor(canvas, legend, scaleLabel) {
+  constructor(canvas, legend, scaleLabel, tension = null) {
     this.canvas = canvas;
     this.legend = legend;
     this.scaleLabel = scaleLabel;
+    this.tensionLegend = tension;
     this.ctx = canvas.getContext("2d");
     this.mesh = null;
     this.frame = null;
-    this.stats = null; // the current frame's robust statistics (scale.js), both regions
-    this.options = { arrows: true, points: false, range: "fluid" };
-    this.scales = new Scales();
+    this.stats = null; // the current frame's robust statistics (scale.js) per field, both regions
+    this.fieldData = null; // the current frame's element pressures (when usable) and capsules, see prepareFrame
+    this.options = { arrows: true, points: false, range: "fluid", field: "pressure", membrane: "plain", trail: false };
+    // One scale per field: a typed or run-wide range in Pa means nothing for a speed.
+    this.scalesByField = Object.fromEntries(Object.entries(FIELDS).map(([k, f]) => [k, new Scales(f.quantiles)]));
+    this.trail = []; // [time_s, x, y] of the first capsule's centroid, in time order (app.js fills it)
     this.probe = null; // {x, y} in mm
     this.placeholder = "waiting for the first frame…";
     this.pending = false;
@@ -105,9 +184,20 @@ export class ChannelView {
   reset() {
     this.frame = null;
     this.stats = null;
+    this.fieldData = null;
     this.placeholder = "waiting for the first frame…";
-    this.scales.reset();
+    for (const s of Object.values(this.scalesByField)) s.reset();
     this.requestDraw();
+  }
+
+  /** The shown field's scales (mode, typed range, run-wide range). */
+  get scales() {
+    return this.scalesByField[this.options.field] ?? this.scalesByField.pressure;
+  }
+
+  /** The shown field's symbol, unit, name and colour map (FIELDS). */
+  get field() {
+    return FIELDS[this.options.field] ?? FIELDS.pressure;
   }
 
   setMesh(mesh) {
@@ -120,19 +210,110 @@ export class ChannelView {
       yMin = Math.min(yMin, nodes[k]);
       yMax = Math.max(yMax, nodes[k]);
     }
+    // Each sub-quad's element, by the element's centre node (local node 4, at odd column and row): sub-quad
+    // (i0, j0) is in element column i0 >> 1, row j0 >> 1.
+    const elementColumns = (cols - 1) >> 1;
+    const elements = mesh.elements ?? [];
+    const elementAt = new Int32Array(elementColumns * ((rows - 1) >> 1)).fill(-1);
+    const centres = new Float64Array(2 * elements.length);
+    elements.forEach((el, e) => {
+      const c = el[4];
+      elementAt[((c % cols) >> 1) + elementColumns * (Math.floor(c / cols) >> 1)] = e;
+      centres[2 * e] = nodes[2 * c];
+      centres[2 * e + 1] = nodes[2 * c + 1];
+    });
     this.mesh = {
       cols, rows, nodes, length: mesh.length_mm, height: mesh.height_mm, xMin: nodes[0],
-      xMax: nodes[2 * (cols - 1)], yMin, yMax, walls: mesh.walls,
+      xMax: nodes[2 * (cols - 1)], yMin, yMax, walls: mesh.walls, elementColumns, elementAt, centres,
+      elementCount: elements.length, elementsComplete: elements.length > 0 && !elementAt.includes(-1), elements,
     };
+    if (this.frame) {
+      this.prepareFrame();
+      this.stats = this.fieldStats();
+    }
     this.resize();
   }
 
   /** @param {{header: object, arrays: Object<string, Float32Array>}} frame */
   setFrame(frame) {
     this.frame = frame;
-    this.stats = this.mesh ? frameStats(this.mesh.nodes, frame.arrays, this.capsules()) : null;
-    this.scales.add(this.stats);
+    this.prepareFrame();
+    this.stats = this.fieldStats();
+    for (const [k, s] of Object.entries(this.scalesByField)) s.add(this.stats?.[k] ?? null);
     this.requestDraw();
+  }
+
+  /**
+   * What the pixels and the probe need of the frame: its capsules (outline, bounding box, p_c, tensions), the
+   * elements' pressures when they can be used (one triple per element of the mesh and p_c of every capsule
+   * known; otherwise the nodal means are drawn, as for a frame of an older run) and the frame's tension range.
+   */
+  prepareFrame() {
+    const { header, arrays } = this.frame;
+    const capsules = this.capsules().map((xy, k) => ({
+      xy, box: boundingBox(xy), pc: header.capsules?.[k]?.pressure_jump_pa ?? null,
+      tension: arrays[`capsule${k + 1}_tension_n_per_m`] ?? null,
+    }));
+    const ep = arrays.element_pressure_pa;
+    const usable = Boolean(ep) && Boolean(this.mesh?.elementsComplete) && ep.length === 3 * this.mesh.elementCount &&
+      capsules.every((c) => Number.isFinite(c.pc));
+    let tMin = Infinity;
+    let tMax = -Infinity;
+    for (const c of capsules) {
+      if (!c.tension) continue;
+      for (const v of c.tension) {
+        if (!Number.isFinite(v)) continue;
+        tMin = Math.min(tMin, v);
+        tMax = Math.max(tMax, v);
+      }
+    }
+    this.fieldData = { elementPressure: usable ? ep : null, capsules, tension: tMin <= tMax ? [tMin, tMax] : null };
+  }
+
+  /**
+   * The frame's robust statistics per field, both regions, or null without a field. The speed and vorticity
+   * carry the pressure's arrow speed, so that the arrows keep one scale whatever field is shown.
+   */
+  fieldStats() {
+    if (!this.mesh || !this.frame) return null;
+    const { nodes } = this.mesh;
+    const { arrays } = this.frame;
+    const outlines = this.capsules();
+    const pressure = frameStats(nodes, arrays, outlines);
+    if (!pressure) return null;
+    const out = { pressure, speed: null, vorticity: null };
+    const u = arrays.velocity_mm_per_s;
+    if (!u || u.length !== nodes.length) return out;
+    const speeds = new Float64Array(u.length / 2);
+    for (let k = 0; k < speeds.length; k++) speeds[k] = Math.hypot(u[2 * k], u[2 * k + 1]);
+    const outside = outsideCapsules(nodes, outlines);
+    out.speed = { fluid: robustStats(speeds, u, outside), all: robustStats(speeds, u, null) };
+    // The vorticity at each sub-quad's centre, where its bilinear derivative is the sub-quad's mean one.
+    const m = this.mesh;
+    const centres = new Float64Array(2 * (m.cols - 1) * (m.rows - 1));
+    const values = new Float64Array((m.cols - 1) * (m.rows - 1));
+    const loc = { i0: 0, j0: 0, t: 0.5, w: 0.5 };
+    let n = 0;
+    for (let j0 = 0; j0 < m.rows - 1; j0++) {
+      for (let i0 = 0; i0 < m.cols - 1; i0++) {
+        loc.i0 = i0;
+        loc.j0 = j0;
+        centres[2 * n] = this.interpolate(nodes, loc, 2, 0);
+        centres[2 * n + 1] = this.interpolate(nodes, loc, 2, 1);
+        values[n++] = this.vorticityAt(loc);
+      }
+    }
+    const keep = outsideCapsules(centres, outlines);
+    const withArrows = (s, region) => ({ ...s, speed: pressure[region].speed });
+    out.vorticity = {
+      fluid: withArrows(symmetricStats(values, keep), "fluid"), all: withArrows(symmetricStats(values, null), "all"),
+    };
+    return out;
+  }
+
+  /** The shown field's statistics of the current frame (both regions), or null. */
+  currentStats() {
+    return this.stats?.[this.options.field] ?? null;
   }
 
   /** The text shown in the channel while there is no frame. */
@@ -146,9 +327,15 @@ export class ChannelView {
     this.requestDraw();
   }
 
-  /** "frame", "run" or "typed" (scale.js); a typed range is [min, max] Pa with min < max. */
+  /** "frame", "run" or "typed" (scale.js), for every field; a typed range is the shown field's. */
   setScaleMode(mode) {
-    this.scales.mode = mode;
+    for (const s of Object.values(this.scalesByField)) s.mode = mode;
+    this.requestDraw();
+  }
+
+  /** The first capsule's centroid so far, [time_s, x, y] in time order; drawn up to the shown frame's time. */
+  setTrail(points) {
+    this.trail = points;
     this.requestDraw();
   }
 
@@ -157,9 +344,18 @@ export class ChannelView {
     this.requestDraw();
   }
 
-  /** The colour and arrow scales the current frame is drawn with (`Scales.resolve`). */
+  /** The colour and arrow scales the current frame is drawn with (`Scales.resolve`), and the field's name. */
   currentScale() {
-    return this.scales.resolve(this.stats, this.options.range);
+    const f = this.field;
+    return {
+      ...this.scales.resolve(this.currentStats(), this.options.range), field: this.options.field, symbol: f.symbol,
+      unit: f.unit,
+    };
+  }
+
+  /** The membrane tension's range over the current frame's segments, [min, max] N/m, or null. */
+  tensionRange() {
+    return this.fieldData?.tension ?? null;
   }
 
   /** The capsules' outlines of the current frame, as interleaved mm coordinates. */
@@ -237,15 +433,85 @@ export class ChannelView {
     return (1 - w) * lower + w * upper;
   }
 
-  /** p (Pa) and u (mm/s) at (x, y) mm, or null outside the channel or before the first frame. */
+  /**
+   * Each capsule's crossings of the vertical line at x (`columnCrossings`), null for a capsule whose bounding
+   * box the line misses.
+   */
+  capsuleCrossings(x) {
+    return (this.fieldData?.capsules ?? []).map((c) => (x >= c.box[0] && x <= c.box[2] ? columnCrossings(x, c.xy) : null));
+  }
+
+  /**
+   * The pressure (Pa) at (x, y) mm in a located sub-quad: the element's own linear pressure plus p_c inside a
+   * capsule's outline when the frame has them, else the nodal means interpolated; NaN without a pressure.
+   * `crossings` are `capsuleCrossings(x)` (computed here when not given).
+   */
+  pressureAt(x, y, loc, crossings = null) {
+    const ep = this.fieldData?.elementPressure;
+    if (ep) {
+      const m = this.mesh;
+      const e = m.elementAt[(loc.i0 >> 1) + m.elementColumns * (loc.j0 >> 1)];
+      let p = ep[3 * e] + ep[3 * e + 1] * (x - m.centres[2 * e]) + ep[3 * e + 2] * (y - m.centres[2 * e + 1]);
+      const cs = crossings ?? this.capsuleCrossings(x);
+      this.fieldData.capsules.forEach((c, k) => {
+        if (cs[k] && y >= c.box[1] && y <= c.box[3] && insideColumn(y, cs[k])) p += c.pc;
+      });
+      return p;
+    }
+    const p = this.frame.arrays.pressure_pa;
+    return p ? this.interpolate(p, loc) : NaN;
+  }
+
+  /**
+   * The vorticity dv/dx - du/dy (1/s) of the bilinear velocity of a located sub-quad. The sub-quad maps (t, w)
+   * to x = xa + t (xb - xa) and y = (1 - w) y_lower(t) + w y_upper(t), so d/dy = (1 / y_w) d/dw and
+   * d/dx = (d/dt - y_t d/dy) / x_t.
+   */
+  vorticityAt(loc) {
+    const u = this.frame?.arrays.velocity_mm_per_s;
+    if (!u) return NaN;
+    const { cols, nodes } = this.mesh;
+    const { i0, j0, t, w } = loc;
+    const a = i0 + cols * j0; // corners a, a + 1, a + cols, a + cols + 1
+    const b = a + cols;
+    const dT = (f, s, c) => (1 - w) * (f[s * (a + 1) + c] - f[s * a + c]) + w * (f[s * (b + 1) + c] - f[s * b + c]);
+    const dW = (f, s, c) => (1 - t) * (f[s * b + c] - f[s * a + c]) + t * (f[s * (b + 1) + c] - f[s * (a + 1) + c]);
+    const xt = dT(nodes, 2, 0);
+    const yt = dT(nodes, 2, 1);
+    const yw = dW(nodes, 2, 1);
+    if (!(xt > 0) || !(yw > 0)) return NaN;
+    const ddy = (c) => dW(u, 2, c) / yw;
+    const ddx = (c) => (dT(u, 2, c) - yt * ddy(c)) / xt;
+    return ddx(1) - ddy(0);
+  }
+
+  /**
+   * The value of a field (FIELDS' key) at (x, y) mm in a located sub-quad: what its pixel is coloured by;
+   * `crossings` as for pressureAt.
+   */
+  valueAt(field, x, y, loc, crossings = null) {
+    if (field === "pressure") return this.pressureAt(x, y, loc, crossings);
+    if (field === "vorticity") return this.vorticityAt(loc);
+    const u = this.frame.arrays.velocity_mm_per_s;
+    return u ? Math.hypot(this.interpolate(u, loc, 2, 0), this.interpolate(u, loc, 2, 1)) : NaN;
+  }
+
+  /**
+   * p (Pa), u (mm/s), |u| and the vorticity (1/s) at (x, y) mm, with `field` the one shown and `value` its
+   * value, or null outside the channel or before the first frame.
+   */
   sample(x, y) {
     const loc = this.locate(x, y);
     if (!loc || !this.frame) return null;
-    const p = this.frame.arrays.pressure_pa;
     const u = this.frame.arrays.velocity_mm_per_s;
     const ux = u ? this.interpolate(u, loc, 2, 0) : NaN;
     const uy = u ? this.interpolate(u, loc, 2, 1) : NaN;
-    return { p: p ? this.interpolate(p, loc) : NaN, ux, uy, speed: Math.hypot(ux, uy) };
+    const p = this.pressureAt(x, y, loc);
+    const vorticity = this.vorticityAt(loc);
+    const field = this.options.field;
+    const speed = Math.hypot(ux, uy);
+    const value = field === "pressure" ? p : field === "vorticity" ? vorticity : speed;
+    return { p, ux, uy, speed, vorticity, field, value };
   }
 
   /** The probe's point (mm), where it is drawn (CSS px of the canvas) and what it reads, or null. */
@@ -293,9 +559,10 @@ export class ChannelView {
         ctx.font = this.colors.font;
         ctx.fillText("waiting for the mesh…", MARGIN.left, MARGIN.top + 20);
       } else {
-        if (this.frame?.arrays.pressure_pa && this.drawnScale.range) this.drawPressure();
+        if (this.frame && this.drawnScale.range) this.drawField();
         this.drawWalls();
         if (this.options.arrows && this.frame?.arrays.velocity_mm_per_s) this.drawArrows();
+        if (this.options.trail && this.frame) this.drawTrail();
         this.drawCapsules();
         this.drawAxes();
         this.drawProbe();
@@ -304,12 +571,17 @@ export class ChannelView {
       ctx.restore();
     }
     this.drawLegend();
+    this.drawTensionLegend();
   }
 
-  /** Rasterises the pressure into an ImageData of the channel's bounding box, one device pixel at a time. */
-  drawPressure() {
+  /**
+   * Rasterises the shown field into an ImageData of the channel's bounding box, one device pixel at a time, each
+   * coloured by `valueAt` at its centre.
+   */
+  drawField() {
     const m = this.mesh;
-    const p = this.frame.arrays.pressure_pa;
+    const field = this.options.field;
+    const lut = this.field.colormap;
     const dpr = this.dpr;
     const [x0, y0] = this.toPx(m.xMin, m.yMax);
     const [x1, y1] = this.toPx(m.xMax, m.yMin);
@@ -325,7 +597,7 @@ export class ChannelView {
     const [lo, hi] = this.drawnScale.range;
     const scale = this.scale * dpr;
     const ys = new Float64Array(m.rows);
-    const ps = new Float64Array(m.rows);
+    const loc = { i0: 0, j0: 0, t: 0, w: 0 };
     // Pixels go left to right, so the column pair only ever moves right (node columns may be unevenly spaced).
     let i0 = 0;
     for (let px = 0; px < width; px++) {
@@ -337,27 +609,58 @@ export class ChannelView {
       for (let j = 0; j < m.rows; j++) {
         const a = i0 + m.cols * j;
         ys[j] = (1 - t) * m.nodes[2 * a + 1] + t * m.nodes[2 * a + 3];
-        ps[j] = (1 - t) * p[a] + t * p[a + 1];
       }
+      loc.i0 = i0;
+      loc.t = t;
+      const crossings = field === "pressure" ? this.capsuleCrossings(x) : null;
       let j = m.rows - 2;
       for (let py = 0; py < height; py++) {
         const y = m.yMax + WALL_MM - (top + py + 0.5 - MARGIN.top * dpr) / scale;
         if (y > ys[m.rows - 1]) continue;
         if (y < ys[0]) break;
         while (j > 0 && y < ys[j]) j -= 1;
-        const w = (y - ys[j]) / (ys[j + 1] - ys[j] || 1);
-        const v = (1 - w) * ps[j] + w * ps[j + 1];
+        loc.j0 = j;
+        loc.w = (y - ys[j]) / (ys[j + 1] - ys[j] || 1);
+        const v = this.valueAt(field, x, y, loc, crossings);
+        if (!Number.isFinite(v)) continue;
         const c = 3 * colorIndex(v, lo, hi);
         const o = 4 * (px + width * py);
-        data[o] = COLORMAP[c];
-        data[o + 1] = COLORMAP[c + 1];
-        data[o + 2] = COLORMAP[c + 2];
+        data[o] = lut[c];
+        data[o + 1] = lut[c + 1];
+        data[o + 2] = lut[c + 2];
         data[o + 3] = 255;
       }
     }
     this.ctx.setTransform(1, 0, 0, 1, 0, 0);
     this.ctx.putImageData(this.image, left, top);
     this.ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  }
+
+  /** The first capsule's centroid path up to the shown frame's time, ending in a dot at its latest point. */
+  drawTrail() {
+    const { ctx } = this;
+    const until = this.frame.header.time_s + 1e-9 * Math.max(1, Math.abs(this.frame.header.time_s));
+    const pts = [];
+    for (const [t, x, y] of this.trail) {
+      if (t > until) break;
+      pts.push(this.toPx(x, y));
+    }
+    if (pts.length === 0) return;
+    ctx.lineJoin = "round";
+    ctx.lineCap = "round";
+    for (const [color, width] of [["rgba(255,255,255,0.85)", 3.5], ["#e65100", 1.6]]) {
+      ctx.strokeStyle = color;
+      ctx.lineWidth = width;
+      ctx.beginPath();
+      pts.forEach(([x, y], k) => (k === 0 ? ctx.moveTo(x, y) : ctx.lineTo(x, y)));
+      if (pts.length === 1) ctx.lineTo(pts[0][0] + 0.01, pts[0][1]);
+      ctx.stroke();
+    }
+    const [ex, ey] = pts[pts.length - 1];
+    ctx.beginPath();
+    ctx.arc(ex, ey, 2.5, 0, 2 * Math.PI);
+    ctx.fillStyle = "#e65100";
+    ctx.fill();
   }
 
   drawWalls() {
@@ -440,22 +743,47 @@ export class ChannelView {
     ctx.lineTo(ex - head * (ax + 0.5 * ay), ey - head * (ay - 0.5 * ax));
   }
 
+  /**
+   * The capsules as closed splines through their points: plain, or each segment (the spline's piece from point k
+   * to point k + 1) in the tension colour map's colour of its tension on the frame's range. The inside is not
+   * tinted: its colours read on the colour bar as the fluid's do.
+   */
   drawCapsules() {
     const { ctx } = this;
-    for (const c of this.capsules()) {
+    const range = this.tensionRange();
+    const byTension = this.options.membrane === "tension" && range !== null;
+    const [lo, hi] = byTension ? drawableRange(range[0], range[1]).range : [0, 1];
+    (this.fieldData?.capsules ?? []).forEach(({ xy: c, tension }) => {
       const px = new Float64Array(c.length);
       for (let k = 0; k < c.length; k += 2) [px[k], px[k + 1]] = this.toPx(c[k], c[k + 1]);
       ctx.beginPath();
       closedCurve(ctx, px);
-      ctx.fillStyle = "rgba(255,255,255,0.10)";
-      ctx.fill();
       ctx.lineJoin = "round";
       ctx.strokeStyle = "rgba(255,255,255,0.9)";
       ctx.lineWidth = 3.5;
       ctx.stroke();
-      ctx.strokeStyle = "#c2185b";
-      ctx.lineWidth = 1.6;
-      ctx.stroke();
+      if (byTension && tension && tension.length === c.length / 2) {
+        ctx.lineCap = "round";
+        ctx.lineWidth = 2.4;
+        // A run of segments of one colour is one path, with round caps overlapping the next: a membrane of
+        // hundreds of points has segments shorter than a pixel, and butt ends stroked one by one let the white
+        // under them show through their antialiased seams (a washed-out membrane).
+        const n = tension.length;
+        for (let k = 0; k < n;) {
+          const i = colorIndex(tension[k], lo, hi);
+          ctx.beginPath();
+          curvePiece(ctx, px, k);
+          k += 1;
+          while (k < n && colorIndex(tension[k], lo, hi) === i) curvePiece(ctx, px, k++, false);
+          ctx.strokeStyle = `rgb(${TENSION_COLORMAP[3 * i]},${TENSION_COLORMAP[3 * i + 1]},${TENSION_COLORMAP[3 * i + 2]})`;
+          ctx.stroke();
+        }
+        ctx.lineCap = "butt";
+      } else {
+        ctx.strokeStyle = "#c2185b";
+        ctx.lineWidth = 1.6;
+        ctx.stroke();
+      }
       if (this.options.points) {
         ctx.fillStyle = "#fff";
         for (let k = 0; k < px.length; k += 2) {
@@ -464,7 +792,7 @@ export class ChannelView {
           ctx.fill();
         }
       }
-    }
+    });
   }
 
   drawAxes() {
@@ -526,7 +854,7 @@ export class ChannelView {
   }
 
   /**
-   * The colour bar between the range's ends, with ticks in Pa (triangles mark values beyond it, drawn in the end
+   * The colour bar of the shown field between the range's ends, with ticks in its unit (triangles mark values beyond it, drawn in the end
    * colours), the reference arrow in mm/s, and in words under it the range and what set it.
    */
   drawLegend() {
@@ -560,7 +888,10 @@ export class ChannelView {
 
     const scale = this.drawnScale ?? this.currentScale();
     const arrowW = this.options.arrows && this.arrowScale() > 0 ? 170 : 0;
-    const label = "p (Pa)";
+    const f = this.field;
+    const label = `${f.symbol} (${f.unit})`;
+    this.legendText = label;
+    const lut = f.colormap;
     const labelW = ctx.measureText(label).width + 10;
     const barY = 6;
     const barH = 14;
@@ -581,7 +912,7 @@ export class ChannelView {
     const grad = ctx.createLinearGradient(barX, 0, barX + barW, 0);
     for (let k = 0; k <= 16; k++) {
       const c = 3 * Math.round((k / 16) * 255);
-      grad.addColorStop(k / 16, `rgb(${COLORMAP[c]},${COLORMAP[c + 1]},${COLORMAP[c + 2]})`);
+      grad.addColorStop(k / 16, `rgb(${lut[c]},${lut[c + 1]},${lut[c + 2]})`);
     }
     ctx.fillStyle = grad;
     ctx.fillRect(barX, barY, barW, barH);
@@ -589,8 +920,8 @@ export class ChannelView {
     ctx.strokeRect(barX + 0.5, barY + 0.5, barW - 1, barH - 1);
 
     // Triangles where the current frame's field, capsules included, goes beyond the scale.
-    const pMin = this.stats?.all.min ?? null;
-    const pMax = this.stats?.all.max ?? null;
+    const pMin = this.currentStats()?.all.min ?? null;
+    const pMax = this.currentStats()?.all.max ?? null;
     if (pMin !== null) {
       const tri = (x, dir, c) => {
         ctx.beginPath();
@@ -598,7 +929,7 @@ export class ChannelView {
         ctx.lineTo(x + dir * 9, barY + barH / 2);
         ctx.lineTo(x, barY + barH);
         ctx.closePath();
-        ctx.fillStyle = `rgb(${COLORMAP[c]},${COLORMAP[c + 1]},${COLORMAP[c + 2]})`;
+        ctx.fillStyle = `rgb(${lut[c]},${lut[c + 1]},${lut[c + 2]})`;
         ctx.fill();
         ctx.stroke();
       };
@@ -643,10 +974,70 @@ export class ChannelView {
     let text = "";
     if (s.range) {
       const [lo, hi] = rangeTexts(s);
-      text = `p from ${lo} to ${hi} Pa: ${s.rangeSource}`;
+      text = `${s.symbol} from ${lo} to ${hi} ${s.unit}: ${s.rangeSource}`;
       if (this.options.arrows && s.speed) text += ` · arrows: ${s.speedSource} = ${formatScaleValue(s.speed)} mm/s`;
     }
     if (this.scaleLabel.textContent !== text) this.scaleLabel.textContent = text;
+  }
+
+  /**
+   * The membrane tension's colour bar (shown with the option "tension" only): the frame's min and max over the
+   * segments of every capsule at its ends, in N/m, and the same in words under it.
+   */
+  drawTensionLegend() {
+    const t = this.tensionLegend;
+    if (!t) return;
+    const range = this.options.membrane === "tension" ? this.tensionRange() : null;
+    const shown = this.options.membrane === "tension";
+    t.canvas.hidden = !shown;
+    const words = !shown ? "" : range
+      ? `membrane tension T from ${formatScaleValue(range[0])} to ${formatScaleValue(range[1])} N/m: this frame's ` +
+        "lowest and highest over the segments"
+      : "membrane tension: none in this frame";
+    if (t.label.textContent !== words) t.label.textContent = words;
+    t.label.hidden = !shown;
+    if (!shown) return;
+    const canvas = t.canvas;
+    const ctx = canvas.getContext("2d");
+    const dpr = window.devicePixelRatio || 1;
+    const cssW = canvas.clientWidth;
+    const cssH = canvas.clientHeight;
+    if (!cssW) return;
+    if (canvas.width !== Math.round(cssW * dpr)) canvas.width = Math.round(cssW * dpr);
+    if (canvas.height !== Math.round(cssH * dpr)) canvas.height = Math.round(cssH * dpr);
+    const colors = this.colors ?? { ink: "#222", font: "12px sans-serif" };
+    ctx.save();
+    try {
+      ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+      ctx.clearRect(0, 0, cssW, cssH);
+      ctx.font = colors.font;
+      ctx.fillStyle = colors.ink;
+      ctx.strokeStyle = colors.ink;
+      ctx.textBaseline = "middle";
+      const label = "T (N/m)";
+      const barY = 3;
+      const barH = 10;
+      ctx.fillText(label, 0, barY + barH / 2);
+      if (!range) return;
+      const [loText, hiText] = range.map(formatScaleValue);
+      const barX = ctx.measureText(label).width + ctx.measureText(loText).width + 20;
+      const barW = Math.max(40, Math.min(260, cssW - barX - ctx.measureText(hiText).width - 16));
+      ctx.textAlign = "right";
+      ctx.fillText(loText, barX - 6, barY + barH / 2);
+      ctx.textAlign = "start";
+      ctx.fillText(hiText, barX + barW + 6, barY + barH / 2);
+      const grad = ctx.createLinearGradient(barX, 0, barX + barW, 0);
+      for (let k = 0; k <= 8; k++) {
+        const c = 3 * Math.round((k / 8) * 255);
+        grad.addColorStop(k / 8, `rgb(${TENSION_COLORMAP[c]},${TENSION_COLORMAP[c + 1]},${TENSION_COLORMAP[c + 2]})`);
+      }
+      ctx.fillStyle = grad;
+      ctx.fillRect(barX, barY, barW, barH);
+      ctx.lineWidth = 1;
+      ctx.strokeRect(barX + 0.5, barY + 0.5, barW - 1, barH - 1);
+    } finally {
+      ctx.restore();
+    }
   }
 
   arrowPathOn(ctx, x, y, len) {

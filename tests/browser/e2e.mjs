@@ -12,8 +12,9 @@
 // charts showed, reads p and |u| with the probe, checks the colour and arrow scales on the run's last frame
 // (scales.mjs: the modes, their labels, a refused typed range, the same picture re-opened, the colour under the
 // probe), checks the timeline of the run's kept frames while paused and once ended (timeline.mjs: the slider
-// against GET /api/runs/{id}/frames, a middle frame shown, the charts' markers, play to the last frame), and
-// saves OUTDIR/page.png. The page's pure scale functions are checked first. A blank or broken page
+// against GET /api/runs/{id}/frames, a middle frame shown, the charts' markers, play to the last frame), checks
+// the fields on the last kept frame (fields.mjs: the pressure's jump exactly at the membrane, speed and vorticity,
+// the membrane coloured by tension, the centroid trail), and saves OUTDIR/page.png. The page's pure scale functions are checked first. A blank or broken page
 // fails it: the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and
 // there must be no console error, page error, failed request or HTTP error response.
 //
@@ -28,6 +29,7 @@ import { chromium } from "playwright-core";
 import { attackerProbes } from "./attacker.mjs";
 import { scaleChecks, scaleUnitChecks } from "./scales.mjs";
 import { pausedTimelineChecks, timelineChecks } from "./timeline.mjs";
+import { fieldChecks } from "./fields.mjs";
 
 const args = process.argv.slice(2);
 const allowStaticMembrane = args.includes("--allow-static-membrane");
@@ -395,6 +397,10 @@ async function main() {
     // The ended run's kept frames on the timeline: the slider, a middle frame, the charts' markers, play to the
     // end (timeline.mjs says what is checked).
     await timelineChecks({ page, snap, check, log, waitFor, runId, api, baseUrl });
+
+    // The fields drawn on the last kept frame: the Laplace jump at the membrane, the field select, the vorticity's
+    // diverging map, the membrane by tension and the centroid trail (fields.mjs says what is checked).
+    await fieldChecks({ page, snap, check, log, waitFor });
 
     await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: path.join(outDir, "page.png"), fullPage: true });

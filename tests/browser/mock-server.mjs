@@ -227,7 +227,10 @@ class MockSimulation {
     this.area = polygonArea(outline.xy);
   }
 
-  /** Nodal pressure (Pa) and velocity (mm/s). */
+  /**
+   * Nodal pressure (Pa) and velocity (mm/s), and each element's own linear pressure (its value at the centre node
+   * and its gradient in Pa/mm, from the nodal fluid pressure without p_c, as the server sends it).
+   */
   fields() {
     const { ramp: rampKind } = this.params;
     const { r, dr } = ramp(rampKind, this.time);
@@ -235,6 +238,7 @@ class MockSimulation {
     const velocity = new Float32Array(2 * COLS * ROWS);
     const xy = this.outline.xy;
     const a = this.outline.a;
+    const fluid = new Float64Array(COLS * ROWS);
     for (let j = 0; j < ROWS; j++) {
       const s = -1 + (2 * j) / (ROWS - 1);
       for (let i = 0; i < COLS; i++) {
@@ -244,6 +248,7 @@ class MockSimulation {
         const h = halfHeight(x);
         const upstream = 0.5 * (1 + Math.tanh((2 * (this.xc - x)) / a));
         let p = STEADY_DP_PA * PRESSURE_SHAPE[i] * (r + INERTIA_S * dr) + this.capsuleDp * upstream;
+        fluid[k] = p;
         if (insidePolygon(x, y, xy)) p += this.jump;
         pressure[k] = p;
         let ux = 1.5 * ((r * FLOW_RATE_MM2_PER_S) / (2 * h)) * (1 - s * s);
@@ -256,7 +261,22 @@ class MockSimulation {
         velocity[2 * k + 1] = ux * s * halfHeightSlope(x);
       }
     }
-    return { pressure, velocity };
+    const elementPressure = new Float32Array(3 * MESH.elements.length);
+    MESH.elements.forEach((el, e) => {
+      const x = (n) => MESH.nodes[2 * el[n]];
+      const y = (n) => MESH.nodes[2 * el[n] + 1];
+      elementPressure[3 * e] = fluid[el[4]];
+      elementPressure[3 * e + 1] = (fluid[el[5]] - fluid[el[3]]) / (x(5) - x(3));
+      elementPressure[3 * e + 2] = (fluid[el[7]] - fluid[el[1]]) / (y(7) - y(1));
+    });
+    return { pressure, velocity, elementPressure };
+  }
+
+  /** Each membrane segment's tension (N/m), from the header's lowest at the rear to its highest at the front. */
+  tensions() {
+    const { tension_min_n_per_m: lo, tension_max_n_per_m: hi } = this.diagnostics();
+    return Float32Array.from({ length: CAPSULE_POINTS }, (_, k) =>
+      lo + (hi - lo) * (0.5 + 0.5 * Math.cos((2 * Math.PI * k) / CAPSULE_POINTS)));
   }
 
   diagnostics() {
@@ -277,6 +297,7 @@ class MockSimulation {
       tension_min_n_per_m: tension * 0.6,
       pressure_inside_pa: pOut + this.capsuleDp + this.jump,
       pressure_outside_pa: pOut,
+      pressure_jump_pa: this.jump,
     };
   }
 }
@@ -444,9 +465,10 @@ class Run {
   /** The binary frame of the current state, as the stream sends it. */
   buildFrame() {
     const s = this.sim;
-    const { pressure, velocity } = s.fields();
+    const { pressure, velocity, elementPressure } = s.fields();
     const d = s.diagnostics();
     const capsule = Float32Array.from(s.outline.xy);
+    const tension = s.tensions();
     const header = {
       type: "frame", seq: this.seq++, time_s: s.time, step: s.step, pressure_drop_pa: s.dp,
       inflow_velocity_mm_per_s: ramp(this.params.ramp, s.time).r * FLOW_RATE_MM2_PER_S,
@@ -455,10 +477,12 @@ class Run {
       arrays: [
         { name: "pressure_pa", len: pressure.length },
         { name: "velocity_mm_per_s", len: velocity.length },
+        { name: "element_pressure_pa", len: elementPressure.length },
         { name: "capsule1_mm", len: capsule.length },
+        { name: "capsule1_tension_n_per_m", len: tension.length },
       ],
     };
-    return encodeFrame(header, [pressure, velocity, capsule]);
+    return encodeFrame(header, [pressure, velocity, elementPressure, capsule, tension]);
   }
 
   /** GET /api/runs/{id}/frames. */

@@ -3,7 +3,7 @@
 //
 // The unit checks import the page's own modules in the page (/scale.js and /app.js, the instances the page runs,
 // as served by the server under test) and check the pure functions: quantiles, the nodes outside a capsule, the
-// robust statistics ignoring a spike, a uniform field, the colour index clamped at the ends, the widest range
+// robust statistics ignoring a spike, the vorticity's symmetric range, a uniform field, the colour index clamped at the ends, the widest range
 // over a run, and the typed range's validation.
 //
 // The page checks: the default mode is "robust, per frame" and the label under the colour bar says so; the
@@ -43,6 +43,11 @@ async function unitChecksInPage() {
   const stats = s.frameStats(nodes, { pressure_pa: Float32Array.from([0, 1, 67, 2]) }, [square]);
   expect(stats.fluid.max === 2 && stats.all.max === 67 && stats.fluid.nodes === 3,
     `the fluid outside the capsule keeps the inside node: ${JSON.stringify(stats)}`);
+
+  // The vorticity's range: symmetric about 0 at the 98 % of |v|, its extremes signed.
+  const sym = s.symmetricStats(Float64Array.from({ length: 101 }, (_, k) => (k === 100 ? -500 : k - 50)), null);
+  expect(sym.lo === -sym.hi && sym.hi >= 49 && sym.hi < 51 && sym.min === -500 && sym.max === 49 && sym.nodes === 101,
+    `symmetricStats: ${JSON.stringify(sym)}`);
 
   const uniform = s.drawableRange(3, 3);
   expect(uniform.uniform && uniform.range[0] < 3 && uniform.range[1] > 3 && near(uniform.range[0] + uniform.range[1], 6),
@@ -87,7 +92,7 @@ async function unitChecksInPage() {
 export async function scaleUnitChecks({ page, check, log }) {
   const failures = await page.evaluate(unitChecksInPage);
   check(failures.length === 0, `scale unit checks failed:\n  ${failures.join("\n  ")}`);
-  log("scale unit checks (quantiles, fluid nodes, robust range, clamping, run widest, typed validation) pass");
+  log("scale unit checks (quantiles, fluid nodes, robust range, symmetric range, clamping, run widest, typed validation) pass");
 }
 
 /** After two animation frames every draw the page had asked for has happened. */
