@@ -478,8 +478,9 @@ class App {
   }
 
   onStatus(message) {
+    // The phase is sent only while the run sets up; a message (or a listed run) without it has ended it.
+    Object.assign(this.current.info, { phase: null }, message);
     this.setCurrentStatus(message.status);
-    Object.assign(this.current.info, message);
     if (FINISHED.has(message.status) && this.current.frames === 0) {
       // The stream sends its current frame before its status: none means a restart since the run ended. Its kept
       // frames (if its folder has them) stand in, the last one first.
@@ -1017,7 +1018,7 @@ class App {
         this.refreshRuns();
         return;
       }
-      Object.assign(c.info, r.data);
+      Object.assign(c.info, { phase: null }, r.data);
       this.setCurrentStatus(r.data.status);
       this.refreshRuns();
     } else {
@@ -1131,7 +1132,7 @@ class App {
     if (c) {
       const info = this.runs.find((x) => x.id === c.id);
       if (info) {
-        Object.assign(c.info, info);
+        Object.assign(c.info, { phase: null }, info);
         // While the stream is up, it and the actions' answers say the status (a poll may predate them); the poll
         // is trusted when the stream is down, or when it reports an end the stream has not (yet) told.
         const trustPoll = c.connection !== "connected" || FINISHED.has(info.status);
@@ -1371,7 +1372,14 @@ class App {
       parts.push(`replaying kept frame ${c.timeline.shown.index + 1} of ${c.timeline.list?.length ?? 0}`);
     }
     const rate = c.status === "running" ? this.simulatedPerWall(c) : null;
+    if (c.status === "running" && c.info.phase) parts.push(c.info.phase);
     if (rate !== null) parts.push(`${sig(rate, 2)} simulated s per wall s`);
+    const h = c.header;
+    if (c.status === "running" && h?.step > 0 && h.wall_time_s > 0) {
+      parts.push(`${sig(h.step / h.wall_time_s, 3)} steps/s`);
+      // At the pace of the last seconds: a step that slows (a fine mesh in the throat) shows at once.
+      if (rate !== null && h.end_time_s > h.time_s) parts.push(`about ${sig((h.end_time_s - h.time_s) / rate, 2)} s left`);
+    }
     if (c.info.reason && FINISHED.has(c.status)) parts.push(c.info.reason);
     if (this.pageErrors.length > 0) parts.unshift(`Page error: ${this.pageErrors[this.pageErrors.length - 1]}`);
     this.setStatusLine(parts.join(" · "));

@@ -282,6 +282,18 @@ async function main() {
     check(paced.simulatedPerWall > 1e-3 && paced.simulatedPerWall < 1e3 && paced.wallTimeS > 0,
       `simulated s per wall s ${paced.simulatedPerWall} (wall ${paced.wallTimeS} s)`);
     log(`pace: ${paced.statusLine}`);
+    // With the pace, the steps per second of the run so far and the time left at that pace: the steps the frame
+    // says over the solver's wall time, and (end - t) / pace, to the two digits shown.
+    // The run is past its first step: the set-up phases are over and no longer shown.
+    check(!/setting up|the first step/.test(paced.statusLine), `a set-up phase still shown: "${paced.statusLine}"`);
+    const steps = /([0-9.e+-]+) steps\/s/.exec(paced.statusLine);
+    const left = /about ([0-9.e+-]+) s left/.exec(paced.statusLine);
+    check(steps && left, `no steps/s or time left in the status line "${paced.statusLine}"`);
+    const expectLeft = (END_TIME_S - paced.timeS) / paced.simulatedPerWall;
+    check(Math.abs(Number(left[1]) - expectLeft) <= 0.06 * expectLeft + 0.01,
+      `time left ${left[1]} s against (end - t) / pace = ${expectLeft} s`);
+    check(Math.abs(Number(steps[1]) - paced.step / paced.wallTimeS) <= 0.01 * (paced.step / paced.wallTimeS),
+      `steps/s ${steps[1]} against ${paced.step / paced.wallTimeS}`);
 
     // The page is drawn: the channel, its legend and the charts are not blank, the capsule's outline shows.
     await page.waitForTimeout(300);
