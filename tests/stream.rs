@@ -16,9 +16,14 @@ use tokio_tungstenite::tungstenite::Message;
 type Socket = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
 async fn server(name: &str) -> (SocketAddr, RunManager) {
+    server_with(name, 2).await
+}
+
+/// A server on a loopback port running at most `max_runs` runs at once.
+async fn server_with(name: &str, max_runs: usize) -> (SocketAddr, RunManager) {
     let dir = std::env::temp_dir().join(format!("capflow-stream-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let manager = RunManager::open(&dir, 2).unwrap();
+    let manager = RunManager::open(&dir, max_runs).unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     tokio::spawn(axum::serve(listener, app::router(AppState::new(manager.clone()))).into_future());
@@ -465,12 +470,7 @@ async fn a_run_says_what_it_does_before_its_first_step() {
     // but the t = 0 frame: the status messages say which phase the run is in. Watched from the queue, so that the
     // stream sees the run start: C4 on paper-x2, whose set-up and first step take about a second each, behind a
     // run that holds the one slot until it is stopped.
-    let dir = std::env::temp_dir().join(format!("capflow-stream-phase-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let manager = RunManager::open(&dir, 1).unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    tokio::spawn(axum::serve(listener, app::router(AppState::new(manager.clone()))).into_future());
+    let (addr, manager) = server_with("phase", 1).await;
     let holder = submit(&manager, r#"{"end_time_s": 1.0}"#);
     let id = submit(&manager, r#"{"end_time_s": 0.01, "resolution": "paper-x2"}"#);
     let mut ws = connect(addr, &id).await;

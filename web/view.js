@@ -84,6 +84,22 @@ function niceFloor(v) {
   return (n >= 5 ? 5 : n >= 2 ? 2 : 1) * mag;
 }
 
+/**
+ * A horizontal colour bar of the 256-entry `lut` (r, g, b interleaved) sampled at `stops` + 1 stops, framed in the
+ * current stroke style.
+ */
+function colourBar(ctx, lut, stops, x, y, w, h) {
+  const grad = ctx.createLinearGradient(x, 0, x + w, 0);
+  for (let k = 0; k <= stops; k++) {
+    const c = 3 * Math.round((k / stops) * 255);
+    grad.addColorStop(k / stops, `rgb(${lut[c]},${lut[c + 1]},${lut[c + 2]})`);
+  }
+  ctx.fillStyle = grad;
+  ctx.fillRect(x, y, w, h);
+  ctx.lineWidth = 1;
+  ctx.strokeRect(x + 0.5, y + 0.5, w - 1, h - 1);
+}
+
 /** Adds a closed Catmull-Rom spline through the points (as cubic Beziers) to the current path. */
 function closedCurve(ctx, pts) {
   const n = pts.length / 2;
@@ -909,15 +925,7 @@ export class ChannelView {
     ctx.fillText(loText, barX - 12, barY + barH / 2);
     ctx.textAlign = "start";
     ctx.fillText(hiText, barX + barW + 12, barY + barH / 2);
-    const grad = ctx.createLinearGradient(barX, 0, barX + barW, 0);
-    for (let k = 0; k <= 16; k++) {
-      const c = 3 * Math.round((k / 16) * 255);
-      grad.addColorStop(k / 16, `rgb(${lut[c]},${lut[c + 1]},${lut[c + 2]})`);
-    }
-    ctx.fillStyle = grad;
-    ctx.fillRect(barX, barY, barW, barH);
-    ctx.lineWidth = 1;
-    ctx.strokeRect(barX + 0.5, barY + 0.5, barW - 1, barH - 1);
+    colourBar(ctx, lut, 16, barX, barY, barW, barH);
 
     // Triangles where the current frame's field, capsules included, goes beyond the scale.
     const pMin = this.currentStats()?.all.min ?? null;
@@ -1026,15 +1034,7 @@ export class ChannelView {
       ctx.fillText(loText, barX - 6, barY + barH / 2);
       ctx.textAlign = "start";
       ctx.fillText(hiText, barX + barW + 6, barY + barH / 2);
-      const grad = ctx.createLinearGradient(barX, 0, barX + barW, 0);
-      for (let k = 0; k <= 8; k++) {
-        const c = 3 * Math.round((k / 8) * 255);
-        grad.addColorStop(k / 8, `rgb(${TENSION_COLORMAP[c]},${TENSION_COLORMAP[c + 1]},${TENSION_COLORMAP[c + 2]})`);
-      }
-      ctx.fillStyle = grad;
-      ctx.fillRect(barX, barY, barW, barH);
-      ctx.lineWidth = 1;
-      ctx.strokeRect(barX + 0.5, barY + 0.5, barW - 1, barH - 1);
+      colourBar(ctx, TENSION_COLORMAP, 8, barX, barY, barW, barH);
     } finally {
       ctx.restore();
     }

@@ -77,8 +77,8 @@ impl Observer for Publisher<'_> {
         self.run.record_progress(self.progress);
         let interval = Duration::from_secs_f64(1.0 / FRAMES_PER_S);
         // The last step's frame is left to `finished`, which gives it the final status.
-        let live = !sim.is_finished() && self.last_frame.is_none_or(|t| t.elapsed() >= interval);
         if !sim.is_finished() {
+            let live = self.last_frame.is_none_or(|t| t.elapsed() >= interval);
             self.frame(sim, "running", live, false);
         }
         if self.run.is_pause_requested() {
