@@ -21,6 +21,9 @@ pub enum Command {
     Run(RunArgs),
     /// Run the cases of a sweep file on several threads, then write a results table (Markdown, CSV) and plots.
     Sweep(SweepArgs),
+    /// Draw pictures of a run from the frames it keeps (DIR/frames.bin) with wgpu, no browser needed: a
+    /// filmstrip of chosen times in one PNG, or a numbered PNG sequence (and an MP4 where ffmpeg is installed).
+    Render(RenderArgs),
     /// Check a scene file and print the plan it leads to, without running it.
     Check {
         /// The scene file (JSON).
@@ -180,6 +183,57 @@ pub struct RunArgs {
     /// and goes on, the summary rewritten.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out"])]
     pub resume: Option<PathBuf>,
+    /// Keep no frames on disk (DIR/frames.bin, one per frame interval: 4.6 MB for C4's second on its mesh),
+    /// which `capflow render` and the reports' filmstrips draw from.
+    #[arg(long)]
+    pub no_frames: bool,
+}
+
+/// The field `capflow render` colours the channel by.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum FieldArg {
+    /// Pressure (Pa), per element, with each capsule's jump inside its membrane.
+    Pressure,
+    /// Speed |u| (mm/s).
+    Speed,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// The run folder (its scene.json and frames.bin).
+    pub dir: PathBuf,
+    /// Simulated times (s), comma-separated: one panel each, the kept frame nearest to it, stacked top to bottom
+    /// into one PNG (`--times 0,0.2,0.365,0.999`: the paper's Fig. 4 for C4). Default: the last frame.
+    #[arg(long, value_delimiter = ',', conflicts_with = "every")]
+    pub times: Vec<f64>,
+    /// A picture every DT seconds of simulated time (the kept frame nearest to each), numbered PNGs in the folder
+    /// --out, and run.mp4 there where ffmpeg is installed.
+    #[arg(long, value_name = "DT")]
+    pub every: Option<f64>,
+    /// The PNG file (--times; default DIR/filmstrip.png) or the folder (--every; default DIR/pictures).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Width of each picture (pixels).
+    #[arg(long, default_value_t = 1280)]
+    pub width: u32,
+    /// Height of each picture (pixels); default: the channel's aspect ratio.
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// The field under the colour map.
+    #[arg(long, value_enum, default_value = "pressure")]
+    pub field: FieldArg,
+    /// The colour range, MIN,MAX in the field's unit; default: the widest 2-98 % range of the frames drawn.
+    #[arg(long, value_name = "MIN,MAX", value_delimiter = ',', num_args = 2, allow_negative_numbers = true)]
+    pub range: Vec<f64>,
+    /// Colour the membranes by their segments' tension (N/m), with a second colour bar.
+    #[arg(long)]
+    pub tension: bool,
+    /// No velocity arrows.
+    #[arg(long)]
+    pub no_arrows: bool,
+    /// Frames per second of the MP4 (with --every).
+    #[arg(long, default_value_t = 25)]
+    pub fps: u32,
 }
 
 #[derive(clap::Args, Debug)]

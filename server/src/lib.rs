@@ -4,6 +4,7 @@
 //! - [`runs`]: the run manager (threads, pause/resume/stop, queue, persistence across restarts and crashes, the
 //!   data folder's size limit) and what a run request may be.
 //! - [`stream`]: the websocket messages (mesh JSON, binary frames) and their decoder; [`socket`]: one connection.
+//! - [`picture`]: pictures of a run's kept frames (PNG, filmstrips), drawn by `capflow_render`.
 //! - [`assets`]: the embedded page, scenes and reference curves.
 //! - [`error`]: errors as the API answers them.
 //! - [`guard`]: same-origin only (Host, Origin, Content-Type), JSON errors, the header-read timeout.
@@ -21,6 +22,7 @@ pub mod app;
 pub mod assets;
 pub mod error;
 pub mod guard;
+pub mod picture;
 pub mod runs;
 pub mod socket;
 pub mod stream;

@@ -3,6 +3,7 @@
 mod accuracy;
 mod bench;
 mod bench_serve;
+mod render;
 mod run;
 mod serve;
 pub(crate) mod sweep;
@@ -19,6 +20,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Serve(args)) => serve::serve(args),
         Some(Command::Run(args)) => run::run(args),
         Some(Command::Sweep(args)) => sweep::sweep(args),
+        Some(Command::Render(args)) => render::render(args),
         Some(Command::Check { scene }) => check(&scene),
         Some(Command::Study { what: StudyCommand::Stability { quick, out, jobs } }) => {
             let sweep = find_asset(Path::new("assets/sweeps/stability.json"))?;

@@ -2,6 +2,8 @@
 //! DIR`: a run folder continued from its checkpoint.
 
 use crate::cli::RunArgs;
+use anyhow::Context;
+use capflow_server::runs::history::FrameKeeper;
 use capflow_solver::output::RunFolder;
 use capflow_solver::run::{Checkpoint, CheckpointError, Observer, RunStatus, Simulation, StepRecord, CHECKPOINT_FILE};
 use capflow_solver::scene::Scene;
@@ -107,7 +109,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     for w in capflow_solver::plan::Scales::of(&scene, &plan).warnings(&plan) {
         eprintln!("capflow run: warning: {w}");
     }
-    execute(Simulation::new(scene), &name, &out, &args)
+    execute(Simulation::new(scene), &name, &out, &args, false)
 }
 
 /// Sets the scene's end time to `--end-time-s`, when given; exit code 2 when that makes it invalid.
@@ -179,12 +181,12 @@ fn resume(dir: &Path, args: RunArgs) -> anyhow::Result<ExitCode> {
         sim.end_time()
     );
     let name = if sim.scene.name.is_empty() { "run".to_string() } else { sim.scene.name.clone() };
-    execute(sim, &name, dir, &args)
+    execute(sim, &name, dir, &args, true)
 }
 
 /// Runs `sim` to its end into the run folder `out`, its progress on stderr, and prints how it ended; exit code
 /// 3 unless it completed.
-fn execute(mut sim: Simulation, name: &str, out: &Path, args: &RunArgs) -> anyhow::Result<ExitCode> {
+fn execute(mut sim: Simulation, name: &str, out: &Path, args: &RunArgs, resumed: bool) -> anyhow::Result<ExitCode> {
     let vtk = args.vtk || sim.plan.vtk;
     let frame = sim.plan.frame_interval_s;
     let p = sim.problem();
@@ -198,7 +200,18 @@ fn execute(mut sim: Simulation, name: &str, out: &Path, args: &RunArgs) -> anyho
     );
     let mut folder = RunFolder::new(out, vtk, frame);
     let mut progress = Progress::new(args.quiet);
-    let outcome = sim.run(&mut [&mut folder, &mut progress], None);
+    let mut keeper = if args.no_frames {
+        None
+    } else {
+        Some(
+            FrameKeeper::open(out, &sim, resumed)
+                .with_context(|| format!("cannot keep frames in {}", out.display()))?,
+        )
+    };
+    let outcome = match keeper.as_mut() {
+        Some(k) => sim.run(&mut [&mut folder, &mut progress, k], None),
+        None => sim.run(&mut [&mut folder, &mut progress], None),
+    };
     progress.finish();
     outln!(
         "{:?}: {}\n  steps {}, wall time {:.2} s, peak dp {:.6} Pa at t = {:.4} s, final dp {:.6} Pa\n  \

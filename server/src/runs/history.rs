@@ -194,6 +194,86 @@ impl FrameHistory {
     }
 }
 
+/// The observer that keeps a run's frames on disk without a server (`capflow run`): the first, one per frame
+/// interval and the last, as the server's runs keep them, so that `capflow render` and the reports can draw any
+/// run. A frame that cannot be written ends the history with a warning; the run goes on.
+pub struct FrameKeeper {
+    history: Option<FrameHistory>,
+    seq: u64,
+    step: u64,
+    pressure_drop_pa: f64,
+}
+
+impl FrameKeeper {
+    /// The keeper of run folder `dir` for `sim`: a history started afresh for a new run (`resumed` false: the
+    /// frames of an earlier run in the folder are removed), or cut back to the simulation's time for a resumed one.
+    ///
+    /// # Errors
+    /// When the old file cannot be removed or read.
+    pub fn open(dir: &Path, sim: &capflow_solver::run::Simulation, resumed: bool) -> io::Result<Self> {
+        if !resumed {
+            match std::fs::remove_file(dir.join(FRAMES_FILE)) {
+                Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(e),
+                _ => {}
+            }
+        }
+        std::fs::create_dir_all(dir)?;
+        let mut history = FrameHistory::open(dir, sim.plan.frame_interval_s, sim.end_time(), FRAME_BUDGET_BYTES)?;
+        history.truncate_after(sim.time())?;
+        Ok(FrameKeeper { history: Some(history), seq: 0, step: 0, pressure_drop_pa: 0.0 })
+    }
+
+    /// The bytes of frames kept so far.
+    pub fn bytes(&self) -> u64 {
+        self.history.as_ref().map_or(0, FrameHistory::bytes)
+    }
+
+    fn keep(&mut self, sim: &capflow_solver::run::Simulation, status: &str, last: bool) {
+        let Some(history) = self.history.as_mut() else { return };
+        if !history.wants(sim.time(), last) {
+            return;
+        }
+        let bytes = crate::stream::simulation_frame(sim, self.seq, self.step, self.pressure_drop_pa, status);
+        self.seq += 1;
+        if let Err(e) = history.append(&Frame { seq: self.seq, time_s: sim.time(), bytes }) {
+            eprintln!("capflow: warning: cannot write {}, no more frames are kept: {e}", history.path.display());
+            self.history = None;
+        }
+    }
+}
+
+impl capflow_solver::run::Observer for FrameKeeper {
+    fn started(&mut self, sim: &capflow_solver::run::Simulation) -> io::Result<()> {
+        self.keep(sim, "running", false);
+        Ok(())
+    }
+
+    fn step(&mut self, sim: &capflow_solver::run::Simulation, r: &capflow_solver::run::StepRecord) -> io::Result<()> {
+        self.step = r.step;
+        self.pressure_drop_pa = r.pressure_drop_pa;
+        // The last step's frame is left to `finished`, which gives it the final status.
+        if !sim.is_finished() {
+            self.keep(sim, "running", false);
+        }
+        Ok(())
+    }
+
+    fn finished(
+        &mut self,
+        sim: &capflow_solver::run::Simulation,
+        outcome: &capflow_solver::run::RunOutcome,
+    ) -> io::Result<()> {
+        use capflow_solver::run::RunStatus;
+        let status = match outcome.status {
+            RunStatus::Completed => "completed",
+            RunStatus::Stopped => "stopped",
+            RunStatus::Running | RunStatus::Failed => "failed",
+        };
+        self.keep(sim, status, true);
+        Ok(())
+    }
+}
+
 /// The bytes of frames a run of `frames` frames of `frame_bytes` each would keep: at most the budget.
 pub fn frames_bytes(frames: f64, frame_bytes: f64) -> f64 {
     (frames * (frame_bytes + 4.0)).min(FRAME_BUDGET_BYTES as f64)

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Installs what the tests need beyond the Rust toolchain: Mesa's software Vulkan for the pictures
+# (tests/render.rs: wgpu finds the llvmpipe adapter on a machine without a GPU), then the browser test's Chromium
+# and playwright-core (tests/browser/install.sh). Idempotent; apt needs root, and without it this says what to run.
+set -euo pipefail
+cd "$(dirname "$0")"
+
+if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || ! ldconfig -p | grep -q libvulkan.so.1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "install.sh: installing Mesa's software Vulkan (mesa-vulkan-drivers, libvulkan1)"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1
+  else
+    echo "install.sh: Mesa's software Vulkan is missing; as root: apt-get install mesa-vulkan-drivers libvulkan1" >&2
+    exit 1
+  fi
+else
+  echo "install.sh: Mesa's software Vulkan is installed"
+fi
+
+bash browser/install.sh
