@@ -638,3 +638,69 @@ async fn a_run_keeps_one_frame_per_interval_on_disk_and_serves_them_after_a_rest
     assert_eq!(again.get(&format!("/api/runs/{id}/frames")).await.json(), list);
     assert_eq!(again.get(&format!("/api/runs/{id}/frames/10")).await.body, last);
 }
+
+/// Whether pictures can be drawn here; without an adapter the picture tests pass with a line saying why, unless
+/// `CAPFLOW_REQUIRE_GPU` is set (by `.ci/run`).
+async fn pictures_available(s: &Server) -> bool {
+    let info = s.get("/api/pictures").await.json();
+    if info["available"] == true {
+        return true;
+    }
+    assert!(std::env::var_os("CAPFLOW_REQUIRE_GPU").is_none(), "CAPFLOW_REQUIRE_GPU is set: {info}");
+    eprintln!("picture test skipped: {}; run tests/install.sh", info["adapter"]);
+    false
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_kept_frame_is_served_as_a_png_drawn_as_the_renderer_draws_it() {
+    let s = server("picture", 2);
+    let id = s.create(r#"{"end_time_s": 0.05}"#).await["id"].as_str().unwrap().to_string();
+    let done = s.wait_for(&id, Duration::from_secs(120), is_final).await;
+    assert_eq!(done["status"], "completed", "{done}");
+    // Parameters are checked before anything is drawn, each error naming its parameter.
+    for (query, path) in [
+        ("w=8", "w"),
+        ("w=5000", "w"),
+        ("t=-1", "t"),
+        ("t=soon", "t"),
+        ("field=vorticity", "field"),
+        ("tension=2", "tension"),
+    ] {
+        let a = s.get(&format!("/api/runs/{id}/frame.png?{query}")).await;
+        assert_eq!((a.status, error_paths(&a.json())), (StatusCode::BAD_REQUEST, vec![path.to_string()]), "{query}");
+    }
+    let unknown = s.get(&format!("/api/runs/{id}/frame.png?colour=red")).await;
+    assert_eq!(unknown.status, StatusCode::BAD_REQUEST, "{}", unknown.text());
+    assert_eq!(s.get("/api/runs/r-000099/frame.png").await.status, StatusCode::NOT_FOUND);
+    if !pictures_available(&s).await {
+        return;
+    }
+    let a = s.get(&format!("/api/runs/{id}/frame.png?t=0.021&w=400&tension=1")).await;
+    assert_eq!(
+        (a.status, a.content_type.as_str()),
+        (StatusCode::OK, "image/png"),
+        "{}",
+        String::from_utf8_lossy(&a.body)
+    );
+    // The nearest kept frame: 0.02 s.
+    assert_eq!(a.headers["x-capflow-frame-time-s"], "0.02");
+    assert_eq!(a.headers[header::CACHE_CONTROL], "private, max-age=3600");
+    // The same bytes as the renderer's own picture of that frame, on the mesh the stream sends.
+    let frame = s.get(&format!("/api/runs/{id}/frames/2")).await.body;
+    let run_dir = s.dir.join(&id);
+    let scene =
+        capflow_solver::scene::Scene::from_json_str(&std::fs::read_to_string(run_dir.join("scene.json")).unwrap())
+            .unwrap();
+    let mesh = scene.numerics.mesh.build(&scene.channel.geometry());
+    let mesh_json = serde_json::to_vec(&capflow_server::stream::MeshMessage::new(&id, &mesh)).unwrap();
+    let renderer = capflow_render::Renderer::new().unwrap();
+    let style = capflow_render::Style { width_px: 400, tension: true, ..Default::default() };
+    let (png, time_s) = capflow_server::picture::png_of(&renderer, &mesh_json, &frame, &style).unwrap();
+    assert_eq!(time_s, 0.02);
+    assert!(a.body == png, "the served picture differs from the renderer's");
+    // Without t, the last frame.
+    let last = s.get(&format!("/api/runs/{id}/frame.png?w=160")).await;
+    let last_time: f64 = last.headers["x-capflow-frame-time-s"].to_str().unwrap().parse().unwrap();
+    assert_eq!(last.status, StatusCode::OK);
+    assert!((last_time - 0.05).abs() < 1e-12, "{last_time}");
+}

@@ -40,12 +40,14 @@ pub struct AppState {
     /// Set once the server shuts down: every open stream then sends a Close frame and ends. Each stream holds
     /// a receiver, so the count of receivers is the count of open streams.
     closing: watch::Sender<bool>,
+    /// The pictures of kept frames (`frame.png`).
+    pictures: crate::picture::Pictures,
 }
 
 impl AppState {
     /// The state over a run manager, behind an `Arc` as the router wants it.
     pub fn new(runs: RunManager) -> Arc<Self> {
-        Arc::new(AppState { runs, closing: watch::Sender::new(false) })
+        Arc::new(AppState { runs, closing: watch::Sender::new(false), pictures: Default::default() })
     }
 
     /// Tells every open stream to close (code 1001, going away), and waits until they have sent their Close
@@ -71,6 +73,8 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/api/runs/{id}/stream", get(stream_run))
         .route("/api/runs/{id}/frames", get(list_frames))
         .route("/api/runs/{id}/frames/{index}", get(get_frame))
+        .route("/api/runs/{id}/frame.png", get(frame_picture))
+        .route("/api/pictures", get(pictures))
         .route("/api/runs/{id}/log.csv", get(download_log))
         .route("/api/runs/{id}/summary.json", get(download_summary))
         .route("/api/runs/{id}/scene.json", get(download_scene))
@@ -265,6 +269,144 @@ async fn get_frame(
 }
 
 /// 404 for a run deleted while its file was being read (the folder renamed away, or marked and going).
+/// What `GET /api/runs/{id}/frame.png` takes: `t` the simulated time (s; the nearest kept frame is drawn; the
+/// last when absent), `w` the width (pixels), `field` (`pressure` or `speed`), `tension` and `arrows` (`0` or `1`).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PictureQuery {
+    t: Option<String>,
+    w: Option<String>,
+    field: Option<String>,
+    tension: Option<String>,
+    arrows: Option<String>,
+}
+
+impl PictureQuery {
+    /// The time asked for and the style, or the error naming the parameter and its limits.
+    fn parse(&self) -> Result<(Option<f64>, capflow_render::Style), ApiError> {
+        let bad = |name: &str, value: &str, what: String| ApiError::one(StatusCode::BAD_REQUEST, name, value, what);
+        let t = match &self.t {
+            None => None,
+            Some(v) => match v.parse::<f64>() {
+                Ok(t) if t.is_finite() && t >= 0.0 => Some(t),
+                _ => return Err(bad("t", v, "a simulated time in seconds, 0 or more".into())),
+            },
+        };
+        let max = crate::picture::MAX_API_WIDTH_PX;
+        let width = match &self.w {
+            None => 960,
+            Some(v) => match v.parse::<u32>() {
+                Ok(w) if (16..=max).contains(&w) => w,
+                _ => return Err(bad("w", v, format!("a width in pixels, 16 to {max}"))),
+            },
+        };
+        let field = match self.field.as_deref() {
+            None | Some("pressure") => capflow_render::Field::Pressure,
+            Some("speed") => capflow_render::Field::Speed,
+            Some(v) => return Err(bad("field", v, "pressure or speed".into())),
+        };
+        let flag = |name: &str, v: &Option<String>, default: bool| match v.as_deref() {
+            None => Ok(default),
+            Some("1" | "true") => Ok(true),
+            Some("0" | "false") => Ok(false),
+            Some(v) => Err(bad(name, v, "0 or 1".into())),
+        };
+        let style = capflow_render::Style {
+            width_px: width,
+            field,
+            tension: flag("tension", &self.tension, false)?,
+            arrows: flag("arrows", &self.arrows, true)?,
+            ..Default::default()
+        };
+        Ok((t, style))
+    }
+}
+
+/// A PNG of a run's kept frame nearest to `t` (the last without it), drawn as the page draws it; its time in
+/// the `X-Capflow-Frame-Time-S` header. A finished run's pictures do not change and may be cached.
+async fn frame_picture(
+    State(s): State<Arc<AppState>>,
+    Path(id): Path<String>,
+    query: Result<Query<PictureQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let run = s.runs.get(&id)?;
+    let Query(query) = query.map_err(|e| {
+        ApiError::one(StatusCode::BAD_REQUEST, "", "", format!("{}: t, w, field, tension, arrows", e.body_text()))
+    })?;
+    let (t, style) = query.parse()?;
+    let final_state = run.state().is_final();
+    let _turn = s.pictures.turn().await;
+    let state = s.clone();
+    let task = run.clone();
+    let drawn = tokio::task::spawn_blocking(move || -> Result<(Vec<u8>, f64), crate::picture::PictureError> {
+        use crate::picture::PictureError;
+        let renderer = state.pictures.renderer()?;
+        let mesh = task.mesh_message().ok_or_else(|| PictureError::Failed("the run's scene cannot be read".into()))?;
+        let bytes = task
+            .history(|h| {
+                let entries = h.entries();
+                let pick = match t {
+                    None => entries.last(),
+                    Some(t) => entries.iter().min_by(|a, b| (a.time_s - t).abs().total_cmp(&(b.time_s - t).abs())),
+                };
+                pick.map(|e| h.read(e.index))
+            })
+            .map_err(|e| PictureError::Failed(format!("cannot read the frame history: {e}")))?
+            .ok_or(PictureError::NoFrames)?
+            .map_err(|e| PictureError::Failed(format!("cannot read the kept frame: {e}")))?
+            .ok_or(PictureError::NoFrames)?;
+        crate::picture::png_of(renderer, &mesh, &bytes, &style).map_err(PictureError::Failed)
+    })
+    .await
+    .map_err(|e| ApiError::internal("the picture task", e))?;
+    if run.is_deleted() {
+        return Err(deleted(&run));
+    }
+    use crate::picture::PictureError;
+    match drawn {
+        Ok((png, time_s)) => Ok((
+            [
+                (header::CONTENT_TYPE, HeaderValue::from_static("image/png")),
+                (
+                    header::CACHE_CONTROL,
+                    HeaderValue::from_static(if final_state { "private, max-age=3600" } else { "no-store" }),
+                ),
+                (
+                    header::HeaderName::from_static("x-capflow-frame-time-s"),
+                    HeaderValue::from_str(&time_s.to_string()).unwrap_or(HeaderValue::from_static("")),
+                ),
+            ],
+            png,
+        )
+            .into_response()),
+        Err(PictureError::NoFrames) => {
+            Err(ApiError::one(StatusCode::NOT_FOUND, "id", id, "the run keeps no frames yet"))
+        }
+        Err(PictureError::Unavailable(e)) => Err(ApiError::one(StatusCode::SERVICE_UNAVAILABLE, "", "", e)),
+        Err(PictureError::Failed(e)) => Err(ApiError::internal("cannot draw the picture", e)),
+    }
+}
+
+#[derive(Serialize)]
+struct PicturesInfo {
+    /// Whether `frame.png` can draw.
+    available: bool,
+    /// The adapter drawing them, or why there is none.
+    adapter: String,
+}
+
+/// Whether the server can draw pictures (the page shows thumbnails only then): opens the renderer if needed.
+async fn pictures(State(s): State<Arc<AppState>>) -> Result<Json<PicturesInfo>, ApiError> {
+    let state = s.clone();
+    let info = tokio::task::spawn_blocking(move || match state.pictures.renderer() {
+        Ok(r) => PicturesInfo { available: true, adapter: r.adapter() },
+        Err(e) => PicturesInfo { available: false, adapter: e.to_string() },
+    })
+    .await
+    .map_err(|e| ApiError::internal("the picture task", e))?;
+    Ok(Json(info))
+}
+
 fn deleted(run: &Run) -> ApiError {
     ApiError::one(StatusCode::NOT_FOUND, "id", run.id.clone(), "the run's folder has been deleted")
 }

@@ -71,9 +71,7 @@ impl KeptFrames {
                 dir.display()
             ));
         }
-        // Reading only: the interval, the end time and the budget matter to a writer.
-        let history = FrameHistory::open(dir, 0.0, 0.0, u64::MAX)
-            .map_err(|e| format!("cannot read {}: {e}", frames.display()))?;
+        let history = FrameHistory::read_only(dir).map_err(|e| format!("cannot read {}: {e}", frames.display()))?;
         Ok(KeptFrames { dir: dir.to_path_buf(), mesh: channel_mesh(&MeshMessage::new("", &mesh)), history })
     }
 
@@ -157,4 +155,74 @@ pub fn shared_scales(mesh: &ChannelMesh, frames: &[Frame], style: &Style) -> Sty
         });
     }
     s
+}
+
+/// The widest picture the API draws (pixels): 4K.
+pub const MAX_API_WIDTH_PX: u32 = 3840;
+
+/// The server's pictures: one renderer, opened at the first request, and one picture drawn at a time (a
+/// software adapter takes a core, and the solver's runs need theirs).
+pub struct Pictures {
+    renderer: std::sync::OnceLock<Result<Renderer, String>>,
+    gate: tokio::sync::Semaphore,
+}
+
+impl std::fmt::Debug for Pictures {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pictures").field("opened", &self.renderer.get().map(|r| r.is_ok())).finish()
+    }
+}
+
+impl Default for Pictures {
+    fn default() -> Self {
+        Pictures { renderer: std::sync::OnceLock::new(), gate: tokio::sync::Semaphore::new(1) }
+    }
+}
+
+/// Why a picture could not be drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum PictureError {
+    /// No adapter (the message names the packages to install).
+    #[error("{0}")]
+    Unavailable(String),
+    /// The run keeps no frames yet.
+    #[error("the run keeps no frames yet")]
+    NoFrames,
+    /// Reading or drawing failed.
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl Pictures {
+    /// The renderer, opened on first use (blocking: call it off the async threads).
+    pub fn renderer(&self) -> Result<&Renderer, PictureError> {
+        self.renderer
+            .get_or_init(|| Renderer::new().map_err(|e| e.to_string()))
+            .as_ref()
+            .map_err(|e| PictureError::Unavailable(e.clone()))
+    }
+
+    /// Waits for the turn to draw.
+    pub async fn turn(&self) -> tokio::sync::SemaphorePermit<'_> {
+        // The semaphore is never closed.
+        self.gate.acquire().await.expect("the picture gate is never closed")
+    }
+}
+
+/// A PNG of one stream frame on the mesh of the stream's mesh message (both as the stream sends them), and
+/// the frame's time (s).
+///
+/// # Errors
+/// When the mesh or the frame cannot be decoded, or the renderer fails.
+pub fn png_of(
+    renderer: &Renderer,
+    mesh_json: &[u8],
+    frame_bytes: &[u8],
+    style: &Style,
+) -> Result<(Vec<u8>, f64), String> {
+    let mesh: MeshMessage = serde_json::from_slice(mesh_json).map_err(|e| format!("the run's mesh: {e}"))?;
+    let decoded = decode_frame(frame_bytes).map_err(|e| format!("the kept frame: {e}"))?;
+    let f = frame(&decoded);
+    let picture = renderer.render(&channel_mesh(&mesh), &f, style).map_err(|e| e.to_string())?;
+    Ok((picture.image.png().map_err(|e| e.to_string())?, f.time_s))
 }

@@ -67,6 +67,19 @@ impl FrameHistory {
     /// # Errors
     /// When the file exists but cannot be read or cut back.
     pub fn open(dir: &Path, interval_s: f64, end_time_s: f64, budget: u64) -> io::Result<Self> {
+        Self::scan(dir, interval_s, end_time_s, budget, true)
+    }
+
+    /// The whole frames in `dir`'s history, for reading only: a frame being written at the end is left out and
+    /// the file is not touched (another process may be appending to it).
+    ///
+    /// # Errors
+    /// When the file exists but cannot be read.
+    pub fn read_only(dir: &Path) -> io::Result<Self> {
+        Self::scan(dir, 0.0, 0.0, u64::MAX, false)
+    }
+
+    fn scan(dir: &Path, interval_s: f64, end_time_s: f64, budget: u64, cut: bool) -> io::Result<Self> {
         let path = dir.join(FRAMES_FILE);
         let mut history =
             FrameHistory { path, entries: Vec::new(), len: 0, budget, base_interval_s: interval_s, end_time_s };
@@ -92,7 +105,7 @@ impl FrameHistory {
             history.entries.push((FrameEntry { index, time_s, step, bytes: n }, at + 4));
             at += 4 + n;
         }
-        if at != end {
+        if cut && at != end {
             OpenOptions::new().write(true).open(&history.path)?.set_len(at)?;
         }
         history.len = at;
