@@ -73,6 +73,24 @@ fn a_small_sweep_writes_its_table_and_figures() {
     let o = capflow(&args);
     assert!(o.status.success(), "exit {:?}\n{}", o.status.code(), String::from_utf8_lossy(&o.stderr));
 
+    // The report shows each case's filmstrip, drawn from the frames the case kept; without a graphics adapter it
+    // says why there are none (and CI, with CAPFLOW_REQUIRE_GPU, must draw them).
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("## Filmstrips"), "{md}");
+    if md.contains("Not drawn: no graphics adapter") {
+        assert!(std::env::var_os("CAPFLOW_REQUIRE_GPU").is_none(), "CAPFLOW_REQUIRE_GPU is set: {md}");
+        eprintln!("filmstrips skipped: no graphics adapter; run tests/install.sh");
+    } else {
+        for case in ["straight", "straight-capsule"] {
+            assert!(md.contains(&format!("![{case}](filmstrips/{case}.png)")), "{md}");
+            assert!(out.join(case).join("frames.bin").exists(), "{case} kept no frames");
+            let png = std::fs::read(out.join("filmstrips").join(format!("{case}.png"))).unwrap();
+            // The PNG's IHDR: width then height, big-endian, after the 8-byte signature and the chunk's 8 bytes.
+            let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+            assert_eq!((&png[1..4], width), (&b"PNG"[..], 960), "{case}");
+        }
+    }
+
     let (header, rows) = read_csv(&out.join("results.csv"));
     for column in [
         "case",

@@ -109,6 +109,19 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 1.0)]
         end_time_s: f64,
     },
+    /// Pictures (wgpu): one C4 frame at 1920 x 540 (triangles, drawing and read-back, PNG), and a 100-frame
+    /// sequence of C4's second, as `capflow render --every` draws it.
+    Render {
+        /// Width of the pictures (pixels).
+        #[arg(long, default_value_t = 1920)]
+        width: u32,
+        /// Height of the pictures (pixels).
+        #[arg(long, default_value_t = 540)]
+        height: u32,
+        /// Draws of the single frame; the table shows the fastest and the median.
+        #[arg(long, default_value_t = 10)]
+        repeats: usize,
+    },
     /// The server: frames per second delivered to a client, solver steps per second with 0, 1 and 5 clients
     /// and with a client that never reads (one process, so the ratios are meaningful).
     Serve {

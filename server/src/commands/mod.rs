@@ -42,6 +42,9 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             bench::capsule(&cases, end_time_s)
         }
         Some(Command::Bench { what: BenchCommand::Serve { repeats } }) => bench_serve::serve(repeats),
+        Some(Command::Bench { what: BenchCommand::Render { width, height, repeats } }) => {
+            render::bench(width, height, repeats)
+        }
         // No subcommand: `serve`, with its defaults and environment variables.
         None => dispatch(<Cli as clap::Parser>::parse_from(["capflow", "serve"])),
     }

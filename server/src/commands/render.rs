@@ -155,3 +155,94 @@ fn film(dir: &Path, fps: u32) {
         ),
     }
 }
+
+/// `capflow bench render`: C4's second simulated once with its frames kept (one per 10 ms, 101), then one frame
+/// drawn `repeats` times at `width x height` (the triangles, the whole draw with read-back, the PNG), and 100
+/// frames drawn and encoded in a row.
+pub fn bench(width: u32, height: u32, repeats: usize) -> anyhow::Result<ExitCode> {
+    use capflow_render::compose::{compose, Layout};
+    use capflow_server::runs::history::FrameKeeper;
+    use capflow_solver::run::Simulation;
+    if !(16..=MAX_SIZE_PX).contains(&width) || !(16..=MAX_SIZE_PX).contains(&height) {
+        eprintln!("error: --width {width} --height {height}: a picture is 16 to {MAX_SIZE_PX} pixels");
+        return Ok(ExitCode::from(2));
+    }
+    let dir = std::env::temp_dir().join(format!("capflow-bench-render-{}", std::process::id()));
+    let scene = capflow_solver::scene::Scene::from_json_str(capflow_server::assets::C4_SCENE)?;
+    std::fs::create_dir_all(&dir)?;
+    std::fs::write(dir.join("scene.json"), scene.to_json_pretty())?;
+    eprintln!("capflow bench render: simulating C4 (1 s) to keep its frames");
+    let mut sim = Simulation::new(scene);
+    let mut keeper = FrameKeeper::open(&dir, &sim, false)?;
+    sim.run(&mut [&mut keeper], None);
+    let kept = KeptFrames::open(&dir).map_err(anyhow::Error::msg)?;
+    let renderer = Renderer::new().context("capflow bench render needs a graphics adapter")?;
+    let entries = kept.entries();
+    // The frame at the peak's time: the capsule in the throat, the most membrane points.
+    let peak = kept.nearest(0.365).unwrap_or(0);
+    let frame = kept.frame(peak).map_err(anyhow::Error::msg)?;
+    let style = Style { width_px: width, height_px: Some(height), tension: true, ..Style::default() };
+    let (mut compose_s, mut draw_s, mut png_s) = (Vec::new(), Vec::new(), Vec::new());
+    let mut triangles = 0;
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        let layout = Layout::new(&kept.mesh, width, Some(height));
+        let (layers, _) = compose(&kept.mesh, &frame, &style, &layout);
+        compose_s.push(t.elapsed().as_secs_f64());
+        triangles = (layers.base.vertices.len()
+            + layers.overlay.vertices.len()
+            + layers.masked.iter().map(|(a, b)| a.vertices.len() + b.vertices.len()).sum::<usize>())
+            / 3;
+        let t = Instant::now();
+        let picture = renderer.render(&kept.mesh, &frame, &style)?;
+        draw_s.push(t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        let png = picture.image.png()?;
+        png_s.push(t.elapsed().as_secs_f64());
+        std::hint::black_box(png);
+    }
+    let frames: Vec<_> =
+        (0..100.min(entries.len())).map(|k| kept.frame(k)).collect::<Result<_, _>>().map_err(anyhow::Error::msg)?;
+    let shared = picture::shared_scales(&kept.mesh, &frames, &style);
+    let t = Instant::now();
+    let mut png_bytes = 0;
+    for f in &frames {
+        png_bytes += renderer.render(&kept.mesh, f, &shared)?.image.png()?.len();
+    }
+    let sequence_s = t.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&dir);
+
+    let stats = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (1e3 * v[0], 1e3 * v[v.len() / 2])
+    };
+    outln!(
+        "Pictures on {} ({} x {} px, C4 at t = {:.3} s: {} triangles)\n",
+        renderer.adapter(),
+        width,
+        height,
+        frame.time_s,
+        triangles
+    );
+    outln!("| step | fastest (ms) | median (ms) |");
+    outln!("|---|---|---|");
+    for (name, v) in [
+        ("triangles (CPU: layout, field, jump, overlay)", &mut compose_s),
+        ("render: triangles, draw, read back", &mut draw_s),
+        ("PNG encoding", &mut png_s),
+    ] {
+        let (fast, median) = stats(v);
+        outln!("| {name} | {fast:.1} | {median:.1} |");
+    }
+    outln!(
+        "\n{} frames of C4's second drawn and encoded in {:.2} s: {:.1} ms a frame, {:.1} frames/s, {:.0} kB of PNG a frame; {:.1} MB of kept frames ({} frames).",
+        frames.len(),
+        sequence_s,
+        1e3 * sequence_s / frames.len().max(1) as f64,
+        frames.len() as f64 / sequence_s,
+        png_bytes as f64 / frames.len().max(1) as f64 / 1e3,
+        kept.bytes() as f64 / 1e6,
+        entries.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}

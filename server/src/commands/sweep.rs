@@ -15,6 +15,7 @@ pub(crate) mod results;
 
 use crate::cli::SweepArgs;
 use anyhow::Context;
+use capflow_server::runs::history::FrameKeeper;
 use capflow_solver::output::RunFolder;
 use capflow_solver::run::{Observer, RunStatus, Simulation, StepRecord};
 use file::{Case, Sweep};
@@ -122,7 +123,14 @@ fn run_case(case: &Case, dir: &Path, bar: &ProgressBar) -> String {
     let mut folder = RunFolder::new(dir, sim.plan.vtk, sim.plan.frame_interval_s);
     let mut progress = Progress(bar.clone());
     let base = crate::alloc::thread_reset_peak();
-    let o = sim.run(&mut [&mut folder, &mut progress], None);
+    // Each case keeps its frames, for the report's filmstrip and for `capflow render`.
+    let o = match FrameKeeper::open(dir, &sim, false) {
+        Ok(mut keeper) => sim.run(&mut [&mut folder, &mut progress, &mut keeper], None),
+        Err(e) => {
+            bar.println(format!("{}: cannot keep frames in {}: {e}", case.name, dir.display()));
+            sim.run(&mut [&mut folder, &mut progress], None)
+        }
+    };
     // The case's own heap peak, beside its summary, for the sweep's table and the studies.
     let memory = serde_json::json!({ "peak_heap_bytes": crate::alloc::thread_peak_bytes(base) });
     if let Err(e) = std::fs::write(dir.join(results::MEMORY_FILE), memory.to_string()) {
@@ -176,7 +184,8 @@ fn report(sweep: &Sweep, out: &Path, timing: Option<&results::SweepTiming>) -> a
         std::fs::write(&p, svg).with_context(|| format!("cannot write {}", p.display()))?;
         written.push(f.file.clone());
     }
-    let md = results::markdown(sweep, &rows, timing, &written);
+    let mut md = results::markdown(sweep, &rows, timing, &written);
+    md.push_str(&filmstrips(&data, out));
     for (name, text) in [("results.md", md.clone()), ("results.csv", results::csv(&rows))] {
         let p = out.join(name);
         std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
@@ -185,4 +194,62 @@ fn report(sweep: &Sweep, out: &Path, timing: Option<&results::SweepTiming>) -> a
     outln!("written to {}: results.md, results.csv, {}", out.display(), written.join(", "));
     let all_done = rows.iter().all(|r| r.status == "completed");
     Ok(if all_done { ExitCode::SUCCESS } else { ExitCode::from(3) })
+}
+
+/// Width of a filmstrip's panels in the reports (pixels).
+const FILMSTRIP_WIDTH_PX: u32 = 960;
+
+/// Draws each case's filmstrip (`filmstrips/<case>.png`: its kept frames at the start, halfway, at the peak dp and
+/// at the end, on one colour scale) and returns the report's section that shows them; without a graphics adapter
+/// the section says why there are none.
+fn filmstrips(data: &[results::CaseData], out: &Path) -> String {
+    use capflow_server::picture::{filmstrip, KeptFrames};
+    let mut md = String::from("\n## Filmstrips\n\n");
+    let renderer = match capflow_render::Renderer::new() {
+        Ok(r) => r,
+        Err(e) => {
+            md.push_str(&format!("Not drawn: {e}.\n"));
+            return md;
+        }
+    };
+    let dir = out.join("filmstrips");
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        md.push_str(&format!("Not drawn: cannot create {}: {e}.\n", dir.display()));
+        return md;
+    }
+    md.push_str("Each case's kept frames at the start, halfway, at the peak dp and at the end (pressure, one colour range per case: the widest 2-98 % of its panels).\n\n");
+    for d in data {
+        let Ok(kept) = KeptFrames::open(&out.join(&d.name)) else {
+            md.push_str(&format!("- {}: no kept frames\n", d.name));
+            continue;
+        };
+        let end = kept.entries().last().map_or(0.0, |e| e.time_s);
+        let peak = d
+            .summary
+            .as_ref()
+            .and_then(|s| s["extra_pressure_time_s"].as_f64().or(s["peak_time_s"].as_f64()))
+            .unwrap_or(0.5 * end);
+        let mut times = vec![0.0, 0.5 * end, peak, end];
+        times.sort_by(f64::total_cmp);
+        times.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        let style = capflow_render::Style { width_px: FILMSTRIP_WIDTH_PX, ..Default::default() };
+        let file = dir.join(format!("{}.png", d.name));
+        let drawn = filmstrip(&renderer, &kept, &times, &style)
+            .and_then(|(image, shown)| Ok((image.png().map_err(|e| e.to_string())?, shown)))
+            .and_then(|(png, shown)| std::fs::write(&file, png).map(|_| shown).map_err(|e| e.to_string()));
+        match drawn {
+            Ok(shown) => {
+                let t: Vec<String> = shown.iter().map(|t| format!("{t:.3}")).collect();
+                md.push_str(&format!(
+                    "### {}\n\nt = {} s\n\n![{}](filmstrips/{}.png)\n\n",
+                    d.name,
+                    t.join(", "),
+                    d.name,
+                    d.name
+                ));
+            }
+            Err(e) => md.push_str(&format!("- {}: not drawn: {e}\n", d.name)),
+        }
+    }
+    md
 }
