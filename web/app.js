@@ -5,6 +5,7 @@
 
 import { ChannelView, FIELDS } from "./view.js";
 import { Series, TimeChart } from "./chart.js";
+import { GeometryPreview } from "./preview.js";
 
 const FINISHED = new Set(["completed", "stopped", "failed", "interrupted"]);
 const POLL_MS = 2000;
@@ -14,6 +15,9 @@ const CURRENT_COLOR = "#c2185b";
 /** Solver wall time (s) over which a running run's simulated seconds per wall second are measured. */
 const RATE_WINDOW_S = 3;
 const REFERENCE_COLOR = "#5f6368";
+const TENSION_MIN_COLOR = "#1f77b4";
+/** Runs per page of the run table. */
+export const RUNS_PER_PAGE = 20;
 const OVERLAY_COLORS = ["#1f77b4", "#e08a00", "#2ca02c", "#7b4fc9", "#8c564b", "#0097a7", "#6b8e23"];
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -116,6 +120,35 @@ export function parseNumber(text) {
   return Number.isFinite(value) ? { value } : { error: `"${t}" is too large` };
 }
 
+/** A field's limits and default in words, for the hint beside it: "allowed > 0, < 0.9 mm · default 0.7 mm". */
+export function limitsText(field) {
+  const unit = field.unit ? ` ${field.unit}` : "";
+  return `allowed ${rangeText(field)}${unit} · default ${field.default}${unit}`;
+}
+
+/**
+ * One field's text as the form sends it: `{value}` (a number for a number field, within its limits), or
+ * `{error}` saying why not. `{skip: true}` for an empty optional text.
+ */
+export function validateField(field, text) {
+  const raw = String(text ?? "").trim();
+  if (field.type === "number") {
+    const parsed = parseNumber(raw);
+    if (parsed.error) return { error: parsed.error };
+    const v = parsed.value;
+    const below = field.min_exclusive ? v <= field.min : v < field.min;
+    const hasMax = field.max !== null && field.max !== undefined;
+    const above = hasMax && (field.max_exclusive ? v >= field.max : v > field.max);
+    if (below || above) return { error: `must be ${rangeText(field)}${field.unit ? ` ${field.unit}` : ""} (got ${v})` };
+    return { value: v };
+  }
+  if (field.type === "choice") {
+    return field.choices.some((c) => c.value === raw) ? { value: raw } : { error: `choose one of ${field.choices.map((c) => c.value).join(", ")}` };
+  }
+  if (field.max_chars && [...raw].length > field.max_chars) return { error: `at most ${field.max_chars} characters (got ${[...raw].length})` };
+  return raw ? { value: raw } : { skip: true };
+}
+
 /**
  * The typed colour range, read as `parseNumber` reads the form: `{value: [min, max]}` (Pa, min < max), or
  * `{errors: [{field, message}]}` with `field` "min", "max" or "both".
@@ -146,8 +179,8 @@ function formField(field) {
   const label = document.createElement("label");
   label.htmlFor = id;
   label.textContent = field.label;
-  const note = [field.unit, field.type === "number" ? rangeText(field) : null].filter(Boolean).join("; ");
-  const unit = note || (field.type === "text" && field.default === "" ? "optional" : "");
+  // The limits and the default are in the hint under the input; the label keeps the unit.
+  const unit = field.unit || (field.type === "text" && field.default === "" ? "optional" : "");
   if (unit) {
     const span = document.createElement("span");
     span.className = "unit";
@@ -179,21 +212,29 @@ function formField(field) {
   }
   input.id = id;
   input.name = field.name;
-  input.setAttribute("aria-describedby", `err-${field.name}`);
+  input.setAttribute("aria-describedby", field.type === "number" ? `err-${field.name} limits-${field.name}` : `err-${field.name}`);
   const error = document.createElement("p");
   error.id = `err-${field.name}`;
   error.className = "field-error";
   error.setAttribute("aria-live", "polite");
   box.append(label, input);
+  if (field.type === "number") {
+    const limits = document.createElement("p");
+    limits.className = "hint field-limits";
+    limits.id = `limits-${field.name}`;
+    limits.textContent = limitsText(field);
+    box.append(limits);
+  }
   // What a number field will send, as it is typed: the value, or why it is not one.
   if (field.type === "number") {
     const sent = document.createElement("p");
     sent.className = "hint sent-value";
     sent.id = `sent-${field.name}`;
     const show = () => {
-      const parsed = parseNumber(input.value);
-      sent.textContent = parsed.error ?? `sends ${parsed.value}${field.unit ? ` ${field.unit}` : ""}`;
-      sent.classList.toggle("bad", Boolean(parsed.error));
+      const checked = validateField(field, input.value);
+      sent.textContent = checked.error ?? `sends ${checked.value}${field.unit ? ` ${field.unit}` : ""}`;
+      sent.classList.toggle("bad", Boolean(checked.error));
+      sent.hidden = false;
     };
     input.addEventListener("input", show);
     show();
@@ -209,6 +250,12 @@ function formField(field) {
     box.append(full);
   }
   box.append(error);
+  // A refusal is about what was sent: once the field is edited, the hint as it is typed takes over.
+  input.addEventListener(field.type === "choice" ? "change" : "input", () => {
+    if (!error.textContent) return;
+    error.textContent = "";
+    input.removeAttribute("aria-invalid");
+  });
   return box;
 }
 
@@ -218,6 +265,67 @@ function defaultsHint(base) {
   const flow = base.flow_rate_mm2_per_s === null ? "" : ` at q = ${base.flow_rate_mm2_per_s} mm²/s`;
   return `Defaults are case ${base.scene.toUpperCase()}'s values: ${fluid}${flow} through a ${base.height_mm} mm ` +
     `channel with a ${Number(base.throat_gap_mm.toPrecision(6))} mm throat.`;
+}
+
+/** The run a location hash names ("#/runs/r-000012"), or null. */
+export function runIdFromHash(hash) {
+  const m = /^#\/runs\/([^/?#]+)$/.exec(hash ?? "");
+  if (!m) return null;
+  try {
+    return decodeURIComponent(m[1]);
+  } catch {
+    return null;
+  }
+}
+
+/** The hash that names run `id`. */
+export function hashOfRun(id) {
+  return `#/runs/${encodeURIComponent(id)}`;
+}
+
+/**
+ * The runs the table shows: those whose name, id or status contains `filter` (case-insensitive; a queued run
+ * also as "queued #2"), then page `page` (from 0, clamped) of `perPage`. Returns {runs, page, pages, matching}.
+ */
+export function runsPage(runs, filter, page, perPage = RUNS_PER_PAGE) {
+  const f = String(filter ?? "").trim().toLowerCase();
+  const matching = f
+    ? runs.filter((r) => [r.name, r.id, r.status, r.queue_position ? `queued #${r.queue_position}` : ""]
+      .some((v) => String(v ?? "").toLowerCase().includes(f)))
+    : runs;
+  const pages = Math.max(1, Math.ceil(matching.length / perPage));
+  const p = Math.max(0, Math.min(pages - 1, Math.floor(page) || 0));
+  return { runs: matching.slice(p * perPage, (p + 1) * perPage), page: p, pages, matching: matching.length };
+}
+
+/**
+ * The short form's values of a run's scene (GET /api/runs/{id}/scene.json) and its listing, for the form:
+ * `{values: {field: text}, missing: [field]}`; a field the scene does not say (or not as one of the choices) is
+ * missing and keeps what the form has.
+ */
+export function formValuesFromScene(scene, info, fields) {
+  const capsule = scene?.capsules?.[0];
+  const known = {
+    modulus_n_per_m: capsule?.membrane?.modulus_n_per_m,
+    diameter_mm: capsule?.shape?.kind === "circle" ? capsule.shape.diameter_mm : undefined,
+    ramp: scene?.inflow?.ramp?.kind,
+    preset: info?.preset,
+    end_time_s: scene?.numerics?.end_time_s,
+    coupling: scene?.numerics?.coupling,
+    // An unnamed run's name in the list describes its settings: the copy, unnamed too, gets its own.
+    name: scene?.name ? `${scene.name} (copy)` : "",
+  };
+  const values = {};
+  const missing = [];
+  for (const f of fields) {
+    let v = known[f.name];
+    if (f.type === "choice" && !f.choices.some((c) => c.value === v)) v = undefined;
+    if (f.type === "number" && !Number.isFinite(v)) v = undefined;
+    if (f.type === "text" && typeof v === "string" && f.max_chars) v = [...v].slice(0, f.max_chars).join("");
+    if (v === undefined || v === null) missing.push(f.name);
+    else values[f.name] = String(v);
+  }
+  return { values, missing };
 }
 
 /** The index of the last kept frame at or before `timeS` (0 before the first, -1 for none); `list` in time order. */
@@ -331,7 +439,9 @@ class App {
       replayNote: $("replay-note"), bigNumbers: document.querySelector(".big-numbers"), field: $("opt-field"),
       membrane: $("opt-membrane"), trail: $("opt-trail"), legend: $("legend"), tensionLabel: $("tension-label"),
       rangeUnits: [...document.querySelectorAll("#typed-range .range-unit")],
+      runsFilter: $("runs-filter"), runsPrev: $("runs-prev"), runsNext: $("runs-next"), runsPage: $("runs-page"),
     };
+    this.runsPageIndex = 0;
     this.view = new ChannelView(this.el.channel, this.el.legend, this.el.scaleLabel,
       { canvas: $("tension-legend"), label: this.el.tensionLabel });
     // What was typed in the range inputs, per field (each field has its own typed range, in its own unit).
@@ -343,7 +453,25 @@ class App {
     this.areaChart = new TimeChart($("area-chart"), {
       xLabel: "t (s)", yLabel: "area change (%)", unit: "%", legend: $("area-legend"), readout: $("area-readout"),
       yIncludesZero: true, minSpan: 0.02, emptyText: "no area change reported (yet) for this run",
+      logYLabel: "|area change| (%, log)",
     });
+    this.extraChart = new TimeChart($("extra-chart"), {
+      xLabel: "t (s)", yLabel: "Δp − Δp₀ (Pa)", unit: "Pa", legend: $("extra-legend"), readout: $("extra-readout"),
+      yIncludesZero: true, emptyText: "no steps, or no no-capsule flow for this ramp", peak: { label: $("extra-peak") },
+    });
+    this.taylorChart = new TimeChart($("taylor-chart"), {
+      xLabel: "t (s)", yLabel: "D (dimensionless)", unit: "", legend: $("taylor-legend"), readout: $("taylor-readout"),
+      yIncludesZero: true, minSpan: 0.01, emptyText: "no Taylor deformation reported (yet) for this run",
+    });
+    this.tensionChart = new TimeChart($("tension-chart"), {
+      xLabel: "t (s)", yLabel: "tension (N/m)", unit: "N/m", legend: $("tension-chart-legend"), readout: $("tension-chart-readout"),
+      yIncludesZero: true, emptyText: "no tension reported (yet) for this run",
+    });
+    // Every chart over time: they share the time axis and the timeline's marker.
+    this.charts = [this.dpChart, this.extraChart, this.areaChart, this.taylorChart, this.tensionChart];
+    this.el.areaLog = $("area-log");
+    this.el.areaNote = $("area-note");
+    this.el.extraNote = $("extra-note");
     this.runs = [];
     this.rows = new Map(); // run id -> <tr>
     this.overlays = new Map(); // run id -> {color, info}
@@ -365,17 +493,51 @@ class App {
       this.el.health.textContent = `capflow ${health.data.version} · ${health.data.cores} cores · up to ${health.data.max_concurrent_runs} runs at once`;
     }
     await this.refreshRuns();
+    // A link to a run (#/runs/ID) opens it; otherwise the run going on, else the newest.
+    const linked = runIdFromHash(location.hash);
+    const info = linked ? await this.runInfo(linked) : null;
     const pick = ["running", "paused", "stopping", "queued"].map((s) => this.runs.find((r) => r.status === s)).find(Boolean);
-    const chosen = pick ?? this.runs[0];
-    if (chosen) this.watch(chosen);
+    const chosen = info ?? pick ?? this.runs[0];
+    if (chosen) this.watch(chosen, "replace");
     else this.setStatusLine("No run yet: start one with the form.");
+    if (linked && !info) this.setStatusLine(`The link names run ${linked}, which this server does not have.`);
+    // Back and forward move between the runs watched, as the hash says.
+    window.addEventListener("popstate", () => this.followHash());
+    window.addEventListener("hashchange", () => this.followHash());
     setInterval(() => this.refreshRuns(), POLL_MS);
+  }
+
+  /** A run's listing: from the run list, else asked of the server (null when it has no such run). */
+  async runInfo(id) {
+    const listed = this.runs.find((r) => r.id === id);
+    if (listed) return listed;
+    const r = await request("GET", `/api/runs/${encodeURIComponent(id)}`);
+    return r.ok && r.data?.id === id ? r.data : null;
+  }
+
+  /** Watches the run the location's hash names, if it is not the one watched. */
+  async followHash() {
+    const id = runIdFromHash(location.hash);
+    if (!id || id === this.current?.id) return;
+    const info = await this.runInfo(id);
+    if (runIdFromHash(location.hash) !== id) return; // moved on while asking
+    if (info) this.watch(info, "none");
+    else this.setStatusLine(`The link names run ${id}, which this server does not have.`);
   }
 
   // --- watching one run -------------------------------------------------------------------------------------
 
-  /** Shows `info`'s run: resets the view and the current series, loads its history, connects its stream. */
-  watch(info) {
+  /**
+   * Shows `info`'s run: resets the view and the current series, loads its history, connects its stream. `history`
+   * says what the location's hash does: "push" (a new entry, so that back returns to the run watched before),
+   * "replace" or "none" (it already names the run: back or forward, or a link).
+   */
+  watch(info, history = "push") {
+    const hash = hashOfRun(info.id);
+    if (history !== "none" && location.hash !== hash) {
+      if (history === "push" && location.hash) window.history.pushState(null, "", hash);
+      else window.history.replaceState(null, "", hash);
+    }
     this.stream?.close();
     if (this.current) this.current.timeline.playing = false;
     const previous = this.current?.id;
@@ -390,6 +552,11 @@ class App {
     const label = `this run: E ${info.modulus_n_per_m ?? "?"} N/m, d ${info.diameter_mm ?? "?"} mm`;
     this.dpChart.setSeries("current", new Series({ label, color: CURRENT_COLOR, width: 2 }));
     this.areaChart.setSeries("current", new Series({ label, color: CURRENT_COLOR, width: 2 }));
+    this.extraChart.setSeries("current", new Series({ label: `${label}, minus the no-capsule flow`, color: CURRENT_COLOR, width: 2 }));
+    this.taylorChart.setSeries("current", new Series({ label, color: CURRENT_COLOR, width: 2 }));
+    this.tensionChart.setSeries("current", new Series({ label: "largest tension", color: CURRENT_COLOR, width: 2 }));
+    this.tensionChart.setSeries("min", new Series({ label: "smallest tension", color: TENSION_MIN_COLOR, width: 2 }));
+    this.updateExtra();
     if (previous && this.overlays.has(previous)) this.addOverlaySeries(previous);
     if (this.overlays.has(info.id)) {
       this.dpChart.removeSeries(`run:${info.id}`);
@@ -420,6 +587,38 @@ class App {
   onMesh(mesh) {
     this.current.meshReceived = true;
     this.view.setMesh(mesh);
+    this.passOverKeptFrames();
+  }
+
+  /**
+   * "Fixed for the run" of a finished run spans all its kept frames, not only those this page has received: once
+   * the scale asks for it, every kept frame is fetched (one at a time, in the background) and its statistics
+   * taken; the scale's words say how far that has got. A running run has more frames to come: it keeps the
+   * frames received.
+   */
+  async passOverKeptFrames() {
+    const c = this.current;
+    const t = c?.timeline;
+    if (!c || c.pass || this.el.scale.value !== "run" || !t.final || !t.list?.length || !this.view.mesh) return;
+    const n = t.list.length;
+    const pass = { stats: new Array(n).fill(null), read: 0, error: null };
+    c.pass = pass;
+    this.view.setRunPass(null, [0, n]);
+    for (let k = 0; k < n; k++) {
+      const r = await this.fetchKept(c.id, k);
+      if (this.current !== c) return;
+      if (r.error) {
+        pass.error = r.error;
+        this.view.setRunPass(null, null);
+        t.error = `${r.error}; "fixed for the run" keeps the frames received`;
+        this.renderTimeline();
+        return;
+      }
+      pass.stats[k] = this.view.statsOfFrame(r.frame);
+      pass.read = k + 1;
+      if (k + 1 < n) this.view.setRunPass(null, [k + 1, n]);
+    }
+    this.view.setRunPass(pass.stats);
   }
 
   onFrame(frame) {
@@ -444,10 +643,15 @@ class App {
     // A frame before the first step carries a placeholder dp (the log starts with the first step): not charted.
     if (h.step > 0) {
       this.dpChart.get("current").push(h.time_s, h.pressure_drop_pa);
-      // The area change may be null (a solver that does not report it): the chart then stays empty.
-      if (Number.isFinite(capsule?.area_change_pct)) this.areaChart.get("current").push(h.time_s, capsule.area_change_pct);
-      this.dpChart.requestDraw();
-      this.areaChart.requestDraw();
+      // A capsule's numbers may be null (a solver that does not report them): their chart then stays empty.
+      const add = (chart, key, value) => Number.isFinite(value) && chart.get(key).push(h.time_s, value);
+      add(this.areaChart, "current", capsule?.area_change_pct);
+      add(this.taylorChart, "current", capsule?.taylor_deformation);
+      add(this.tensionChart, "current", capsule?.tension_max_n_per_m);
+      add(this.tensionChart, "min", capsule?.tension_min_n_per_m);
+      this.updateExtra();
+      for (const chart of this.charts) chart.requestDraw();
+      this.renderAreaNote();
     }
     // Off live, the picture stays on the kept frame chosen; the charts and the run's numbers go on.
     if (c.timeline.live) {
@@ -516,8 +720,12 @@ class App {
     };
     merge(this.dpChart.get("current"), csv.column("pressure_drop_pa"));
     merge(this.areaChart.get("current"), csv.column("capsule1_area_change_pct"));
-    this.dpChart.requestDraw();
-    this.areaChart.requestDraw();
+    merge(this.taylorChart.get("current"), csv.column("capsule1_taylor_deformation"));
+    merge(this.tensionChart.get("current"), csv.column("capsule1_tension_max_n_per_m"));
+    merge(this.tensionChart.get("min"), csv.column("capsule1_tension_min_n_per_m"));
+    this.updateExtra();
+    for (const chart of this.charts) chart.requestDraw();
+    this.renderAreaNote();
     this.renderNumbers();
   }
 
@@ -532,14 +740,52 @@ class App {
       const s = new Series({ label: `no capsule (${ramp} ramp)`, color: REFERENCE_COLOR, dash: [6, 4], width: 1.5 });
       s.set(data.time_s, data.pressure_drop_pa);
       this.dpChart.setSeries("reference", s);
+      this.updateExtra();
     });
+  }
+
+  /**
+   * The extra pressure drop: the run's dp minus the no-capsule flow's at the same time (linear between the
+   * reference's points), the reference the dp chart draws. Rebuilt whole: a few thousand points at most, and the
+   * log's history can arrive after the stream's first points.
+   */
+  updateExtra() {
+    const extra = this.extraChart.get("current");
+    if (!extra) return;
+    const dp = this.dpChart.get("current");
+    const ref = this.dpChart.get("reference");
+    extra.clear();
+    let outside = 0;
+    for (let k = 0; k < (ref ? dp.length : 0); k++) {
+      const dp0 = ref.valueAt(dp.xs[k]);
+      if (dp0 === null) outside += 1;
+      else extra.push(dp.xs[k], dp.ys[k] - dp0);
+    }
+    const ramp = this.current?.info.ramp;
+    let note = "";
+    if (!ref && dp.length > 0) {
+      note = ramp === "parabolic" || ramp === "tanh" ? "Loading the no-capsule flow…" : `No no-capsule flow for the ramp "${ramp ?? "?"}".`;
+    } else if (outside > 0) note = `${outside} steps after the no-capsule flow's last time (${fmt(ref.xs[ref.length - 1], 3)} s) are left out.`;
+    if (this.el.extraNote.textContent !== note) this.el.extraNote.textContent = note;
+    this.extraChart.requestDraw();
+  }
+
+  /** What the log scale of the area change leaves out or draws dashed, in words under the chart. */
+  renderAreaNote() {
+    const on = this.el.areaLog.checked;
+    let note = "";
+    if (on) {
+      const { negative, zero, total } = this.areaChart.signCounts();
+      note = `Log axis of |area change|: ${negative} of ${total} points are negative (drawn dashed, at their size), ` +
+        `${zero} exactly 0 (no place on a log axis: left out, a gap in the line).`;
+    }
+    if (this.el.areaNote.textContent !== note) this.el.areaNote.textContent = note;
   }
 
   updateXRange() {
     let end = this.current?.info.end_time_s ?? 1;
     for (const { info } of this.overlays.values()) end = Math.max(end, info.end_time_s ?? 0);
-    this.dpChart.setXMax(end);
-    this.areaChart.setXMax(end);
+    for (const chart of this.charts) chart.setXMax(end);
   }
 
   // --- the timeline of the kept frames ---------------------------------------------------------------------
@@ -571,6 +817,7 @@ class App {
     this.showLastKeptWithoutStream();
     this.pumpFetch();
     this.renderTimeline();
+    this.passOverKeptFrames();
   }
 
   /** A run that ended before a restart has no stream frame: its last kept frame is shown instead. */
@@ -797,8 +1044,7 @@ class App {
     el.tlControls.hidden = n === 0;
     const pos = n > 0 ? this.shownPosition() : null;
     const markerAt = pos && (!t.live || finished) ? pos.timeS : null;
-    this.dpChart.setMarker(markerAt);
-    this.areaChart.setMarker(markerAt);
+    for (const chart of this.charts) chart.setMarker(markerAt);
     if (n === 0) return;
 
     const value = t.live ? n - 1 : t.wanted;
@@ -890,6 +1136,17 @@ class App {
     el.tlSlider.addEventListener("input", () => this.seek(Number(el.tlSlider.value)));
     el.tlPlay.addEventListener("click", () => this.togglePlay());
     el.tlLive.addEventListener("click", () => this.goLive());
+    el.runsFilter.addEventListener("input", () => {
+      this.runsPageIndex = 0;
+      this.renderRuns();
+    });
+    el.runsPrev.addEventListener("click", () => this.turnRunsPage(-1));
+    el.runsNext.addEventListener("click", () => this.turnRunsPage(1));
+    el.areaLog.addEventListener("change", () => {
+      this.areaChart.setLogScale(el.areaLog.checked);
+      this.renderAreaNote();
+    });
+    this.areaChart.setLogScale(el.areaLog.checked);
     this.view.setOption("arrows", el.arrows.checked);
     this.view.setOption("points", el.points.checked);
     this.view.setOption("range", el.range.value);
@@ -951,6 +1208,7 @@ class App {
     if (mode === "typed") this.applyTypedRange();
     else el.rangeError.textContent = "";
     this.view.setScaleMode(mode);
+    if (mode === "run") this.passOverKeptFrames();
   }
 
   /**
@@ -1014,7 +1272,7 @@ class App {
     if (r.ok && r.data) {
       // A resumed interrupted run has a new life: its stream, which had ended, is opened again.
       if (FINISHED.has(c.status)) {
-        this.watch({ ...c.info, ...r.data });
+        this.watch({ ...c.info, ...r.data }, "replace");
         this.refreshRuns();
         return;
       }
@@ -1036,7 +1294,22 @@ class App {
     this.formFields = r.data.fields;
     this.el.formFields.replaceChildren(...this.formFields.map(formField));
     this.el.formHint.textContent = defaultsHint(r.data.base);
+    this.buildPreview(r.data.base);
     this.el.start.disabled = false;
+  }
+
+  /** The picture of the scene the form would start, redrawn as d is typed. */
+  buildPreview(base) {
+    const field = this.formFields.find((f) => f.name === "diameter_mm");
+    const input = field && this.el.form.elements[field.name];
+    const figure = document.getElementById("preview-figure");
+    if (!input || !Number.isFinite(base?.height_mm) || !Number.isFinite(base?.throat_gap_mm)) return;
+    figure.hidden = false;
+    this.preview ??= new GeometryPreview(document.getElementById("preview"), document.getElementById("preview-note"));
+    this.preview.setGeometry(base.height_mm, base.throat_gap_mm, field);
+    const update = () => this.preview.setDiameter(validateField(field, input.value), parseNumber(input.value).value);
+    input.addEventListener("input", update);
+    update();
   }
 
   async submit() {
@@ -1044,16 +1317,13 @@ class App {
     this.clearFormErrors();
     const data = new FormData(el.form);
     const body = {};
+    // Every field is checked before anything is sent, so that all the form's errors show at once, each beside
+    // its field; the server checks again (and more: the whole scene), and its errors show the same way.
     const local = [];
     for (const field of this.formFields) {
-      const raw = String(data.get(field.name) ?? "").trim();
-      if (field.type === "number") {
-        const parsed = parseNumber(raw);
-        if (parsed.error) local.push({ path: field.name, value: "", message: parsed.error });
-        else body[field.name] = parsed.value;
-      } else if (field.type === "choice" || raw) {
-        body[field.name] = raw;
-      }
+      const checked = validateField(field, data.get(field.name));
+      if (checked.error) local.push({ path: field.name, value: "", message: checked.error });
+      else if (!checked.skip) body[field.name] = checked.value;
     }
     if (local.length > 0) {
       this.showFormErrors(local);
@@ -1063,6 +1333,7 @@ class App {
     const r = await request("POST", "/api/runs", body);
     el.start.disabled = false;
     if (r.status === 201 && r.data) {
+      document.getElementById("form-copy-note").hidden = true;
       this.watch(r.data);
       this.refreshRuns();
       const where = r.data.status === "queued" ? `queued (place ${r.data.queue_position})` : r.data.status;
@@ -1101,6 +1372,9 @@ class App {
         const value = e.value !== undefined && e.value !== "" ? ` (got ${e.value})` : "";
         out.textContent = out.textContent ? `${out.textContent}; ${e.message}${value}` : `${e.message}${value}`;
         input.setAttribute("aria-invalid", "true");
+        // The error says it all: the "sends …" hint under the input would say it twice.
+        const sent = document.getElementById(`sent-${e.path}`);
+        if (sent) sent.hidden = true;
         first ??= input;
       } else {
         top.push(e.path ? `${e.path}: ${e.message}${e.value ? ` (got ${e.value})` : ""}` : e.message);
@@ -1156,6 +1430,9 @@ class App {
   renderRuns() {
     const body = this.el.runsBody;
     const seen = new Set();
+    const filter = this.el.runsFilter.value;
+    const shown = runsPage(this.runs, filter, this.runsPageIndex);
+    this.runsPageIndex = shown.page;
     this.runs.forEach((info) => {
       seen.add(info.id);
       let row = this.rows.get(info.id);
@@ -1171,11 +1448,25 @@ class App {
         this.rows.delete(id);
       }
     }
-    const order = this.runs.map((r) => this.rows.get(r.id));
-    const inOrder = order.every((row, k) => body.children[k] === row);
-    if (!inOrder) for (const row of order) body.append(row);
-    this.el.runsEmpty.hidden = this.runs.length > 0;
+    // Only the page's rows are in the table; the others keep their row for when they show again.
+    const order = shown.runs.map((r) => this.rows.get(r.id));
+    const inOrder = order.length === body.children.length && order.every((row, k) => body.children[k] === row);
+    if (!inOrder) body.replaceChildren(...order);
+    this.el.runsEmpty.hidden = shown.runs.length > 0;
+    const empty = this.runs.length === 0 ? "No runs yet." : `No run matches “${filter.trim()}”.`;
+    if (this.el.runsEmpty.textContent !== empty) this.el.runsEmpty.textContent = empty;
+    const what = filter.trim() ? `${shown.matching} of ${this.runs.length} runs match` : `${this.runs.length} runs`;
+    const pageText = `page ${shown.page + 1} of ${shown.pages} · ${what}`;
+    if (this.el.runsPage.textContent !== pageText) this.el.runsPage.textContent = pageText;
+    this.el.runsPrev.disabled = shown.page === 0;
+    this.el.runsNext.disabled = shown.page >= shown.pages - 1;
     this.markCurrentRow();
+  }
+
+  /** Moves the run table by `delta` pages. */
+  turnRunsPage(delta) {
+    this.runsPageIndex += delta;
+    this.renderRuns();
   }
 
   createRow(info) {
@@ -1198,12 +1489,18 @@ class App {
     watch.className = "link watch";
     watch.addEventListener("click", () => this.watch(this.runs.find((r) => r.id === info.id) ?? info));
     cell("c-run").append(watch);
+    // The labels show in the narrow layout, where each row is a card without the table's header.
+    const labelled = (cls, label) => {
+      const td = cell(cls);
+      td.dataset.label = label;
+      return td;
+    };
     cell("c-status");
-    cell("num c-e");
-    cell("num c-d");
+    labelled("num c-e", "E (N/m)");
+    labelled("num c-d", "d (mm)");
     cell("c-setup");
-    cell("num c-time");
-    cell("num c-peak");
+    labelled("num c-time", "t (s)");
+    labelled("num c-peak", "peak Δp (Pa)");
     const links = cell("c-files");
     for (const [file, label] of [["log.csv", "log.csv"], ["summary.json", "summary"], ["run.zip", "zip"]]) {
       const a = document.createElement("a");
@@ -1214,6 +1511,13 @@ class App {
       a.setAttribute("aria-label", `${info.id} ${file}`);
       links.append(a);
     }
+    const copy = document.createElement("button");
+    copy.type = "button";
+    copy.className = "link copy";
+    copy.textContent = "edit copy";
+    copy.setAttribute("aria-label", `fill the form with ${info.id}'s settings`);
+    copy.addEventListener("click", () => this.copyToForm(this.runs.find((r) => r.id === info.id) ?? info));
+    links.append(copy);
     const del = document.createElement("button");
     del.type = "button";
     del.className = "link danger";
@@ -1270,6 +1574,32 @@ class App {
       else row.removeAttribute("aria-current");
       this.setOverlayEnabled(row);
     }
+  }
+
+  /** Fills the form with a run's settings (its scene.json), for a new run to edit from there. */
+  async copyToForm(info) {
+    const note = document.getElementById("form-copy-note");
+    const r = await request("GET", `/api/runs/${encodeURIComponent(info.id)}/scene.json`);
+    if (!r.ok || !r.data) {
+      note.textContent = `${info.id}'s settings cannot be read (${r.status || "no answer"}): ${errorText(r.data, "no scene")}`;
+      note.hidden = false;
+      return;
+    }
+    const { values, missing } = formValuesFromScene(r.data, info, this.formFields);
+    this.clearFormErrors();
+    for (const [name, value] of Object.entries(values)) {
+      const input = this.el.form.elements[name];
+      if (!input) continue;
+      input.value = value;
+      // The hints and the preview follow the value as if typed.
+      input.dispatchEvent(new Event(input.tagName === "SELECT" ? "change" : "input", { bubbles: true }));
+    }
+    const kept = missing.length ? ` ${missing.join(", ")}: not in its scene as the form has them, left as they were.` : "";
+    note.textContent = `Filled from ${info.id}'s settings: edit them and press Start for a new run.${kept} ` +
+      "The rest of the scene (channel, fluid, mesh) is the defaults' scene's.";
+    note.hidden = false;
+    this.el.form.scrollIntoView({ block: "nearest" });
+    this.el.form.elements[this.formFields.find((f) => f.type === "number")?.name]?.focus();
   }
 
   async deleteRun(id) {
@@ -1413,8 +1743,10 @@ class App {
       wanted: t?.wanted ?? null,
       shown: this.shownPosition(),
       replayNote: el.replayNote.hidden ? null : el.replayNote.textContent,
-      markers: { dp: this.dpChart.marker, area: this.areaChart.marker },
-      markerPx: { dp: this.dpChart.markerPx, area: this.areaChart.markerPx },
+      markers: { dp: this.dpChart.marker, area: this.areaChart.marker, extra: this.extraChart.marker,
+        taylor: this.taylorChart.marker, tension: this.tensionChart.marker },
+      markerPx: { dp: this.dpChart.markerPx, area: this.areaChart.markerPx, extra: this.extraChart.markerPx,
+        taylor: this.taylorChart.markerPx, tension: this.tensionChart.markerPx },
       fetchesStarted: this.frameFetch.started,
       error: t?.error ?? null,
     };
@@ -1459,6 +1791,16 @@ class App {
           probe: app.view.probeReading(),
           dp: points(app.dpChart.get("current")),
           areaChange: points(app.areaChart.get("current")),
+          extra: points(app.extraChart.get("current")),
+          reference: points(app.dpChart.get("reference")),
+          taylor: points(app.taylorChart.get("current")),
+          tensionMax: points(app.tensionChart.get("current")),
+          tensionMin: points(app.tensionChart.get("min")),
+          extraPeak: app.extraChart.peak ? { ...app.extraChart.peak } : null,
+          extraPeakText: document.getElementById("extra-peak").textContent,
+          areaLog: { on: app.areaChart.log, ticks: [...app.areaChart.yTicks], note: app.el.areaNote.textContent,
+            range: app.areaChart.lastMap?.range ?? null, plot: app.areaChart.lastMap?.plot ?? null },
+          chartLabels: Object.fromEntries(app.charts.map((c) => [c.canvas.id, c.log ? c.options.logYLabel : c.options.yLabel])),
           chartSeries: [...app.dpChart.series.keys()],
           timeline: app.timelineSnapshot(),
           runs: app.runs.map((r) => ({ ...r })),
@@ -1467,6 +1809,14 @@ class App {
       },
       /** CSS px of the channel canvas of a point in mm, and back. */
       toPx: (x, y) => app.view.toPx(x, y),
+      /** CSS px of the form's preview canvas of a point in mm; whether its capsule fits; its note. */
+      preview: () => (app.preview ? { fits: app.preview.fits(), note: app.preview.note.textContent } : null),
+      previewPx: (x, y) => app.preview?.toPx(x, y) ?? null,
+      /** CSS px on a chart's canvas ("dp", "extra", "area", "taylor", "tension") of (t, y), as last drawn. */
+      chartPx(name, t, y) {
+        const chart = { dp: app.dpChart, extra: app.extraChart, area: app.areaChart, taylor: app.taylorChart, tension: app.tensionChart }[name];
+        return chart?.lastMap ? [chart.lastMap.px(t), chart.lastMap.py(y)] : null;
+      },
       toMm: (px, py) => app.view.toMm(px, py),
       /** The mesh and the drawn frame's arrays, as plain arrays, for tests that evaluate the fields themselves. */
       frameData() {

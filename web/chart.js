@@ -20,6 +20,11 @@ export function formatTick(value, step) {
   return value.toFixed(decimals);
 }
 
+/** A power of ten as a log axis labels it: plain for 0.001 to 1000, else "1e-5". */
+export function formatDecade(k) {
+  return k >= -3 && k <= 3 ? String(Number((10 ** k).toPrecision(1))) : `1e${k}`;
+}
+
 /** One line on a chart: x and y in growable Float64Arrays. */
 export class Series {
   constructor({ label, color, dash = [], width = 1.5 }) {
@@ -82,7 +87,9 @@ export class TimeChart {
   /**
    * @param {HTMLCanvasElement} canvas
    * @param {{xLabel: string, yLabel: string, unit: string, legend: HTMLElement, readout: HTMLElement,
-   *          yIncludesZero?: boolean, emptyText?: string}} options
+   *          yIncludesZero?: boolean, emptyText?: string, peak?: {label: HTMLElement}}} options
+   *   `peak`: the highest point of the series "current" is marked with a dot and its value and time, on the
+   *   canvas and in `peak.label`.
    */
   constructor(canvas, options) {
     this.canvas = canvas;
@@ -95,6 +102,10 @@ export class TimeChart {
     this.markerPx = null; // where the marker was last drawn (CSS px from the canvas's left), for tests
     this.pending = false;
     this.legendDirty = true;
+    this.log = false; // a log axis of |y|
+    this.peak = null; // {t, v, px, py} of the marked peak as last drawn
+    this.lastMap = null; // the last draw's data-to-pixel map, for tests: {px(x), py(y)} in CSS px
+    this.yTicks = []; // the y ticks of the last draw, in data units
     new ResizeObserver(() => this.requestDraw()).observe(canvas);
     canvas.addEventListener("pointermove", (e) => this.hover(e));
     canvas.addEventListener("pointerleave", () => {
@@ -141,6 +152,44 @@ export class TimeChart {
     this.requestDraw();
   }
 
+  /**
+   * A log axis of |y|: a point at 0 has no place on it and is left out (a gap in the line), and a negative one is
+   * drawn at its size with a dashed line, so that the sign is not lost. `signCounts()` says how many of each.
+   */
+  setLogScale(on) {
+    if (this.log === Boolean(on)) return;
+    this.log = Boolean(on);
+    this.requestDraw();
+  }
+
+  /** The current series' points below zero, at zero and in all. */
+  signCounts() {
+    const s = this.series.get("current");
+    const counts = { negative: 0, zero: 0, total: 0 };
+    for (let k = 0; k < (s?.length ?? 0); k++) {
+      counts.total += 1;
+      if (s.ys[k] < 0) counts.negative += 1;
+      else if (s.ys[k] === 0) counts.zero += 1;
+    }
+    return counts;
+  }
+
+  /** The y a point is drawn at: itself, or log10 of its size on a log axis (NaN for 0, which has no place). */
+  yOf(v) {
+    if (!this.log) return v;
+    return v !== 0 && Number.isFinite(v) ? Math.log10(Math.abs(v)) : NaN;
+  }
+
+  /** The highest point of the series "current", or null. */
+  findPeak() {
+    const s = this.series.get("current");
+    let best = null;
+    for (let k = 0; k < (s?.length ?? 0); k++) {
+      if (Number.isFinite(s.ys[k]) && (best === null || s.ys[k] > best.v)) best = { t: s.xs[k], v: s.ys[k] };
+    }
+    return best;
+  }
+
   requestDraw() {
     if (this.pending) return;
     this.pending = true;
@@ -164,9 +213,18 @@ export class TimeChart {
     for (const s of this.series.values()) {
       for (let k = 0; k < s.length; k++) {
         if (s.xs[k] > this.xMax) break;
-        lo = Math.min(lo, s.ys[k]);
-        hi = Math.max(hi, s.ys[k]);
+        const y = this.yOf(s.ys[k]);
+        if (!Number.isFinite(y)) continue;
+        lo = Math.min(lo, y);
+        hi = Math.max(hi, y);
       }
+    }
+    if (this.log) {
+      // Whole decades, so that the ticks are powers of ten; 0.001 to 1 before any point.
+      if (!Number.isFinite(lo)) return [-3, 0];
+      lo = Math.floor(lo + 1e-9);
+      hi = Math.max(Math.ceil(hi - 1e-9), lo + 1);
+      return [lo, hi];
     }
     if (this.options.yIncludesZero || !Number.isFinite(lo)) {
       lo = Math.min(Number.isFinite(lo) ? lo : 0, 0);
@@ -215,7 +273,9 @@ export class TimeChart {
     ctx.strokeStyle = grid;
     ctx.fillStyle = ink;
     const xt = niceTicks(0, this.xMax, Math.max(2, Math.floor(w / 80)));
-    const yt = niceTicks(y0, y1, Math.max(2, Math.floor(h / 45)));
+    const yt = this.log ? this.decadeTicks(y0, y1, Math.max(2, Math.floor(h / 30))) : niceTicks(y0, y1, Math.max(2, Math.floor(h / 45)));
+    this.yTicks = this.log ? yt.ticks.map((k) => 10 ** k) : [...yt.ticks];
+    this.lastMap = { px, py: (y) => py(this.yOf(y)), range: [y0, y1], plot: { left: MARGIN.left, top: MARGIN.top, w, h } };
     ctx.textAlign = "center";
     ctx.textBaseline = "top";
     for (const t of xt.ticks) {
@@ -235,7 +295,7 @@ export class TimeChart {
       ctx.moveTo(MARGIN.left, y);
       ctx.lineTo(MARGIN.left + w, y);
       ctx.stroke();
-      ctx.fillText(formatTick(t, yt.step), MARGIN.left - 6, y);
+      ctx.fillText(this.log ? formatDecade(t) : formatTick(t, yt.step), MARGIN.left - 6, y);
     }
     ctx.strokeStyle = ink;
     ctx.strokeRect(MARGIN.left + 0.5, MARGIN.top + 0.5, w, h);
@@ -248,7 +308,7 @@ export class TimeChart {
     ctx.translate(14, MARGIN.top + h / 2);
     ctx.rotate(-Math.PI / 2);
     ctx.textBaseline = "middle";
-    ctx.fillText(this.options.yLabel, 0, 0);
+    ctx.fillText(this.log ? this.options.logYLabel ?? this.options.yLabel : this.options.yLabel, 0, 0);
     ctx.restore();
 
     // Series, clipped to the plot, in reverse order of insertion: the current run (added first) is drawn last,
@@ -262,18 +322,10 @@ export class TimeChart {
       if (s.length === 0) continue;
       ctx.strokeStyle = s.color;
       ctx.lineWidth = s.width;
-      ctx.setLineDash(s.dash);
-      ctx.beginPath();
-      for (let k = 0; k < s.length; k++) {
-        const x = px(s.xs[k]);
-        const y = py(s.ys[k]);
-        if (k === 0) ctx.moveTo(x, y);
-        else ctx.lineTo(x, y);
-      }
-      ctx.stroke();
-      if (s.length === 1) {
+      this.drawLine(s, px, py);
+      if (s.length === 1 && Number.isFinite(this.yOf(s.ys[0]))) {
         ctx.fillStyle = s.color;
-        ctx.fillRect(px(s.xs[0]) - 2, py(s.ys[0]) - 2, 4, 4);
+        ctx.fillRect(px(s.xs[0]) - 2, py(this.yOf(s.ys[0])) - 2, 4, 4);
       }
     }
     ctx.setLineDash([]);
@@ -284,6 +336,9 @@ export class TimeChart {
       ctx.textBaseline = "middle";
       ctx.fillText(this.options.emptyText, MARGIN.left + w / 2, MARGIN.top + h / 2);
     }
+
+    this.peak = null;
+    if (this.options.peak) this.drawPeak(ctx, px, py, w, h, font);
 
     // The shown frame's time: solid, in the axes' ink, with a small tab on top, so that it is told apart from
     // the dashed hover line and never taken for a series.
@@ -319,6 +374,78 @@ export class TimeChart {
     this.drawLegend();
   }
 
+  /** The decades in [lo, hi] (whole numbers), every one or every few so that about `count` show. */
+  decadeTicks(lo, hi, count) {
+    const step = Math.max(1, Math.ceil((hi - lo) / count));
+    const ticks = [];
+    for (let k = lo; k <= hi; k += step) ticks.push(k);
+    return { step, ticks };
+  }
+
+  /**
+   * One series' line. A point with no place on the axis (0 on a log axis) breaks it; on a log axis the stretches
+   * of negative values are dashed.
+   */
+  drawLine(s, px, py) {
+    const { ctx } = this;
+    let open = false;
+    let negative = false;
+    const stroke = () => {
+      if (open) ctx.stroke();
+      open = false;
+    };
+    for (let k = 0; k < s.length; k++) {
+      const y = this.yOf(s.ys[k]);
+      if (!Number.isFinite(y)) {
+        stroke();
+        continue;
+      }
+      const x = px(s.xs[k]);
+      const neg = this.log && s.ys[k] < 0;
+      if (open && neg !== negative) {
+        ctx.lineTo(x, py(y));
+        stroke();
+      }
+      if (!open) {
+        ctx.setLineDash(neg ? [4, 3] : s.dash);
+        ctx.beginPath();
+        ctx.moveTo(x, py(y));
+        open = true;
+        negative = neg;
+      } else ctx.lineTo(x, py(y));
+    }
+    stroke();
+  }
+
+  /** The peak of the series "current": a dot with a white ring and its value and time beside it. */
+  drawPeak(ctx, px, py, w, h, font) {
+    const s = this.series.get("current");
+    const peak = this.findPeak();
+    const text = peak ? `peak ${peak.v.toPrecision(3)} ${this.options.unit} at t = ${peak.t.toFixed(3)} s` : "";
+    const out = this.options.peak.label;
+    if (out && out.textContent !== text) out.textContent = text;
+    if (!peak || !Number.isFinite(this.yOf(peak.v))) return;
+    const x = px(peak.t);
+    const y = py(this.yOf(peak.v));
+    ctx.setLineDash([]);
+    ctx.beginPath();
+    ctx.arc(x, y, 4.5, 0, 2 * Math.PI);
+    ctx.fillStyle = s.color;
+    ctx.fill();
+    ctx.lineWidth = 1.5;
+    ctx.strokeStyle = "#fff";
+    ctx.stroke();
+    // The label on the side with room, kept inside the plot.
+    ctx.font = font;
+    ctx.fillStyle = s.color;
+    const right = x < MARGIN.left + w / 2;
+    ctx.textAlign = right ? "left" : "right";
+    ctx.textBaseline = "middle";
+    const ly = Math.min(Math.max(y, MARGIN.top + 10), MARGIN.top + h - 10);
+    ctx.fillText(text, x + (right ? 9 : -9), ly);
+    this.peak = { t: peak.t, v: peak.v, px: x, py: y };
+  }
+
   /**
    * The legend is HTML (legible, selectable); its values follow the hover line, else the marker, else the
    * latest points.
@@ -351,7 +478,7 @@ export class TimeChart {
       if (this.hoverX !== null) v = s.valueAt(this.hoverX);
       else if (this.marker !== null) v = s.valueAt(this.marker);
       else if (s.length > 0 && li.dataset.key === "current") v = s.ys[s.length - 1];
-      li.querySelector(".value").textContent = v === null ? "" : `${Math.abs(v) < 5e-7 ? "0" : v.toPrecision(4)} ${unit}`;
+      li.querySelector(".value").textContent = v === null || !Number.isFinite(v) ? "" : `${Math.abs(v) < 5e-7 ? "0" : v.toPrecision(4)} ${unit}`;
     }
     const at = this.hoverX ?? this.marker;
     const text = at === null ? "" : `${this.hoverX === null ? "▾ " : ""}t = ${at.toFixed(3)} s`;

@@ -8,9 +8,9 @@
 // are scaled by the 98th percentile of the speed over the same nodes.
 //
 // Modes: "frame" (this frame's percentiles), "run" (the widest of them over the frames this page has received
-// of the run) and "typed" (a range the user typed; the arrows then keep the frame's scale). "frame" and "typed"
-// depend on the frame alone, so a frame looks the same watched live and replayed; "run" depends on how many
-// frames the page saw, and says so.
+// of the run, and for a finished run over all its kept frames too, read in one pass) and "typed" (a range the
+// user typed; the arrows then keep the frame's scale). "frame" and "typed" depend on the frame alone, so a frame
+// looks the same watched live and replayed; "run" depends on how many frames the page saw, and says so.
 //
 // Each field the channel can show (pressure, speed, vorticity) has its own Scales: its own run-wide range and its
 // own typed range, in its own unit. The vorticity's range is symmetric about 0 (the 98th percentile of |omega|),
@@ -152,6 +152,22 @@ export function formatScaleValue(v) {
   return String(r === 0 ? 0 : r);
 }
 
+/**
+ * `widest` widened by a frame's statistics `stats` in each of `regions` (a region's missing statistics leave it
+ * as it was): the lowest lo, the highest hi and speed.
+ */
+export function widenStats(widest, stats, regions = ["fluid", "all"]) {
+  const out = { ...widest };
+  const widen = (a, b, pick) => (a === null || a === undefined ? b : b === null || b === undefined ? a : pick(a, b));
+  for (const region of regions) {
+    const s = stats?.[region];
+    if (!s) continue;
+    const w = out[region] ?? { lo: null, hi: null, speed: null };
+    out[region] = { lo: widen(w.lo, s.lo, Math.min), hi: widen(w.hi, s.hi, Math.max), speed: widen(w.speed, s.speed, Math.max) };
+  }
+  return out;
+}
+
 /** The mode, the typed range and the widest robust statistics over the frames received of the watched run. */
 export class Scales {
   /** @param {string} [quantiles] the words for how the robust range is taken, "2–98 %" unless told */
@@ -166,20 +182,35 @@ export class Scales {
   reset() {
     this.widest = { fluid: null, all: null };
     this.frames = 0;
+    this.pass = null; // {widest, frames} over all the run's kept frames, once read
+    this.passProgress = null; // [read, total] while they are read
   }
 
   /** Adds a frame's statistics (both regions) to the run's widest. */
   add(stats) {
     if (!stats) return;
     this.frames += 1;
-    for (const region of ["fluid", "all"]) {
-      const s = stats[region];
-      const w = this.widest[region] ?? { lo: null, hi: null, speed: null };
-      const widen = (a, b, pick) => (a === null ? b : b === null ? a : pick(a, b));
-      this.widest[region] = {
-        lo: widen(w.lo, s.lo, Math.min), hi: widen(w.hi, s.hi, Math.max), speed: widen(w.speed, s.speed, Math.max),
-      };
+    this.widest = widenStats(this.widest, stats);
+  }
+
+  /**
+   * The statistics of every kept frame of a finished run (one entry per frame, null for a frame without this
+   * field), or null to forget them: "fixed for the run" then spans them as well as the frames received.
+   */
+  setPass(list) {
+    this.passProgress = null;
+    if (!list) {
+      this.pass = null;
+      return;
     }
+    let widest = { fluid: null, all: null };
+    for (const stats of list) if (stats) widest = widenStats(widest, stats);
+    this.pass = { widest, frames: list.length };
+  }
+
+  /** How far the pass over the kept frames has got, [read, total], or null. */
+  setPassProgress(progress) {
+    this.passProgress = progress;
   }
 
   /**
@@ -190,8 +221,11 @@ export class Scales {
   resolve(stats, region) {
     const where = REGION_WORDS[region] ?? REGION_WORDS.all;
     const frame = stats?.[region] ?? null;
-    const widest = this.widest[region];
-    const over = `over the ${this.frames} frame${this.frames === 1 ? "" : "s"} received`;
+    const widest = this.pass ? widenStats({ [region]: this.widest[region] }, { [region]: this.pass.widest[region] ?? null }, [region])[region]
+      : this.widest[region];
+    let over = `over the ${this.frames} frame${this.frames === 1 ? "" : "s"} received`;
+    if (this.pass) over += ` and all ${this.pass.frames} kept frames of the run`;
+    else if (this.passProgress) over += ` (reading the run's kept frames: ${this.passProgress[0]} of ${this.passProgress[1]})`;
     const useRun = this.mode === "run" && widest !== null;
     let raw = null;
     let rangeSource = "";

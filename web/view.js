@@ -259,6 +259,32 @@ export class ChannelView {
     this.requestDraw();
   }
 
+  /** A frame's statistics per field, as `fieldStats` gives the shown frame's, without showing it. */
+  statsOfFrame(frame) {
+    const shown = this.frame;
+    this.frame = frame;
+    try {
+      return this.fieldStats();
+    } finally {
+      this.frame = shown;
+    }
+  }
+
+  /**
+   * The statistics of all the run's kept frames (one entry per frame, from `statsOfFrame`), so that "fixed for
+   * the run" spans them; null forgets them. `progress` [read, total] says how far the reading has got meanwhile.
+   */
+  setRunPass(list, progress = null) {
+    for (const [k, s] of Object.entries(this.scalesByField)) {
+      if (list) s.setPass(list.map((stats) => stats?.[k] ?? null));
+      else {
+        s.setPass(null);
+        s.setPassProgress(progress);
+      }
+    }
+    this.requestDraw();
+  }
+
   /**
    * What the pixels and the probe need of the frame: its capsules (outline, bounding box, p_c, tensions), the
    * elements' pressures when they can be used (one triple per element of the mesh and p_c of every capsule

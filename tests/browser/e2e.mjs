@@ -3,8 +3,10 @@
 //   node tests/browser/e2e.mjs URL OUTDIR [--allow-static-membrane]
 //
 // Against `capflow serve` (tests/browser.rs starts it) or the mock (mock-server.mjs). It opens the page, checks
-// that the form is the one GET /api/defaults describes (every field, its default, limits and choices), that a
-// modulus below the limit the answer gives is answered beside its field, sets E and d, starts a short run, waits until the membrane has
+// that the form is the one GET /api/defaults describes (every field, its default, limits and choices), its hints,
+// errors and preview (form.mjs: limits and defaults beside each number, three errors at once, the geometry drawn
+// to scale), that a modulus below the limit the answer gives is answered beside its field, sets E and d, starts a
+// short run, waits until the membrane has
 // moved and the dp chart has at least 20 points, pauses (status paused, time frozen), lets a page of another origin
 // try to create, stop, resume and delete runs, open the stream and read the run list (attacker.mjs: the server
 // must refuse all of it and the browser must keep every answer from that page), resumes (time advances),
@@ -14,7 +16,10 @@
 // probe), checks the timeline of the run's kept frames while paused and once ended (timeline.mjs: the slider
 // against GET /api/runs/{id}/frames, a middle frame shown, the charts' markers, play to the last frame), checks
 // the fields on the last kept frame (fields.mjs: the pressure's jump exactly at the membrane, speed and vorticity,
-// the membrane coloured by tension, the centroid trail), and saves OUTDIR/page.png. The page's pure scale functions are checked first. A blank or broken page
+// the membrane coloured by tension, the centroid trail), checks the charts against log.csv (charts.mjs: the extra
+// dp over the no-capsule flow and its peak, the Taylor deformation, the tensions, the log axis of the area change)
+// and the run table (runs.mjs: edit copy, the queue's places, pages, the filter, links with back and forward, long
+// names at 1280 and 420 px, the form first at 420 px), and saves OUTDIR/page.png. The page's pure scale functions are checked first. A blank or broken page
 // fails it: the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and
 // there must be no console error, page error, failed request or HTTP error response.
 //
@@ -30,6 +35,9 @@ import { attackerProbes } from "./attacker.mjs";
 import { scaleChecks, scaleUnitChecks } from "./scales.mjs";
 import { pausedTimelineChecks, timelineChecks } from "./timeline.mjs";
 import { fieldChecks } from "./fields.mjs";
+import { chartChecks } from "./charts.mjs";
+import { formChecks } from "./form.mjs";
+import { runsChecks } from "./runs.mjs";
 
 const args = process.argv.slice(2);
 const allowStaticMembrane = args.includes("--allow-static-membrane");
@@ -199,6 +207,8 @@ async function main() {
     const endTime = spec("end_time_s");
     check(END_TIME_S > endTime.min && END_TIME_S <= endTime.max, `E2E_END_TIME_S = ${END_TIME_S} s is outside the server's limits`);
     log(`the form has the ${defaults.fields.length} fields of GET /api/defaults, with their defaults and limits`);
+    // The hints of limits and defaults, all errors at once beside their fields, the geometry's preview (form.mjs).
+    await formChecks({ page, snap, check, log, waitFor, api, defaults });
 
     // A decimal comma is refused beside its field, whatever the browser's locale, and no run starts: a number
     // input had read "0,05" as 5. As it is typed, the field says what it would send.
@@ -413,6 +423,14 @@ async function main() {
     // The fields drawn on the last kept frame: the Laplace jump at the membrane, the field select, the vorticity's
     // diverging map, the membrane by tension and the centroid trail (fields.mjs says what is checked).
     await fieldChecks({ page, snap, check, log, waitFor });
+
+    // The charts against log.csv and the no-capsule flow: the extra dp and its peak, the Taylor deformation, the
+    // tensions, the area change on a log axis (charts.mjs says what is checked).
+    await chartChecks({ page, snap, check, log, waitFor, csv, api, ramp: info.ramp });
+
+    // The run table and links: edit copy, the queue's places, pages, the filter, #/runs/ID with back and forward,
+    // long names at 1280 and 420 px, the form first at 420 px (runs.mjs says what is checked).
+    await runsChecks({ page, snap, check, log, waitFor, api, baseUrl, runId, context });
 
     await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: path.join(outDir, "page.png"), fullPage: true });

@@ -352,6 +352,7 @@ class Run {
     this.name = name || `E = ${params.modulus_n_per_m} N/m, d = ${params.diameter_mm} mm, ${params.ramp} ramp, ` +
       `${params.preset ?? params.resolution} mesh, ${params.end_time_s} s`;
     this.params = params;
+    this.sceneName = name || ""; // as the server's scene.json: the name given, empty for an unnamed run
     this.status = "queued";
     this.reason = null;
     this.created = Date.now() / 1000;
@@ -373,16 +374,17 @@ class Run {
       created_unix_s: this.created, time_s: this.sim.time, end_time_s: this.params.end_time_s,
       steps: this.sim.step, peak_pressure_drop_pa: this.peak.dp, peak_time_s: this.peak.time, reason: this.reason,
       modulus_n_per_m: this.params.modulus_n_per_m, diameter_mm: this.params.diameter_mm,
-      ramp: this.params.ramp, resolution: this.params.resolution,
+      ramp: this.params.ramp, resolution: this.params.resolution, preset: this.params.preset ?? null,
     };
   }
 
   scene() {
     return {
-      version: 1, name: this.name, description: "mock scene",
+      version: 1, name: this.sceneName, description: "mock scene",
       channel: { height_mm: 1, length_mm: 4.5, constriction_ratio: 0.43, throat: { shape: "cosine", centre_mm: 1.5, length_mm: 1 } },
       inflow: { flow_rate_mm2_per_s: FLOW_RATE_MM2_PER_S, ramp: { kind: this.params.ramp, time_s: RAMP_TIME_S } },
-      numerics: { mesh: { resolution: this.params.resolution ?? "paper", refinement: 1 }, end_time_s: this.params.end_time_s },
+      numerics: { mesh: { resolution: this.params.resolution ?? "paper", refinement: 1 }, end_time_s: this.params.end_time_s,
+        coupling: this.params.coupling ?? "implicit" },
       capsules: [{ shape: { kind: "circle", diameter_mm: this.params.diameter_mm }, centre_mm: [0.45, 0],
         membrane: { law: "paper", modulus_n_per_m: this.params.modulus_n_per_m } }],
     };
@@ -792,6 +794,7 @@ const STATIC_FILES = {
   "/view.js": ["view.js", "text/javascript; charset=utf-8"],
   "/chart.js": ["chart.js", "text/javascript; charset=utf-8"],
   "/scale.js": ["scale.js", "text/javascript; charset=utf-8"],
+  "/preview.js": ["preview.js", "text/javascript; charset=utf-8"],
   "/style.css": ["style.css", "text/css; charset=utf-8"],
 };
 

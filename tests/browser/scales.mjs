@@ -11,7 +11,10 @@
 // are left out); "fixed for the run" holds a range at least as wide as the frame's and says over how many frames;
 // a typed min and max show in the label as typed, "0,5", "abc" and min >= max are refused with a visible message
 // and the scale keeps the last range applied; the same frame re-opened (the run watched again from the run list,
-// the page then has its last frame only) is drawn pixel for pixel as it was live, per frame and typed; and with
+// the page then has its last frame only) is drawn pixel for pixel as it was live, per frame and typed, and its
+// "fixed for the run" then spans all its kept frames (read in a pass over GET /frames: the range is the widest
+// 2-98 % of the fluid over every kept frame, fetched and decoded in the page here, and wider than the one frame
+// received); and with
 // a typed range, the canvas's colour under the probe is the colour map's colour for the probe's pressure, and the
 // end colours for a range below and above it.
 
@@ -227,7 +230,39 @@ export async function scaleChecks({ page, snap, check, log, waitFor, runId }) {
   const replayedRun = await labelSays(/over the \d+ frames? received/, "the run's label after re-opening");
   check(replayedRun.frames === again.framesReceived, `the run's scale is over ${replayedRun.frames} frames, the page has ${again.framesReceived}`);
   log(`re-opened at step ${again.step}: per frame and typed drawn pixel for pixel as live (${frameDigest}); ` +
-    `fixed for the run is now over ${replayedRun.frames} frame(s)`);
+    `fixed for the run is over ${replayedRun.frames} frame(s) received`);
+
+  // The finished run's "fixed for the run" then spans all its kept frames, read in a pass over them: its range
+  // is the widest 2-98 % of the fluid over every frame GET /frames lists, each fetched and decoded here.
+  const expected = await page.evaluate(async (id) => {
+    const { decodeFrame } = await import("/app.js");
+    const { frameStats } = await import("/scale.js");
+    const { nodes } = window.capflow.frameData();
+    const list = (await (await fetch(`/api/runs/${id}/frames`)).json()).frames;
+    let lo = Infinity;
+    let hi = -Infinity;
+    for (const entry of list) {
+      const frame = decodeFrame(await (await fetch(`/api/runs/${id}/frames/${entry.index}`)).arrayBuffer());
+      const outlines = [];
+      for (let i = 1; frame.arrays[`capsule${i}_mm`]; i++) outlines.push(frame.arrays[`capsule${i}_mm`]);
+      const st = frameStats(nodes, frame.arrays, outlines)?.fluid;
+      if (st?.lo === null || st?.lo === undefined) continue;
+      lo = Math.min(lo, st.lo);
+      hi = Math.max(hi, st.hi);
+    }
+    return { n: list.length, lo, hi };
+  }, runId);
+  const passed = await waitFor("the pass over the kept frames", async () => {
+    await drawn(page);
+    const s = await scaleOf();
+    return new RegExp(`and all ${expected.n} kept frames of the run`).test(s.label) ? s : null;
+  }, 30000, async () => JSON.stringify(await scaleOf()));
+  const close = (a, b) => Math.abs(a - b) <= 1e-9 * Math.max(1, Math.abs(b));
+  check(close(passed.range[0], expected.lo) && close(passed.range[1], expected.hi),
+    `fixed for the run over all kept frames is ${passed.range}, the kept frames' widest is ${expected.lo} to ${expected.hi} Pa`);
+  check(passed.range[0] < replayedRun.range[0] || passed.range[1] > replayedRun.range[1],
+    `the pass over ${expected.n} kept frames did not widen the range ${replayedRun.range} of the frame received`);
+  log(`fixed for the run after the pass: ${passed.label}`);
 
   // The colour under the probe, with a typed range and no arrows over it: the colour map's at the probe's p.
   await page.locator("#opt-arrows").uncheck();

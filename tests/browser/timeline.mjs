@@ -170,11 +170,12 @@ export async function timelineChecks({ page, snap, check, log, waitFor, runId, a
   if (Number.isFinite(cap?.area_change_pct)) check(await big("#big-area") === fmt(cap.area_change_pct, 3), "the big area is not the frame's");
   check(mid.replayNote && mid.replayNote.includes(`frame ${m + 1} of ${n}`), `the replay note is ${JSON.stringify(mid.replayNote)}`);
   check(/replaying kept frame/.test(s.statusLine), `the status line does not say it replays: "${s.statusLine}"`);
-  // Both charts mark that time, and the line is drawn where the marker says.
-  check(mid.markers.dp === expected.time_s && mid.markers.area === expected.time_s,
+  // Every chart marks that time, and the line is drawn where the marker says.
+  const charts = ["dp", "extra", "area", "taylor", "tension"];
+  check(charts.every((key) => mid.markers[key] === expected.time_s),
     `the charts' markers are at ${JSON.stringify(mid.markers)}, not ${expected.time_s} s`);
   await page.waitForTimeout(100);
-  for (const [sel, key] of [["#dp-chart", "dp"], ["#area-chart", "area"]]) {
+  for (const [sel, key] of charts.map((key) => [`#${key}-chart`, key])) {
     const px = (await timeline(snap)).markerPx[key];
     check(Number.isFinite(px), `the ${key} chart's marker is not drawn`);
     const ink = await page.evaluate(([selector, x]) => {
