@@ -241,6 +241,9 @@ pub struct RenderArgs {
     /// Colour the membranes by their segments' tension (N/m), with a second colour bar.
     #[arg(long)]
     pub tension: bool,
+    /// Each picture on its own frame's 2-98 % range and arrow scale, instead of one scale for all of them.
+    #[arg(long, conflicts_with = "range")]
+    pub per_frame_scale: bool,
     /// No velocity arrows.
     #[arg(long)]
     pub no_arrows: bool,

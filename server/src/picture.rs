@@ -111,8 +111,8 @@ impl KeptFrames {
 }
 
 /// A filmstrip: the kept frames nearest to `times_s`, one above the other, drawn on one colour range and one
-/// arrow scale (the widest of the frames' own, unless `style` gives them) so that the panels compare. Returns
-/// the picture and the times of the frames drawn.
+/// arrow scale when `shared` (the widest of the frames' own, unless `style` gives them) so that the panels
+/// compare, or each on its own. Returns the picture and the times of the frames drawn.
 ///
 /// # Errors
 /// No kept frames, a frame that cannot be read, or the renderer's error.
@@ -121,13 +121,14 @@ pub fn filmstrip(
     kept: &KeptFrames,
     times_s: &[f64],
     style: &Style,
+    shared: bool,
 ) -> Result<(Image, Vec<f64>), String> {
     let mut frames = Vec::with_capacity(times_s.len());
     for &t in times_s {
         let index = kept.nearest(t).ok_or_else(|| format!("{} keeps no frames", kept.dir.display()))?;
         frames.push(kept.frame(index)?);
     }
-    let style = shared_scales(&kept.mesh, &frames, style);
+    let style = if shared { shared_scales(&kept.mesh, &frames, style) } else { style.clone() };
     let mut panels = Vec::with_capacity(frames.len());
     for f in &frames {
         panels.push(renderer.render(&kept.mesh, f, &style).map_err(|e| e.to_string())?.image);

@@ -82,7 +82,8 @@ pub fn render(args: RenderArgs) -> anyhow::Result<ExitCode> {
             let times = if args.times.is_empty() { vec![last.time_s] } else { args.times.clone() };
             let out = args.out.clone().unwrap_or_else(|| args.dir.join("filmstrip.png"));
             let start = Instant::now();
-            let (image, drawn) = picture::filmstrip(&renderer, &kept, &times, &style).map_err(anyhow::Error::msg)?;
+            let (image, drawn) = picture::filmstrip(&renderer, &kept, &times, &style, !args.per_frame_scale)
+                .map_err(anyhow::Error::msg)?;
             std::fs::write(&out, image.png()?).with_context(|| format!("cannot write {}", out.display()))?;
             let shown: Vec<String> = drawn.iter().map(|t| format!("{t:.4}")).collect();
             println!(
@@ -119,7 +120,7 @@ fn sequence(
     let mut indices: Vec<usize> = (0..count).filter_map(|k| kept.nearest(k as f64 * dt)).collect();
     indices.dedup();
     let frames = indices.iter().map(|&i| kept.frame(i)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
-    let style = picture::shared_scales(&kept.mesh, &frames, style);
+    let style = if args.per_frame_scale { style.clone() } else { picture::shared_scales(&kept.mesh, &frames, style) };
     for (k, f) in frames.iter().enumerate() {
         let image = renderer.render(&kept.mesh, f, &style)?.image;
         let path = out.join(format!("frame-{k:05}.png"));

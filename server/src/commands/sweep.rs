@@ -234,7 +234,7 @@ fn filmstrips(data: &[results::CaseData], out: &Path) -> String {
         times.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
         let style = capflow_render::Style { width_px: FILMSTRIP_WIDTH_PX, ..Default::default() };
         let file = dir.join(format!("{}.png", d.name));
-        let drawn = filmstrip(&renderer, &kept, &times, &style)
+        let drawn = filmstrip(&renderer, &kept, &times, &style, true)
             .and_then(|(image, shown)| Ok((image.png().map_err(|e| e.to_string())?, shown)))
             .and_then(|(png, shown)| std::fs::write(&file, png).map(|_| shown).map_err(|e| e.to_string()));
         match drawn {
