@@ -531,6 +531,11 @@ async fn defaults_are_c4s_values_and_their_upper_limits_are_enforced() {
     }
     assert_eq!(d["base"]["scene"], c4["name"]);
     assert_eq!(d["base"]["flow_rate_mm2_per_s"], c4["inflow"]["flow_rate_mm2_per_s"]);
+    // The geometry the form's preview draws.
+    assert_eq!(d["base"]["length_mm"], c4["channel"]["length_mm"]);
+    assert_eq!(d["base"]["throat_centre_mm"], c4["channel"]["throat"]["centre_mm"]);
+    assert_eq!(d["base"]["throat_length_mm"], c4["channel"]["throat"]["length_mm"]);
+    assert_eq!(d["base"]["capsule_centre_mm"], c4["capsules"][0]["centre_mm"]);
 
     let mut limited = Vec::new();
     for f in fields {

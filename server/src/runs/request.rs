@@ -133,6 +133,14 @@ pub struct Base {
     pub height_mm: f64,
     /// Narrowest gap of the throat, alpha H (mm).
     pub throat_gap_mm: f64,
+    /// Channel length L (mm).
+    pub length_mm: f64,
+    /// Where the throat is narrowest, along the channel (mm).
+    pub throat_centre_mm: f64,
+    /// Length of the throat (mm).
+    pub throat_length_mm: f64,
+    /// Where the capsule starts: its centre (mm).
+    pub capsule_centre_mm: [f64; 2],
     /// Flow rate per unit depth q (mm²/s), when the scene gives it so.
     pub flow_rate_mm2_per_s: Option<f64>,
     /// Fluid density (kg/m³).
@@ -310,6 +318,10 @@ pub fn defaults() -> Result<Defaults, ApiError> {
         scene: c4.name.clone(),
         height_mm: c4.channel.height_mm,
         throat_gap_mm: c4.channel.constriction_ratio * c4.channel.height_mm,
+        length_mm: c4.channel.length_mm,
+        throat_centre_mm: c4.channel.throat.centre_mm,
+        throat_length_mm: c4.channel.throat.length_mm,
+        capsule_centre_mm: c4.capsules.first().map_or([0.0, 0.0], |c| c.centre_mm),
         flow_rate_mm2_per_s: c4.inflow.flow_rate_mm2_per_s,
         density_kg_per_m3: c4.fluid.density_kg_per_m3,
         viscosity_pa_s: c4.fluid.viscosity_pa_s,
