@@ -59,6 +59,9 @@ pub enum StudyCommand {
         /// Cases run at once, each on one core. Default: the number of cores.
         #[arg(long, short)]
         jobs: Option<usize>,
+        /// Where the cases run, and Slurm's options (as for `capflow sweep`).
+        #[command(flatten)]
+        cluster: ClusterArgs,
     },
     /// What the peak dp's accuracy costs: ladders of the time step, the membrane's point spacing, the uniform
     /// mesh and the mesh graded towards the walls
@@ -268,4 +271,48 @@ pub struct SweepArgs {
     /// Do not run: rebuild results.md, results.csv and the figures from the run folders already in the folder.
     #[arg(long)]
     pub report_only: bool,
+    /// Where the cases run, and Slurm's options.
+    #[command(flatten)]
+    pub cluster: ClusterArgs,
+}
+
+/// Where a sweep's cases run.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Scheduler {
+    /// This machine's cores (`--jobs` at once).
+    #[default]
+    Local,
+    /// A Slurm cluster: one job array, one task per case, each a `capflow run` into the sweep folder.
+    Slurm,
+}
+
+/// A sweep on a cluster: the scheduler, the job's requests, and following the cases.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ClusterArgs {
+    /// Where the cases run: `local` (here) or `slurm` (writes DIR/slurm/sweep.sbatch, a job array).
+    #[arg(long, value_enum, default_value = "local")]
+    pub scheduler: Scheduler,
+    /// With --scheduler slurm: submit the script with sbatch and print the job id (without it the script is
+    /// only written).
+    #[arg(long)]
+    pub submit: bool,
+    /// With --scheduler slurm: the partition to run in (default: the cluster's default).
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// With --scheduler slurm: each task's time limit, in Slurm's format (minutes, HH:MM:SS, D-HH:MM:SS).
+    /// Default: three times the longest case's expected time (its steps at the cost `capflow bench capsule`
+    /// measured, scaled to its mesh) and ten minutes more.
+    #[arg(long, value_name = "T")]
+    pub time_limit: Option<String>,
+    /// With --scheduler slurm: each task's memory, in Slurm's format (e.g. 4G). Default: twice the largest case's
+    /// expected peak, at least 1000M.
+    #[arg(long, value_name = "M")]
+    pub memory: Option<String>,
+    /// Run nothing: list each case as pending, running, completed, failed or missing, from its run folder and
+    /// from squeue/sacct where they are installed.
+    #[arg(long, conflicts_with_all = ["submit", "resume"])]
+    pub status: bool,
+    /// With --scheduler slurm: resubmit only the failed and missing cases (one new job array).
+    #[arg(long)]
+    pub resume: bool,
 }

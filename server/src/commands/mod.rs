@@ -22,14 +22,14 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Sweep(args)) => sweep::sweep(args),
         Some(Command::Render(args)) => render::render(args),
         Some(Command::Check { scene }) => check(&scene),
-        Some(Command::Study { what: StudyCommand::Stability { quick, out, jobs } }) => {
+        Some(Command::Study { what: StudyCommand::Stability { quick, out, jobs, cluster } }) => {
             let sweep = find_asset(Path::new("assets/sweeps/stability.json"))?;
             let out = out.or_else(|| Some(Path::new("runs").join("study-stability")));
             // The quick study stops every case at 0.5 s, past C4's peak at the throat (0.365 s).
             let end_time_s = quick.then_some(0.5);
             // A study reports the cases that fail (that is what it is for): exit code 3, a case that did not
             // complete, is success here; a bad sweep file or an I/O error is not.
-            let code = sweep::sweep(SweepArgs { sweep, out, jobs, end_time_s, report_only: false })?;
+            let code = sweep::sweep(SweepArgs { sweep, out, jobs, end_time_s, report_only: false, cluster })?;
             Ok(if code == ExitCode::from(3) { ExitCode::SUCCESS } else { code })
         }
         Some(Command::Study { what: StudyCommand::Accuracy { case, quick, end_time_s, out, jobs, report_only } }) => {

@@ -12,8 +12,9 @@
 mod file;
 pub(super) mod plot;
 pub(crate) mod results;
+mod slurm;
 
-use crate::cli::SweepArgs;
+use crate::cli::{Scheduler, SweepArgs};
 use anyhow::Context;
 use capflow_server::runs::history::FrameKeeper;
 use capflow_solver::output::RunFolder;
@@ -43,6 +44,23 @@ pub fn sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("sweep-{}", sweep.name)));
+    let cluster = &args.cluster;
+    if cluster.status {
+        return Ok(slurm::print_status(&sweep, &out));
+    }
+    if cluster.scheduler == Scheduler::Slurm && !args.report_only {
+        let indices: Vec<usize> =
+            if cluster.resume { slurm::to_resume(&sweep, &out) } else { (0..sweep.cases.len()).collect() };
+        if indices.is_empty() {
+            outln!("nothing to resubmit: every case has completed or is pending or running (--status lists them)");
+            return Ok(ExitCode::SUCCESS);
+        }
+        return slurm::hand_over(&sweep, &out, &indices, cluster, cluster.submit || cluster.resume);
+    }
+    if cluster.resume || cluster.submit {
+        eprintln!("error: --resume and --submit hand cases to Slurm: add --scheduler slurm");
+        return Ok(ExitCode::from(2));
+    }
     let timing = if args.report_only {
         anyhow::ensure!(out.is_dir(), "--report-only: there is no sweep folder {} to report on", out.display());
         read_timing(&out)

@@ -215,8 +215,14 @@ pub fn accuracy(
     let sweep_path = out.join("accuracy-sweep.json");
     std::fs::write(&sweep_path, serde_json::to_string_pretty(&sweep)?)?;
     let end_time_s = end_time_s.or(quick.then_some(QUICK_END_TIME_S));
-    let code =
-        super::sweep::sweep(SweepArgs { sweep: sweep_path, out: Some(out.clone()), jobs, end_time_s, report_only })?;
+    let code = super::sweep::sweep(SweepArgs {
+        sweep: sweep_path,
+        out: Some(out.clone()),
+        jobs,
+        end_time_s,
+        report_only,
+        cluster: Default::default(),
+    })?;
     if code == ExitCode::from(2) || code == ExitCode::from(1) {
         return Ok(code);
     }
