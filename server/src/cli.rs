@@ -88,6 +88,10 @@ pub enum StudyCommand {
         /// Run nothing: rebuild the report, the CSV, the figure and presets.json from the run folders in --out.
         #[arg(long)]
         report_only: bool,
+        /// Where the runs go, and Slurm's options (as for `capflow sweep`); with Slurm, the report is built by a
+        /// later `--report-only` once the tasks are done.
+        #[command(flatten)]
+        cluster: ClusterArgs,
     },
 }
 

@@ -32,9 +32,9 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             let code = sweep::sweep(SweepArgs { sweep, out, jobs, end_time_s, report_only: false, cluster })?;
             Ok(if code == ExitCode::from(3) { ExitCode::SUCCESS } else { code })
         }
-        Some(Command::Study { what: StudyCommand::Accuracy { case, quick, end_time_s, out, jobs, report_only } }) => {
-            accuracy::accuracy(&case, quick, end_time_s, out, jobs, report_only)
-        }
+        Some(Command::Study {
+            what: StudyCommand::Accuracy { case, quick, end_time_s, out, jobs, report_only, cluster },
+        }) => accuracy::accuracy(&case, quick, end_time_s, out, jobs, report_only, cluster),
         Some(Command::Bench { what: BenchCommand::Fluid { max_refinement, max_run_refinement } }) => {
             bench::fluid(max_refinement, max_run_refinement)
         }

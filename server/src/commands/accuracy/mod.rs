@@ -175,6 +175,7 @@ pub fn accuracy(
     out: Option<PathBuf>,
     jobs: Option<usize>,
     report_only: bool,
+    cluster: crate::cli::ClusterArgs,
 ) -> anyhow::Result<ExitCode> {
     let scene = super::find_asset(&Path::new("assets/scenes").join(format!("{case}.json")))?;
     let out = out.unwrap_or_else(|| Path::new("runs").join(format!("study-accuracy-{case}")));
@@ -221,9 +222,14 @@ pub fn accuracy(
         jobs,
         end_time_s,
         report_only,
-        cluster: Default::default(),
+        cluster: cluster.clone(),
     })?;
     if code == ExitCode::from(2) || code == ExitCode::from(1) {
+        return Ok(code);
+    }
+    // Handed to Slurm, or asked where the runs are: the runs are not done here, and the report waits for a
+    // later --report-only.
+    if !report_only && (cluster.status || cluster.scheduler == crate::cli::Scheduler::Slurm) {
         return Ok(code);
     }
 
