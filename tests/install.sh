@@ -32,4 +32,15 @@ else
   echo "install.sh: Slurm and munge are installed"
 fi
 
+# ffmpeg makes capflow render's MP4s (tests/render.rs checks one when it is there).
+if ! command -v ffmpeg >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "install.sh: installing ffmpeg"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends ffmpeg
+  else
+    echo "install.sh: ffmpeg is missing (capflow render makes no MP4 without it); as root: apt-get install ffmpeg" >&2
+  fi
+fi
+
 bash browser/install.sh

@@ -304,6 +304,17 @@ fn capflow_render_draws_a_filmstrip_and_a_sequence_from_a_runs_kept_frames() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no kept frames (frames.bin)"));
 
+    // No adapter among the backends allowed (wgpu's WGPU_BACKEND; no Metal on this system): the error names the
+    // packages that provide one.
+    let o = Command::new(env!("CARGO_BIN_EXE_capflow"))
+        .args(["render", run.to_str().unwrap()])
+        .env("WGPU_BACKEND", "metal")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("no graphics adapter found") && stderr.contains("mesa-vulkan-drivers"), "{stderr}");
+
     if renderer().is_none() {
         return;
     }
@@ -342,5 +353,17 @@ fn capflow_render_draws_a_filmstrip_and_a_sequence_from_a_runs_kept_frames() {
         assert!(seq.join(format!("frame-{k:05}.png")).exists(), "frame {k}");
     }
     assert!(!seq.join("frame-00003.png").exists());
+    // The film: with ffmpeg (tests/install.sh installs it) an MP4 of the pictures; without it, a line saying so.
+    let has_ffmpeg = Command::new("ffmpeg").arg("-version").output().is_ok_and(|o| o.status.success());
+    if has_ffmpeg {
+        let mp4 = std::fs::read(seq.join("run.mp4")).expect("run.mp4");
+        assert_eq!(&mp4[4..8], b"ftyp", "an MP4 starts with its ftyp box");
+    } else {
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("ffmpeg is not installed"),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

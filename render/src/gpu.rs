@@ -64,12 +64,18 @@ pub struct Gpu {
     masked: wgpu::RenderPipeline,
 }
 
-/// The first adapter found: Vulkan, then GL, then a fallback (software) adapter of any backend.
+/// The first adapter found: Vulkan, then GL, then a fallback (software) adapter of any backend; only among the
+/// backends `WGPU_BACKEND` lists when it is set (wgpu's own variable, e.g. `gl` or `vulkan,gl`).
 async fn adapter() -> Result<wgpu::Adapter, RenderError> {
+    let allowed = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all());
     let mut tried = Vec::new();
     for (backends, fallback) in
         [(wgpu::Backends::VULKAN, false), (wgpu::Backends::GL, false), (wgpu::Backends::all(), true)]
     {
+        let backends = backends & allowed;
+        if backends.is_empty() {
+            continue;
+        }
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = backends;
         let instance = wgpu::Instance::new(desc);
@@ -83,6 +89,12 @@ async fn adapter() -> Result<wgpu::Adapter, RenderError> {
             Ok(a) => return Ok(a),
             Err(e) => tried.push(format!("{backends:?}{}: {e}", if fallback { " (fallback)" } else { "" })),
         }
+    }
+    if tried.is_empty() {
+        tried.push(format!(
+            "WGPU_BACKEND={:?} allows none of Vulkan, GL or a fallback",
+            std::env::var("WGPU_BACKEND").unwrap_or_default()
+        ));
     }
     Err(RenderError::NoAdapter(tried.join("; ")))
 }
