@@ -204,7 +204,10 @@ fn colour_bar(s: &mut Shapes, layout: &Layout, x: f32, y: f32, w: f32, range: [f
     s.valued_triangle([([x, y], 0.0), ([x + w, y + h], 1.0), ([x, y + h], 0.0)], map);
     let ink = rgba(INK, 1.0);
     let label_y = y + h + 3.0 * u;
-    let mid = 0.5 * (range[0] + range[1]);
+    // A value within a millionth of the span of zero is zero (a range from 1e-12 Pa reads as from 0).
+    let tidy = |v: f64| if v.abs() < 1e-6 * (range[1] - range[0]).abs() { 0.0 } else { v };
+    let range = [tidy(range[0]), tidy(range[1])];
+    let mid = tidy(0.5 * (range[0] + range[1]));
     let labels = [(range[0], 0.0), (mid, 0.5), (range[1], 1.0)];
     // The middle value only where the three labels fit apart.
     let widest = labels.iter().map(|(v, _)| text::width(&text::number(*v), u)).fold(0.0, f32::max);
@@ -217,6 +220,11 @@ fn colour_bar(s: &mut Shapes, layout: &Layout, x: f32, y: f32, w: f32, range: [f
         text::draw(s, &label, lx, label_y, u, ink);
     }
     text::draw(s, caption, x + w + 4.0 * u, y, u, ink);
+}
+
+/// Where a colour bar's caption ends (pixels), for a bar at `x`, `w` wide.
+fn caption_end(layout: &Layout, x: f32, w: f32, caption: &str) -> f32 {
+    x + w + 4.0 * layout.unit + text::width(caption, layout.unit)
 }
 
 /// The frame's layers and the scales they were drawn with.
@@ -285,11 +293,15 @@ pub fn compose(mesh: &ChannelMesh, frame: &Frame, style: &Style, layout: &Layout
         (Some(_), None) => "typed",
         (None, _) => "2-98 %",
     };
-    let caption = format!("{} ({source})", style.field.label());
+    let mut caption = format!("{} ({source})", style.field.label());
+    let tension_x = layout.width as f32 - layout.origin[0] - bar_w - text::width("tension (N/m)", u) - 4.0 * u;
+    // The tension's bar shares the line: what set the range gives way before the caption runs into it.
+    if tension_range.is_some() && caption_end(layout, layout.origin[0], bar_w, &caption) > tension_x - 4.0 * u {
+        caption = style.field.label().to_string();
+    }
     colour_bar(s, layout, layout.origin[0], layout.bar_top, bar_w, range, Map::Viridis, &caption);
     if let Some(r) = tension_range {
-        let x = layout.width as f32 - layout.origin[0] - bar_w - text::width("tension (N/m)", u) - 4.0 * u;
-        colour_bar(s, layout, x, layout.bar_top, bar_w, r, Map::Plasma, "tension (N/m)");
+        colour_bar(s, layout, tension_x, layout.bar_top, bar_w, r, Map::Plasma, "tension (N/m)");
     }
     (layers, Drawn { range, arrow_speed_mm_per_s: arrow_speed, tension_range })
 }

@@ -45,6 +45,14 @@ pub fn number(v: f64) -> String {
         return "0".into();
     }
     let exponent = v.abs().log10().floor() as i32;
+    if !(-4..6).contains(&exponent) {
+        // Scientific beyond, as JavaScript's String(Number(v.toPrecision(4))) writes very small and large values.
+        let s = format!("{v:.3e}");
+        let (mantissa, exp) = s.split_once('e').unwrap_or((&s, "0"));
+        let mantissa =
+            if mantissa.contains('.') { mantissa.trim_end_matches('0').trim_end_matches('.') } else { mantissa };
+        return format!("{mantissa}e{exp}");
+    }
     let decimals = (3 - exponent).max(0) as usize;
     let rounded = if exponent > 3 {
         let unit = 10f64.powi(exponent - 3);
@@ -74,7 +82,9 @@ mod tests {
         assert_eq!(number(-0.000_123_456), "-0.0001235");
         assert_eq!(number(123_456.0), "123500");
         assert_eq!(number(0.5), "0.5");
-        assert_eq!(number(-0.000_000_01), "-0.00000001");
+        assert_eq!(number(-0.000_000_01), "-1e-8");
+        assert_eq!(number(1.282_81e-12), "1.283e-12");
+        assert_eq!(number(2.5e7), "2.5e7");
     }
 
     #[test]

@@ -143,7 +143,8 @@ pub fn shared_scales(mesh: &ChannelMesh, frames: &[Frame], style: &Style) -> Sty
     let mut s = style.clone();
     if s.range.is_none() {
         s.range = scale::widest(frames.iter().filter_map(|f| scale::robust_range(mesh, f, style.field)));
-        s.range_source = Some(format!("widest 2-98 % of {} frames", frames.len()));
+        let n = frames.len();
+        s.range_source = Some(format!("widest 2-98 % of {n} frame{}", if n == 1 { "" } else { "s" }));
     }
     if s.arrow_speed_mm_per_s.is_none() {
         s.arrow_speed_mm_per_s = frames.iter().filter_map(|f| scale::arrow_speed(mesh, f)).reduce(f64::max);
