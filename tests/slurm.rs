@@ -176,6 +176,21 @@ fn a_sweep_on_slurm_gives_the_local_pools_results_and_resumes_a_cancelled_case()
             {"name": "c4-b", "scene": c4, "overrides": {"numerics.end_time_s": 0.02, "capsules.0.membrane.modulus_n_per_m": 0.05}}
         ]),
     );
+    // A submission Slurm refuses (no such partition) prints Slurm's own message.
+    let o = cluster.capflow(&[
+        "sweep",
+        sweep.to_str().unwrap(),
+        "--out",
+        dir.join("refused").to_str().unwrap(),
+        "--scheduler",
+        "slurm",
+        "--submit",
+        "--partition",
+        "nosuch",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("error: sbatch refused") && stderr.contains("sbatch: error:"), "{stderr}");
     let (local, slurm) = (dir.join("local"), dir.join("slurm"));
     let o = cluster.capflow(&["sweep", sweep.to_str().unwrap(), "--out", local.to_str().unwrap(), "--jobs", "2"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -190,6 +205,7 @@ fn a_sweep_on_slurm_gives_the_local_pools_results_and_resumes_a_cancelled_case()
     );
     let script = std::fs::read_to_string(slurm.join("slurm/sweep.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0,1,2") && script.contains("#SBATCH --cpus-per-task=1"), "{script}");
+    assert!(script.contains("# case 1 c4-a: 7698 unknowns, expected "), "{script}");
     let status = cluster.wait_completed(&sweep, &slurm, Duration::from_secs(300));
     assert_eq!(status.matches("| completed |").count(), 3, "{status}");
     let o = cluster.capflow(&["sweep", s, "--out", slurm.to_str().unwrap(), "--report-only"]);

@@ -446,3 +446,44 @@ fn the_quick_accuracy_study_shows_the_error_falling_along_each_ladder() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_sweep_handed_to_slurm_writes_its_script_and_says_when_sbatch_is_missing() {
+    let dir = temp_dir("slurm-script");
+    let sweep = small_sweep(&dir);
+    let out = dir.join("out");
+    let (s, o) = (sweep.to_str().unwrap(), out.to_str().unwrap());
+    // Without --submit the script is only written: one array task per case, each a capflow run into the folder
+    // the local pool would write.
+    let written = capflow(&["sweep", s, "--out", o, "--scheduler", "slurm", "--time-limit", "30", "--memory", "2G"]);
+    assert!(written.status.success(), "{}", String::from_utf8_lossy(&written.stderr));
+    let script = std::fs::read_to_string(out.join("slurm/sweep.sbatch")).unwrap();
+    for line in ["#SBATCH --array=0,1", "#SBATCH --time=30", "#SBATCH --mem=2G", "#SBATCH --cpus-per-task=1"] {
+        assert!(script.lines().any(|l| l == line), "no {line:?} in\n{script}");
+    }
+    let run_line = format!(
+        " run '{}' --out '{}' --quiet ;;",
+        out.join("slurm/scenes/1.json").display(),
+        out.join("straight-capsule").display()
+    );
+    assert!(script.contains(&run_line), "{script}");
+    let scene: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("slurm/scenes/1.json")).unwrap()).unwrap();
+    assert_eq!(scene["capsules"][0]["shape"]["diameter_mm"], 0.6);
+    // Values that would be shell are refused by name; sbatch missing from PATH is said in words.
+    let bad = capflow(&["sweep", s, "--out", o, "--scheduler", "slurm", "--partition", "a;rm -rf /"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--partition \"a;rm -rf /\": a partition's name"));
+    let no_sbatch = Command::new(env!("CARGO_BIN_EXE_capflow"))
+        .args(["sweep", s, "--out", o, "--scheduler", "slurm", "--submit"])
+        .env("PATH", dir.join("empty-path"))
+        .output()
+        .unwrap();
+    assert_eq!(no_sbatch.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&no_sbatch.stderr).contains("sbatch is not installed"), "{:?}", no_sbatch);
+    // Nothing submitted yet: every case is missing.
+    let status = capflow(&["sweep", s, "--out", o, "--status"]);
+    assert_eq!(status.status.code(), Some(3));
+    assert_eq!(String::from_utf8_lossy(&status.stdout).matches("| missing |").count(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -56,10 +56,14 @@ pub fn default_time_limit(cases: &[&Case]) -> String {
     format!("{}", ((3.0 * longest + 600.0) / 60.0).ceil() as u64)
 }
 
+/// The case's expected peak memory (MB), scaled from C4's on paper-x4.
+pub fn expected_memory_mb(case: &Case) -> f64 {
+    MEMORY_MB_AT_X4 * (unknowns(case) / X4_UNKNOWNS).powf(MEMORY_EXPONENT)
+}
+
 /// The memory asked for a task: twice the largest case's expected peak, at least 1 GB, in Slurm's megabytes.
 pub fn default_memory(cases: &[&Case]) -> String {
-    let largest =
-        cases.iter().map(|c| MEMORY_MB_AT_X4 * (unknowns(c) / X4_UNKNOWNS).powf(MEMORY_EXPONENT)).fold(0.0, f64::max);
+    let largest = cases.iter().map(|c| expected_memory_mb(c)).fold(0.0, f64::max);
     format!("{}M", (2.0 * largest).max(1000.0).ceil() as u64)
 }
 
@@ -115,6 +119,18 @@ pub fn script(sweep: &Sweep, out: &Path, indices: &[usize], args: &ClusterArgs, 
         let _ = writeln!(s, "#SBATCH --partition={}", checked("--partition", p, "_.-,", "a partition's name")?);
     }
     let _ = writeln!(s, "#SBATCH --output={}", dir.join("logs").join("%a.out").display());
+    // One array asks the same of every task: the most any case needs; each case's own estimate is here.
+    for &k in indices {
+        let c = &sweep.cases[k];
+        let _ = writeln!(
+            s,
+            "# case {k} {}: {:.0} unknowns, expected {:.0} s and {:.0} MB",
+            c.name.replace('\n', " "),
+            unknowns(c),
+            expected_wall_s(c),
+            expected_memory_mb(c)
+        );
+    }
     s.push_str("set -euo pipefail\n");
     s.push_str("case \"$SLURM_ARRAY_TASK_ID\" in\n");
     for &k in indices {
