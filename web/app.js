@@ -5,7 +5,7 @@
 
 import { ChannelView, FIELDS } from "./view.js";
 import { Series, TimeChart } from "./chart.js";
-import { GeometryPreview } from "./preview.js";
+import { GeometryPreview, geometryFromBase } from "./preview.js";
 
 const FINISHED = new Set(["completed", "stopped", "failed", "interrupted"]);
 const POLL_MS = 2000;
@@ -18,6 +18,8 @@ const REFERENCE_COLOR = "#5f6368";
 const TENSION_MIN_COLOR = "#1f77b4";
 /** Runs per page of the run table. */
 export const RUNS_PER_PAGE = 20;
+/** Width (px) of the run table's thumbnails as the server draws them. */
+export const THUMB_WIDTH_PX = 160;
 const OVERLAY_COLORS = ["#1f77b4", "#e08a00", "#2ca02c", "#7b4fc9", "#8c564b", "#0097a7", "#6b8e23"];
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -284,6 +286,16 @@ export function hashOfRun(id) {
 }
 
 /**
+ * The URL of a run's thumbnail: its last kept frame `last` ({time_s}) drawn THUMB_WIDTH_PX wide, or null when it
+ * has none. The frame's time is in the URL so that a run whose last frame changes (an interrupted run resumed)
+ * gets a new URL, not a cached picture of the old one.
+ */
+export function thumbnailUrl(id, last) {
+  if (!last || !Number.isFinite(last.time_s)) return null;
+  return `/api/runs/${encodeURIComponent(id)}/frame.png?w=${THUMB_WIDTH_PX}&t=${last.time_s}`;
+}
+
+/**
  * The runs the table shows: those whose name, id or status contains `filter` (case-insensitive; a queued run
  * also as "queued #2"), then page `page` (from 0, clamped) of `perPage`. Returns {runs, page, pages, matching}.
  */
@@ -431,7 +443,8 @@ class App {
       time: $("big-time"), end: $("big-end"), progress: $("big-progress"), dp: $("big-dp"), area: $("big-area"),
       centroid: $("big-centroid"), status: $("big-status"), probe: $("probe"), form: $("new-run"),
       formErrors: $("form-errors"), start: $("start"), runsBody: $("runs-body"), runsEmpty: $("runs-empty"),
-      arrows: $("opt-arrows"), points: $("opt-points"), range: $("opt-range"), channel: $("channel"),
+      arrows: $("opt-arrows"), streamlines: $("opt-streamlines"), points: $("opt-points"), range: $("opt-range"),
+      channel: $("channel"),
       health: $("health"), formFields: $("form-fields"), formHint: $("form-hint"), scale: $("opt-scale"),
       typedRange: $("typed-range"), rangeMin: $("range-min"), rangeMax: $("range-max"), rangeError: $("range-error"),
       scaleLabel: $("scale-label"), tlControls: $("tl-controls"), tlPlay: $("tl-play"), tlSlider: $("tl-slider"),
@@ -474,6 +487,10 @@ class App {
     this.el.extraNote = $("extra-note");
     this.runs = [];
     this.rows = new Map(); // run id -> <tr>
+    // Whether the server draws pictures (GET /api/pictures), and per finished run its last kept frame, for the
+    // table's thumbnails: id -> {key, last} (last null for none, undefined while listed).
+    this.pictures = null;
+    this.thumbs = new Map();
     this.overlays = new Map(); // run id -> {color, info}
     this.references = new Map(); // ramp -> Promise<{time_s, pressure_drop_pa}>
     this.current = null; // see watch()
@@ -492,6 +509,8 @@ class App {
     if (health.ok && health.data) {
       this.el.health.textContent = `capflow ${health.data.version} · ${health.data.cores} cores · up to ${health.data.max_concurrent_runs} runs at once`;
     }
+    // Not awaited: opening the server's renderer may take a second, and the table waits for no picture.
+    this.checkPictures();
     await this.refreshRuns();
     // A link to a run (#/runs/ID) opens it; otherwise the run going on, else the newest.
     const linked = runIdFromHash(location.hash);
@@ -1125,6 +1144,7 @@ class App {
       this.submit();
     });
     el.arrows.addEventListener("change", () => this.view.setOption("arrows", el.arrows.checked));
+    el.streamlines.addEventListener("change", () => this.view.setOption("streamlines", el.streamlines.checked));
     el.points.addEventListener("change", () => this.view.setOption("points", el.points.checked));
     el.range.addEventListener("change", () => this.view.setOption("range", el.range.value));
     el.field.addEventListener("change", () => this.setField(el.field.value));
@@ -1149,6 +1169,7 @@ class App {
     this.areaChart.setLogScale(el.areaLog.checked);
     this.view.setOption("arrows", el.arrows.checked);
     this.view.setOption("points", el.points.checked);
+    this.view.setOption("streamlines", el.streamlines.checked);
     this.view.setOption("range", el.range.value);
     this.view.setOption("membrane", el.membrane.value);
     this.view.setOption("trail", el.trail.checked);
@@ -1303,10 +1324,20 @@ class App {
     const field = this.formFields.find((f) => f.name === "diameter_mm");
     const input = field && this.el.form.elements[field.name];
     const figure = document.getElementById("preview-figure");
-    if (!input || !Number.isFinite(base?.height_mm) || !Number.isFinite(base?.throat_gap_mm)) return;
+    if (!input) return;
     figure.hidden = false;
-    this.preview ??= new GeometryPreview(document.getElementById("preview"), document.getElementById("preview-note"));
-    this.preview.setGeometry(base.height_mm, base.throat_gap_mm, field);
+    const { geometry, error } = geometryFromBase(base);
+    const canvas = document.getElementById("preview");
+    const note = document.getElementById("preview-note");
+    if (error) {
+      // Said where the picture would be: a preview drawn on a guessed channel could disagree with the run.
+      canvas.hidden = true;
+      note.textContent = `No preview of the channel: ${error}.`;
+      note.classList.add("bad");
+      return;
+    }
+    this.preview ??= new GeometryPreview(canvas, note);
+    this.preview.setGeometry(geometry, field);
     const update = () => this.preview.setDiameter(validateField(field, input.value), parseNumber(input.value).value);
     input.addEventListener("input", update);
     update();
@@ -1446,10 +1477,13 @@ class App {
       if (!seen.has(id)) {
         row.remove();
         this.rows.delete(id);
+        this.thumbs.delete(id);
       }
     }
     // Only the page's rows are in the table; the others keep their row for when they show again.
     const order = shown.runs.map((r) => this.rows.get(r.id));
+    // Thumbnails for the page's rows only: the other pages' runs are listed when they show.
+    shown.runs.forEach((r, k) => this.updateThumbnail(order[k], r));
     const inOrder = order.length === body.children.length && order.every((row, k) => body.children[k] === row);
     if (!inOrder) body.replaceChildren(...order);
     this.el.runsEmpty.hidden = shown.runs.length > 0;
@@ -1461,6 +1495,58 @@ class App {
     this.el.runsPrev.disabled = shown.page === 0;
     this.el.runsNext.disabled = shown.page >= shown.pages - 1;
     this.markCurrentRow();
+  }
+
+  /** Asks once whether the server can draw pictures; the table's thumbnails show only when it can. */
+  async checkPictures() {
+    const r = await request("GET", "/api/pictures");
+    this.pictures = r.ok && r.data ? r.data : { available: false, adapter: `not known (${r.status || "no answer"})` };
+    if (this.pictures.available) this.renderRuns();
+  }
+
+  /**
+   * The thumbnail of a finished run's row: its last kept frame, once listed (GET /api/runs/{id}/frames). Only a
+   * finished run's list is final, so a picture is never asked of a run that keeps no frames (404) or whose last
+   * frame is still to come; the listing is redone when the run's status, steps or time change.
+   */
+  updateThumbnail(row, info) {
+    const wanted = this.pictures?.available === true && FINISHED.has(info.status);
+    const key = `${info.status}|${info.steps}|${info.time_s}`;
+    let thumb = this.thumbs.get(info.id);
+    if (wanted && thumb?.key !== key) {
+      thumb = { key, last: undefined };
+      this.thumbs.set(info.id, thumb);
+      this.listLastFrame(info.id, thumb);
+    }
+    const last = wanted && thumb?.key === key ? thumb.last : null;
+    const url = thumbnailUrl(info.id, last);
+    // The same URL keeps its img: a new one on every refresh would flicker and load again.
+    if ((row.dataset.thumb ?? "") === (url ?? "")) return;
+    row.querySelector("img.thumb")?.remove();
+    if (url) {
+      const img = document.createElement("img");
+      img.className = "thumb";
+      img.loading = "lazy";
+      img.decoding = "async";
+      img.width = THUMB_WIDTH_PX;
+      const title = info.name && info.name !== info.id ? `${info.name} (${info.id})` : info.id;
+      img.alt = `${title} at t = ${last.time_s.toFixed(3)} s, its last kept frame`;
+      img.src = url;
+      img.addEventListener("click", () => this.watch(this.runs.find((r) => r.id === info.id) ?? info));
+      row.querySelector(".c-run").append(img);
+      row.dataset.thumb = url;
+    } else delete row.dataset.thumb;
+  }
+
+  /** Lists a finished run's kept frames for its thumbnail, then updates its row. */
+  async listLastFrame(id, thumb) {
+    const r = await request("GET", `/api/runs/${encodeURIComponent(id)}/frames`);
+    if (this.thumbs.get(id) !== thumb) return; // listed again since
+    const frames = r.ok && Array.isArray(r.data?.frames) ? r.data.frames : [];
+    thumb.last = frames.length > 0 ? frames[frames.length - 1] : null;
+    const row = this.rows.get(id);
+    const info = this.runs.find((x) => x.id === id);
+    if (row && info) this.updateThumbnail(row, info);
   }
 
   /** Moves the run table by `delta` pages. */
@@ -1818,6 +1904,12 @@ class App {
         return chart?.lastMap ? [chart.lastMap.px(t), chart.lastMap.py(y)] : null;
       },
       toMm: (px, py) => app.view.toMm(px, py),
+      /** The shown frame's velocity (mm/s) at (x, y) mm as the view interpolates it, and its streamlines. */
+      velocityAt: (x, y) => app.view.velocityAt(x, y),
+      streamlines: () => {
+        const { step, lines } = app.view.streamlines();
+        return { step, lines: lines.map((l) => ({ seed: [...l.seed], points: l.points.map((p) => [...p]), stops: [...l.stops] })) };
+      },
       /** The mesh and the drawn frame's arrays, as plain arrays, for tests that evaluate the fields themselves. */
       frameData() {
         const { mesh, frame } = app.view;

@@ -3,11 +3,26 @@
 // server's own limit for d (GET /api/defaults), so the picture and the refusal never disagree.
 
 /**
- * Where GET /api/defaults does not say it, the layout of the scene under the short form (C4's, assets/scenes/
- * c4.json): the channel's length, the cosine throat's centre and length, and the capsule's start. The heights
- * (H and the throat's gap) come from the answer.
+ * The preview's geometry from GET /api/defaults's `base` (the scene under the short form): `{geometry}` with the
+ * heights and the layout in mm (the channel's length, the cosine throat's centre and length, the capsule's start),
+ * or `{error}` naming what the answer lacks, so that a server that stops sending them is told, not drawn wrong.
  */
-export const C4_LAYOUT = { lengthMm: 4.5, throatCentreMm: 1.5, throatLengthMm: 1.0, capsuleCentreMm: [0.45, 0] };
+export function geometryFromBase(base) {
+  const numbers = ["height_mm", "throat_gap_mm", "length_mm", "throat_centre_mm", "throat_length_mm"];
+  const missing = numbers.filter((k) => !Number.isFinite(base?.[k]));
+  const c = base?.capsule_centre_mm;
+  if (!(Array.isArray(c) && c.length === 2 && c.every(Number.isFinite))) missing.push("capsule_centre_mm ([x, y])");
+  if (missing.length > 0) return { error: `GET /api/defaults's base has no ${missing.join(", ")}` };
+  if (!(base.length_mm > 0 && base.height_mm > 0)) {
+    return { error: `GET /api/defaults's base has a channel of ${base.length_mm} x ${base.height_mm} mm` };
+  }
+  return {
+    geometry: {
+      heightMm: base.height_mm, gapMm: base.throat_gap_mm, lengthMm: base.length_mm,
+      throatCentreMm: base.throat_centre_mm, throatLengthMm: base.throat_length_mm, capsuleCentreMm: [c[0], c[1]],
+    },
+  };
+}
 
 const PAD_PX = 6;
 
@@ -23,15 +38,16 @@ export class GeometryPreview {
   constructor(canvas, note) {
     this.canvas = canvas;
     this.note = note;
-    this.geometry = null; // {heightMm, gapMm, ...C4_LAYOUT}
+    this.geometry = null; // geometryFromBase's
     this.diameter = null; // {value} or {error}, as validateField says
     this.field = null; // the diameter's description, for its limit
     this.pending = false;
     new ResizeObserver(() => this.requestDraw()).observe(canvas);
   }
 
-  setGeometry(heightMm, gapMm, field) {
-    this.geometry = { heightMm, gapMm, ...C4_LAYOUT };
+  /** The scene's geometry (`geometryFromBase`'s) and the diameter's field, for its limit. */
+  setGeometry(geometry, field) {
+    this.geometry = geometry;
     this.field = field;
     this.requestDraw();
   }

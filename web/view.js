@@ -1,6 +1,7 @@
 // The channel drawn to scale on a Canvas2D: a field (pressure, speed or vorticity) as a colour map, the walls,
-// velocity arrows, the capsules as smooth closed curves (plain, or coloured by their segments' tension), the first
-// capsule's centroid trail, mm axes, and a probe that reads the fields under the cursor.
+// velocity arrows, streamlines (traced on the same bilinear velocity the probe reads), the capsules as smooth
+// closed curves (plain, or coloured by their segments' tension), the first capsule's centroid trail, mm axes, and a
+// probe that reads the fields under the cursor.
 //
 // The mesh is structured: node (i, j) has index i + columns * j, each node column is a vertical line x = x_i
 // (uniform, or packed towards the throat on a graded mesh) and, within a column, the nodes sit at y = s_j h(x).
@@ -71,6 +72,14 @@ export const FIELDS = {
   speed: { symbol: "|u|", unit: "mm/s", name: "speed", colormap: COLORMAP, quantiles: "2–98 %" },
   vorticity: { symbol: "ω", unit: "1/s", name: "vorticity", colormap: DIVERGING, quantiles: "−/+ 98 % of |ω|" },
 };
+
+/** The streamlines' colour: white reads over every entry of the three colour maps, and no map has it. */
+export const STREAMLINE_COLOR = "#ffffff";
+/** Streamlines seeded across the inlet. */
+const STREAMLINE_SEEDS = 12;
+/** A streamline's step, as a fraction of the channel's length, and its budget of steps each way. */
+const STREAMLINE_STEP = 1 / 1000;
+const STREAMLINE_MAX_STEPS = 4000;
 
 const MARGIN = { left: 56, right: 12, top: 10, bottom: 38 };
 const WALL_MM = 0.08; // drawn thickness of the walls beyond the channel's extreme heights
@@ -154,6 +163,51 @@ function insideColumn(y, crossings) {
   return inside;
 }
 
+/**
+ * One way of a streamline from (x, y): midpoint (RK2) steps of length `step` along the velocity's direction, times
+ * `sign` (+1 downstream, -1 upstream). The direction, not the velocity, is integrated, so that the points are
+ * evenly spaced whatever the speed. Returns the points after the start and why it stopped: "outside" (`velocity`
+ * gave null: a wall, the inlet or the outlet), "slow" (|u| below `minSpeed`: a stagnation point) or "budget".
+ */
+function traceOneWay(velocity, x, y, sign, step, maxSteps, minSpeed) {
+  const points = [];
+  const direction = (px, py) => {
+    const u = velocity(px, py);
+    if (!u) return "outside";
+    const speed = Math.hypot(u[0], u[1]);
+    if (!(speed > minSpeed)) return "slow";
+    return [(sign * u[0]) / speed, (sign * u[1]) / speed];
+  };
+  for (let k = 0; k < maxSteps; k++) {
+    const d1 = direction(x, y);
+    if (typeof d1 === "string") return { points, stop: d1 };
+    const d2 = direction(x + 0.5 * step * d1[0], y + 0.5 * step * d1[1]);
+    if (typeof d2 === "string") return { points, stop: d2 };
+    const nx = x + step * d2[0];
+    const ny = y + step * d2[1];
+    // The end of a step must be in the fluid too: a step that would cross a wall stops the line before it.
+    if (!velocity(nx, ny)) return { points, stop: "outside" };
+    x = nx;
+    y = ny;
+    points.push([x, y]);
+  }
+  return { points, stop: "budget" };
+}
+
+/**
+ * The streamline through `seed` ([x, y] mm) of a velocity field, traced both ways: `velocity(x, y)` gives [ux, uy]
+ * or null outside the fluid; `step` is the spacing of the points (mm), `maxSteps` the budget each way, `minSpeed`
+ * where it stops at a stagnation point. Returns `{points}` ([x, y] from the upstream end through the seed to the
+ * downstream end) and `stops` [upstream, downstream], each "outside", "slow" or "budget" (traceOneWay).
+ */
+export function traceStreamline(velocity, seed, { step, maxSteps = STREAMLINE_MAX_STEPS, minSpeed = 0 }) {
+  const [x, y] = seed;
+  if (!velocity(x, y)) return { points: [], stops: ["outside", "outside"] };
+  const up = traceOneWay(velocity, x, y, -1, step, maxSteps, minSpeed);
+  const down = traceOneWay(velocity, x, y, 1, step, maxSteps, minSpeed);
+  return { points: [...up.points.reverse(), [x, y], ...down.points], stops: [up.stop, down.stop] };
+}
+
 /** A scale's ends as the labels show them: a typed range as typed, a computed one to 4 significant digits. */
 function rangeTexts(scale) {
   const f = scale.typed ? String : formatScaleValue;
@@ -177,7 +231,10 @@ export class ChannelView {
     this.frame = null;
     this.stats = null; // the current frame's robust statistics (scale.js) per field, both regions
     this.fieldData = null; // the current frame's element pressures (when usable) and capsules, see prepareFrame
-    this.options = { arrows: true, points: false, range: "fluid", field: "pressure", membrane: "plain", trail: false };
+    this.options = {
+      arrows: true, points: false, range: "fluid", field: "pressure", membrane: "plain", trail: false, streamlines: false,
+    };
+    this.streamCache = null; // the streamlines of a frame on a mesh, traced once for both
     // One scale per field: a typed or run-wide range in Pa means nothing for a speed.
     this.scalesByField = Object.fromEntries(Object.entries(FIELDS).map(([k, f]) => [k, new Scales(f.quantiles)]));
     this.trail = []; // [time_s, x, y] of the first capsule's centroid, in time order (app.js fills it)
@@ -527,6 +584,43 @@ export class ChannelView {
     return ddx(1) - ddy(0);
   }
 
+  /** The frame's velocity [ux, uy] (mm/s) at (x, y) mm, bilinear in its sub-quad, or null outside the channel. */
+  velocityAt(x, y) {
+    const u = this.frame?.arrays.velocity_mm_per_s;
+    const loc = u ? this.locate(x, y) : null;
+    return loc ? [this.interpolate(u, loc, 2, 0), this.interpolate(u, loc, 2, 1)] : null;
+  }
+
+  /**
+   * The shown frame's streamlines: one through each of STREAMLINE_SEEDS points spread evenly across the inlet,
+   * traced both ways on `velocityAt` (traceStreamline); each `{seed, points, stops}`, and the step they were
+   * traced with. Traced once per frame: a frame's lines are the same at every redraw.
+   */
+  streamlines() {
+    const m = this.mesh;
+    const u = this.frame?.arrays.velocity_mm_per_s;
+    if (!m || !u || u.length !== m.nodes.length) return { step: null, lines: [] };
+    const c = this.streamCache;
+    if (c?.frame === this.frame && c.mesh === m) return c.result;
+    let fastest = 0;
+    for (let k = 0; k < u.length; k += 2) fastest = Math.max(fastest, Math.hypot(u[k], u[k + 1]));
+    const step = STREAMLINE_STEP * (m.xMax - m.xMin);
+    const lines = [];
+    // Before the flow starts no direction is defined: no lines.
+    if (fastest > 0) {
+      const bottom = m.nodes[1];
+      const top = m.nodes[2 * m.cols * (m.rows - 1) + 1];
+      const velocity = (x, y) => this.velocityAt(x, y);
+      for (let k = 0; k < STREAMLINE_SEEDS; k++) {
+        const seed = [m.xMin, bottom + ((k + 0.5) / STREAMLINE_SEEDS) * (top - bottom)];
+        lines.push({ seed, ...traceStreamline(velocity, seed, { step, minSpeed: 1e-6 * fastest }) });
+      }
+    }
+    const result = { step, lines };
+    this.streamCache = { frame: this.frame, mesh: m, result };
+    return result;
+  }
+
   /**
    * The value of a field (FIELDS' key) at (x, y) mm in a located sub-quad: what its pixel is coloured by;
    * `crossings` as for pressureAt.
@@ -603,6 +697,7 @@ export class ChannelView {
       } else {
         if (this.frame && this.drawnScale.range) this.drawField();
         this.drawWalls();
+        if (this.options.streamlines && this.frame) this.drawStreamlines();
         if (this.options.arrows && this.frame?.arrays.velocity_mm_per_s) this.drawArrows();
         if (this.options.trail && this.frame) this.drawTrail();
         this.drawCapsules();
@@ -676,6 +771,19 @@ export class ChannelView {
     this.ctx.setTransform(1, 0, 0, 1, 0, 0);
     this.ctx.putImageData(this.image, left, top);
     this.ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  }
+
+  /** The frame's streamlines as thin lines over the field. */
+  drawStreamlines() {
+    const { ctx } = this;
+    ctx.strokeStyle = STREAMLINE_COLOR;
+    ctx.lineWidth = 1.2;
+    ctx.lineJoin = "round";
+    ctx.beginPath();
+    for (const { points } of this.streamlines().lines) {
+      points.forEach(([x, y], k) => (k === 0 ? ctx.moveTo(...this.toPx(x, y)) : ctx.lineTo(...this.toPx(x, y))));
+    }
+    ctx.stroke();
   }
 
   /** The first capsule's centroid path up to the shown frame's time, ending in a dot at its latest point. */

@@ -16,15 +16,18 @@
 // probe), checks the timeline of the run's kept frames while paused and once ended (timeline.mjs: the slider
 // against GET /api/runs/{id}/frames, a middle frame shown, the charts' markers, play to the last frame), checks
 // the fields on the last kept frame (fields.mjs: the pressure's jump exactly at the membrane, speed and vorticity,
-// the membrane coloured by tension, the centroid trail), checks the charts against log.csv (charts.mjs: the extra
-// dp over the no-capsule flow and its peak, the Taylor deformation, the tensions, the log axis of the area change)
+// the membrane coloured by tension, the centroid trail), checks the streamlines there (streamlines.mjs: inside the
+// walls, along the velocity, level in the inflow, drawn only when on), checks the charts against log.csv (charts.mjs: the extra
+// dp over the no-capsule flow and its peak, the Taylor deformation, the tensions, the log axis of the area change),
+// the completed run's thumbnail (thumbs.mjs: a PNG of its last kept frame, drawn by the server, kept over refreshes)
 // and the run table (runs.mjs: edit copy, the queue's places, pages, the filter, links with back and forward, long
 // names at 1280 and 420 px, the form first at 420 px), and saves OUTDIR/page.png. The page's pure scale functions are checked first. A blank or broken page
 // fails it: the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and
 // there must be no console error, page error, failed request or HTTP error response.
 //
 // Environment: CHROMIUM (default /usr/bin/chromium), E2E_END_TIME_S (default 0.5), E2E_TIMEOUT_S (default 300,
-// the whole run's budget). --allow-static-membrane skips the "membrane moved" check (for a solver whose
+// the whole run's budget), CAPFLOW_REQUIRE_GPU=1 (a server that draws no pictures fails the thumbnail checks).
+// --allow-static-membrane skips the "membrane moved" check (for a solver whose
 // capsule is not coupled to the flow yet); it is never the default.
 
 import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from "node:fs";
@@ -35,9 +38,11 @@ import { attackerProbes } from "./attacker.mjs";
 import { scaleChecks, scaleUnitChecks } from "./scales.mjs";
 import { pausedTimelineChecks, timelineChecks } from "./timeline.mjs";
 import { fieldChecks } from "./fields.mjs";
+import { streamlineChecks } from "./streamlines.mjs";
 import { chartChecks } from "./charts.mjs";
 import { formChecks } from "./form.mjs";
 import { runsChecks } from "./runs.mjs";
+import { thumbnailChecks } from "./thumbs.mjs";
 
 const args = process.argv.slice(2);
 const allowStaticMembrane = args.includes("--allow-static-membrane");
@@ -424,9 +429,17 @@ async function main() {
     // diverging map, the membrane by tension and the centroid trail (fields.mjs says what is checked).
     await fieldChecks({ page, snap, check, log, waitFor });
 
+    // The streamlines on that frame: inside the walls, along the velocity, level in the inflow, drawn only when
+    // asked for (streamlines.mjs says what is checked).
+    await streamlineChecks({ page, snap, check, log, waitFor });
+
     // The charts against log.csv and the no-capsule flow: the extra dp and its peak, the Taylor deformation, the
     // tensions, the area change on a log axis (charts.mjs says what is checked).
     await chartChecks({ page, snap, check, log, waitFor, csv, api, ramp: info.ramp });
+
+    // The run table's thumbnail of the completed run, drawn by the server when it can (thumbs.mjs says what is
+    // checked; CAPFLOW_REQUIRE_GPU=1 makes a server without pictures a failure).
+    await thumbnailChecks({ page, check, log, waitFor, api, baseUrl, runId });
 
     // The run table and links: edit copy, the queue's places, pages, the filter, #/runs/ID with back and forward,
     // long names at 1280 and 420 px, the form first at 420 px (runs.mjs says what is checked).

@@ -324,6 +324,8 @@ const choice = (defaultValue, values) => ({ type: "choice", default: defaultValu
 const DEFAULTS = {
   base: {
     scene: C4.name, height_mm: C4.channel.height_mm, throat_gap_mm: C4.channel.constriction_ratio * C4.channel.height_mm,
+    length_mm: C4.channel.length_mm, throat_centre_mm: C4.channel.throat.centre_mm,
+    throat_length_mm: C4.channel.throat.length_mm, capsule_centre_mm: C4.capsules[0].centre_mm,
     flow_rate_mm2_per_s: C4.inflow.flow_rate_mm2_per_s ?? null, density_kg_per_m3: C4.fluid.density_kg_per_m3,
     viscosity_pa_s: C4.fluid.viscosity_pa_s,
   },
@@ -340,6 +342,8 @@ const DEFAULTS = {
 const SHORT_FORM_DEFAULTS = Object.fromEntries(
   DEFAULTS.fields.filter((f) => f.type !== "text").map((f) => [f.name, f.default]),
 );
+
+const NO_PICTURES = "the mock server draws no pictures";
 
 const runs = new Map();
 let runCounter = 0;
@@ -927,6 +931,15 @@ async function handle(req, res) {
   }
   if (method === "GET" && p === "/api/defaults") {
     sendJson(res, 200, DEFAULTS);
+    return;
+  }
+  // The mock draws no pictures: the page then shows no thumbnails (the server's answer without an adapter).
+  if (method === "GET" && p === "/api/pictures") {
+    sendJson(res, 200, { available: false, adapter: NO_PICTURES });
+    return;
+  }
+  if (method === "GET" && /^\/api\/runs\/[^/]+\/frame\.png$/.test(p)) {
+    sendError(res, 503, "", "", NO_PICTURES);
     return;
   }
   if (method === "GET" && p === "/api/health") {

@@ -3,8 +3,8 @@
 // "edit copy" on the run fills the form with its scene's E, d, ramp, end time and coupling (GET
 // /api/runs/{id}/scene.json read in Node) and its name plus " (copy)" (none for an unnamed run). Then it creates runs through the API (one
 // of them with an unbreakable 80-character name): while they wait, each queued row says its place in the queue as
-// the server lists it; they are stopped. The table shows 20 runs a page, in the server's order, and the pager
-// moves between pages; the filter keeps the runs whose name, id or status has the text (the same ones as
+// the server lists it (and has no thumbnail: it has no frame to draw); they are stopped. The table shows 20 runs a
+// page, in the server's order, and the pager moves between pages; the filter keeps the runs whose name, id or status has the text (the same ones as
 // computed here from GET /api/runs), says so, and says when none match. A link #/runs/ID opens that run in a new
 // page; a click on a run sets the hash; back and forward go between the runs watched. At 1280 and 420 px wide the
 // long name wraps inside its cell: the table does not scroll sideways and its delete button is on the screen. At
@@ -57,7 +57,8 @@ export async function runsChecks({ page, snap, check, log, waitFor, api, baseUrl
   }
   // The ones waiting say their place in the queue, as the server lists it.
   const queued = await waitFor("the queued runs in the table", async () => {
-    const rows = await page.locator("#runs-body tr").evaluateAll((trs) => trs.map((r) => [r.dataset.id, r.querySelector(".c-status").textContent]));
+    const rows = await page.locator("#runs-body tr").evaluateAll((trs) => trs.map((r) => [r.dataset.id,
+      r.querySelector(".c-status").textContent + (r.querySelector("img.thumb") ? " with a thumbnail" : "")]));
     const listed = (await snap()).runs;
     const waiting = listed.filter((r) => r.status === "queued");
     if (waiting.length < 5) return null;
