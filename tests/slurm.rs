@@ -1,6 +1,6 @@
 //! Sweeps on a Slurm cluster: a one-node Slurm that the test starts itself (Debian's `slurm-wlm` and `munge`,
 //! installed by `tests/install.sh`; daemons run as root, stopped at the end). A three-case sweep handed to it as a
-//! job array gives the local pool's `results.csv` to round-off; a case whose task is cancelled shows as failed,
+//! job array gives the local pool's `results.csv` to round-off (the daemons on free ports of their own); a case whose task is cancelled shows as failed,
 //! and `--resume` resubmits it alone and it completes.
 //!
 //! Without root, Slurm or munge the test passes with the line `slurm test skipped: ...`; `CAPFLOW_REQUIRE_SLURM=1`
@@ -19,7 +19,6 @@ fn root() -> PathBuf {
 struct Cluster {
     conf: PathBuf,
     daemons: Vec<Child>,
-    munged: Option<u32>,
 }
 
 impl Drop for Cluster {
@@ -27,9 +26,6 @@ impl Drop for Cluster {
         for d in &mut self.daemons {
             let _ = d.kill();
             let _ = d.wait();
-        }
-        if let Some(pid) = self.munged {
-            let _ = Command::new("kill").arg(pid.to_string()).status();
         }
     }
 }
@@ -52,18 +48,33 @@ fn missing() -> Option<String> {
 
 /// Starts munge (when it is not running) and a one-node Slurm whose files live in `dir`.
 fn start(dir: &Path) -> Cluster {
-    let mut munged = None;
-    if !sh("munge -n >/dev/null 2>&1 && echo ok").stdout.starts_with(b"ok") {
-        let key = Path::new("/etc/munge/munge.key");
-        if !key.exists() {
-            let made = sh("dd if=/dev/urandom bs=1 count=1024 of=/etc/munge/munge.key 2>/dev/null && chown munge:munge /etc/munge/munge.key && chmod 400 /etc/munge/munge.key");
-            assert!(made.status.success(), "cannot make the munge key: {}", String::from_utf8_lossy(&made.stderr));
-        }
-        let o = sh(
-            "mkdir -p /run/munge && chown munge:munge /run/munge && su -s /bin/sh munge -c '/usr/sbin/munged --force'",
+    // A munge daemon of its own (its key, socket and files in `dir`), so that nothing is left running and no
+    // other user of munge on the machine is touched.
+    std::fs::create_dir_all(dir).unwrap();
+    let key = dir.join("munge.key");
+    let made =
+        sh(&format!("dd if=/dev/urandom bs=1 count=1024 of={k} 2>/dev/null && chmod 400 {k}", k = key.display()));
+    assert!(made.status.success(), "cannot make the munge key: {}", String::from_utf8_lossy(&made.stderr));
+    let socket = dir.join("munge.socket");
+    let munged = Command::new("/usr/sbin/munged")
+        .args(["--foreground", "--force"])
+        .arg(format!("--socket={}", socket.display()))
+        .arg(format!("--key-file={}", key.display()))
+        .arg(format!("--pid-file={}", dir.join("munged.pid").display()))
+        .arg(format!("--log-file={}", dir.join("munged.log").display()))
+        .arg(format!("--seed-file={}", dir.join("munged.seed").display()))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("munged");
+    let start = Instant::now();
+    while !socket.exists() {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "munged made no socket; see {}",
+            dir.join("munged.log").display()
         );
-        assert!(o.status.success(), "munged: {}", String::from_utf8_lossy(&o.stderr));
-        munged = std::fs::read_to_string("/run/munge/munged.pid").ok().and_then(|p| p.trim().parse().ok());
+        std::thread::sleep(Duration::from_millis(100));
     }
     let host = String::from_utf8(sh("hostname -s").stdout).unwrap().trim().to_string();
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -75,11 +86,15 @@ fn start(dir: &Path) -> Cluster {
         std::fs::create_dir_all(dir.join(sub)).unwrap();
     }
     let d = dir.display();
+    // Ports of their own, so that two test runs on one machine do not meet.
+    let free_port = || std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let (ctld_port, slurmd_port) = (free_port(), free_port());
+    let sock = socket.display();
     let conf = dir.join("slurm.conf");
     std::fs::write(
         &conf,
         format!(
-            "ClusterName=capflowtest\nSlurmctldHost={host}\nSlurmUser=root\nSlurmdUser=root\nAuthType=auth/munge\n\
+            "ClusterName=capflowtest\nSlurmctldHost={host}\nSlurmctldPort={ctld_port}\nSlurmdPort={slurmd_port}\nSlurmUser=root\nSlurmdUser=root\nAuthType=auth/munge\nAuthInfo=socket={sock}\n\
              CredType=cred/munge\nProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\nSelectType=select/cons_tres\n\
              SelectTypeParameters=CR_Core\nJobAcctGatherType=jobacct_gather/none\nAccountingStorageType=accounting_storage/none\n\
              MpiDefault=none\nReturnToService=2\nSlurmctldPidFile={d}/slurmctld.pid\nSlurmdPidFile={d}/slurmd.pid\n\
@@ -100,7 +115,7 @@ fn start(dir: &Path) -> Cluster {
             .spawn()
             .unwrap_or_else(|e| panic!("{exe}: {e}"))
     };
-    let mut cluster = Cluster { conf: conf.clone(), daemons: vec![daemon("/usr/sbin/slurmctld")], munged };
+    let mut cluster = Cluster { conf: conf.clone(), daemons: vec![munged, daemon("/usr/sbin/slurmctld")] };
     std::thread::sleep(Duration::from_millis(500));
     cluster.daemons.push(daemon("/usr/sbin/slurmd"));
     let start = Instant::now();
