@@ -343,14 +343,7 @@ async fn frame_picture(
         let renderer = state.pictures.renderer()?;
         let mesh = task.mesh_message().ok_or_else(|| PictureError::Failed("the run's scene cannot be read".into()))?;
         let bytes = task
-            .history(|h| {
-                let entries = h.entries();
-                let pick = match t {
-                    None => entries.last(),
-                    Some(t) => entries.iter().min_by(|a, b| (a.time_s - t).abs().total_cmp(&(b.time_s - t).abs())),
-                };
-                pick.map(|e| h.read(e.index))
-            })
+            .history(|h| h.nearest(t).map(|index| h.read(index)))
             .map_err(|e| PictureError::Failed(format!("cannot read the frame history: {e}")))?
             .ok_or(PictureError::NoFrames)?
             .map_err(|e| PictureError::Failed(format!("cannot read the kept frame: {e}")))?

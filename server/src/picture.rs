@@ -88,11 +88,7 @@ impl KeptFrames {
     /// The index of the kept frame nearest in time to `time_s` (the later one of two as near); `None` without
     /// frames.
     pub fn nearest(&self, time_s: f64) -> Option<usize> {
-        let entries = self.history.entries();
-        entries
-            .iter()
-            .min_by(|a, b| (a.time_s - time_s).abs().total_cmp(&(b.time_s - time_s).abs()).then(b.index.cmp(&a.index)))
-            .map(|e| e.index)
+        self.history.nearest(Some(time_s))
     }
 
     /// The kept frame `index`.

@@ -255,6 +255,16 @@ pub fn simulation_frame(sim: &Simulation, seq: u64, step: u64, pressure_drop_pa:
     encode_frame(header, &arrays)
 }
 
+/// The status a run's last frame carries: `completed`, `stopped` or `failed`.
+pub fn final_status(status: capflow_solver::run::RunStatus) -> &'static str {
+    use capflow_solver::run::RunStatus;
+    match status {
+        RunStatus::Completed => "completed",
+        RunStatus::Stopped => "stopped",
+        RunStatus::Running | RunStatus::Failed => "failed",
+    }
+}
+
 /// Encodes a frame: the header (its `arrays` replaced by those given), padded, then the arrays.
 pub fn encode_frame(mut header: FrameHeader, arrays: &[(&str, &[f32])]) -> Bytes {
     header.arrays = arrays.iter().map(|(name, a)| ArrayInfo { name: (*name).into(), len: a.len() }).collect();

@@ -193,6 +193,17 @@ impl FrameHistory {
         Ok(true)
     }
 
+    /// The index of the kept frame nearest in time to `time_s` (the later of two as near), or the last frame
+    /// without a time; `None` without frames.
+    pub fn nearest(&self, time_s: Option<f64>) -> Option<usize> {
+        let Some(t) = time_s else { return self.entries.len().checked_sub(1) };
+        self.entries
+            .iter()
+            .map(|e| e.0)
+            .min_by(|a, b| (a.time_s - t).abs().total_cmp(&(b.time_s - t).abs()).then(b.index.cmp(&a.index)))
+            .map(|e| e.index)
+    }
+
     /// The frame at `index`, as the stream sends it; `None` past the end.
     ///
     /// # Errors
@@ -276,13 +287,7 @@ impl capflow_solver::run::Observer for FrameKeeper {
         sim: &capflow_solver::run::Simulation,
         outcome: &capflow_solver::run::RunOutcome,
     ) -> io::Result<()> {
-        use capflow_solver::run::RunStatus;
-        let status = match outcome.status {
-            RunStatus::Completed => "completed",
-            RunStatus::Stopped => "stopped",
-            RunStatus::Running | RunStatus::Failed => "failed",
-        };
-        self.keep(sim, status, true);
+        self.keep(sim, crate::stream::final_status(outcome.status), true);
         Ok(())
     }
 }

@@ -5,7 +5,7 @@
 
 use super::{Frame, Progress, Run};
 use crate::stream::simulation_frame;
-use capflow_solver::run::{Observer, RunOutcome, RunStatus, Simulation, StepRecord, CHECKPOINT_FILE};
+use capflow_solver::run::{Observer, RunOutcome, Simulation, StepRecord, CHECKPOINT_FILE};
 use std::time::{Duration, Instant};
 
 /// The most frames built per second of wall time; more would only be dropped by the clients' screens.
@@ -100,12 +100,7 @@ impl Observer for Publisher<'_> {
     /// The last frame, with the final status; it repeats the time of the frame before only when the run was
     /// stopped or failed just after a frame.
     fn finished(&mut self, sim: &Simulation, outcome: &RunOutcome) -> std::io::Result<()> {
-        let status = match outcome.status {
-            RunStatus::Completed => "completed",
-            RunStatus::Stopped => "stopped",
-            RunStatus::Running | RunStatus::Failed => "failed",
-        };
-        self.frame(sim, status, true, true);
+        self.frame(sim, crate::stream::final_status(outcome.status), true, true);
         Ok(())
     }
 }
