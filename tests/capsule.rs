@@ -327,10 +327,12 @@ fn the_explicit_coupling_of_the_paper_fails_where_the_implicit_one_runs() {
     assert_eq!(outcome.steps, 20);
 }
 
-/// One coupled step from the state of `sim`, solved by the bordered system and by the condensed one (the
-/// membrane positions eliminated). Returns the largest velocity difference relative to the largest speed, the
-/// largest position difference relative to the step's largest displacement, and the capsule pressures.
-fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
+/// One coupled step from the state of `sim`, solved by the bordered system, by the condensed one (the membrane
+/// positions eliminated) factorised whole, and by the condensed one on the fluid's slabs with only the membrane's
+/// window factorised. Returns, for the two condensed solves, the largest velocity difference from the bordered
+/// one relative to the largest speed and the largest position difference relative to the step's largest
+/// displacement, and the three capsule pressures.
+fn bordered_against_condensed(sim: &Simulation) -> ([(f64, f64); 2], [f64; 3]) {
     use capflow_solver::coupling::{CoupledStep, LinearSystem, MembraneStep, WallContact};
     use capflow_solver::fluid::{FluidSolver, NonlinearSettings, StepSystem};
     use capflow_solver::scene::CouplingKind;
@@ -340,7 +342,7 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
     let capsule = &sim.capsules()[0];
     let h = 0.005;
     let [a0, a1, a2] = sim.history.coefficients(h);
-    let solve = |condensed: bool| {
+    let solve = |condensed: bool, recurring: bool| {
         // A fresh solver of the same scene, so neither path reuses the other's factorisation.
         let mut fluid: FluidSolver = Simulation::new(scene.clone()).fluid;
         let problem = &fluid.problem;
@@ -379,26 +381,30 @@ fn bordered_against_condensed(sim: &Simulation) -> (f64, f64, [f64; 2]) {
             target_areas: &[capsule.target_area()],
             grad_div_pa_s: 0.0,
             lagged_pressures: &[],
+            recurring,
         };
         let kind = if condensed { LinearSystem::Condensed } else { LinearSystem::Bordered };
         let (u, pc, _) = CoupledStep::new().solve_by(kind, &mut fluid, system, &settings, step).expect("coupled step");
         (u, pc[0], membranes[0].points().to_vec())
     };
-    let (ub, pb, xb) = solve(false);
-    let (uc, pcc, xc) = solve(true);
+    let (ub, pb, xb) = solve(false, false);
     let n_vel = sim.problem().n_velocity_dofs();
     let speed = ub[..n_vel].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let du = ub[..n_vel].iter().zip(&uc).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     let moved =
         xb.iter().zip(capsule.membrane.points()).fold(0.0f64, |m, (a, b)| m.max((a[0] - b[0]).hypot(a[1] - b[1])));
-    let dx = xb.iter().zip(&xc).fold(0.0f64, |m, (a, b)| m.max((a[0] - b[0]).hypot(a[1] - b[1])));
-    (du / speed, dx / moved, [pb, pcc])
+    let against = |(uc, _, xc): &(Vec<f64>, f64, Vec<[f64; 2]>)| {
+        let du = ub[..n_vel].iter().zip(uc).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let dx = xb.iter().zip(xc).fold(0.0f64, |m, (a, b)| m.max((a[0] - b[0]).hypot(a[1] - b[1])));
+        (du / speed, dx / moved)
+    };
+    let (whole, window) = (solve(true, false), solve(true, true));
+    ([against(&whole), against(&window)], [pb, whole.1, window.1])
 }
 
 #[test]
 fn eliminating_the_membrane_positions_solves_the_same_system() {
-    // The condensed system is the bordered one with the kinematic rows eliminated exactly, so both give the
-    // same step to round-off (the condition number of the bordered matrix, ~1e10, costs digits). Checked mid
+    // The condensed system is the bordered one with the kinematic rows eliminated exactly, and its window on the
+    // fluid's slabs is the same system eliminated in another order, so all three give the same step to round-off (the condition number of the bordered matrix, ~1e10, costs digits). Checked mid
     // passage (capsule in the throat, wall repulsion active) for the semi-implicit Navier-Stokes step of
     // Table 1, for Stokes with the paper's (linear) law, and for Stokes with the neo-Hookean law (Newton; at
     // 0.15 s, before the throat: with this law C2's capsule later makes Newton fail at 5 ms steps, by either
@@ -415,10 +421,14 @@ fn eliminating_the_membrane_positions_solves_the_same_system() {
         set(&mut v, "numerics.end_time_s", json!(end));
         v["capsules"][0]["membrane"]["law"] = json!(law);
         let (sim, _) = run(&v);
-        let (du, dx, [pb, pc]) = bordered_against_condensed(&sim);
-        println!("{model}, {scheme}, {law}: velocity {du:.2e}, positions {dx:.2e}, p_c {pb:.6} vs {pc:.6} Pa");
-        assert!(du < 1e-8 && dx < 1e-8, "{model} {scheme} {law}: velocity {du:e}, positions {dx:e}");
-        assert!((pb - pc).abs() < 1e-8 * pb.abs(), "{model} {scheme} {law}: p_c {pb} vs {pc}");
+        let (differences, [pb, pressures @ ..]) = bordered_against_condensed(&sim);
+        for (((du, dx), pc), how) in differences.into_iter().zip(pressures).zip(["whole", "window"]) {
+            println!(
+                "{model}, {scheme}, {law}, {how}: velocity {du:.2e}, positions {dx:.2e}, p_c {pb:.6} vs {pc:.6} Pa"
+            );
+            assert!(du < 1e-8 && dx < 1e-8, "{model} {scheme} {law} {how}: velocity {du:e}, positions {dx:e}");
+            assert!((pb - pc).abs() < 1e-8 * pb.abs(), "{model} {scheme} {law} {how}: p_c {pb} vs {pc}");
+        }
     }
 }
 
@@ -438,8 +448,12 @@ fn a_slack_membrane_that_crumples_says_so_and_bending_rigidity_holds_it() {
     // round-off: solving the step's update and its area direction together instead of one after the other (only
     // the order of the sums differs; C4's peak the same to the digits printed) let it pass the throat with 10
     // refused steps and complete 1 s at the same compression. On the scene's rows graded towards the walls
-    // the same slack membrane passes the throat and runs to 0.8 s (24 refused steps on the way).
+    // the same slack membrane passes the throat and runs to 0.8 s (24 refused steps on the way). So does it when
+    // only the membranes' window is factorised at each step (the default since; 19 refused steps to 0.6 s),
+    // while the same capsule at twice the flow rate folds at 0.317 s that way and passes factorising the whole
+    // matrix (`capflow run`, `numerics.whole_matrix`). The fold is tested on the whole matrix's round-off.
     let mut v = scene_json("c2.json");
+    set(&mut v, "numerics.whole_matrix", json!(true));
     set(&mut v, "numerics.mesh", json!({"resolution": "paper"}));
     v["capsules"][0]["membrane"]["law"] = json!("hookean");
     v["capsules"][0]["points"]["tangential_relaxation"] = json!(false);

@@ -145,11 +145,12 @@ fn a_small_sweep_writes_its_table_and_figures() {
         assert_eq!(cell(&header, plain, column), "", "no capsule, no {column}");
     }
     // The capsule: 10 steps of 5 ms, each with its own factorisation (the membrane moves, so the coupled matrix
-    // changes every step).
+    // changes every step: the whole matrix at the first step, the membranes' window at the others), and one
+    // elimination of the fluid's slabs for the recurring step (crate::linalg::slabs).
     assert_eq!(number(&header, capsule, "steps"), 10.0);
     // The straight channel's capsule needs no step refused (its summary's counter).
     assert_eq!(number(&header, capsule, "rejected_steps"), 0.0);
-    assert_eq!(number(&header, capsule, "numeric_factorisations"), 10.0);
+    assert_eq!(number(&header, capsule, "numeric_factorisations"), 11.0);
     assert_eq!(number(&header, capsule, "end_time_s"), 0.05);
     // Its baseline is the steady Poiseuille run, constant in time, so the extra dp against that run is the peak
     // minus the Poiseuille dp, and the same as the extra dp against one steady solve (the solver's number).

@@ -109,7 +109,8 @@ pub enum BenchCommand {
     /// C4 on the paper mesh, twice as fine, and the resolution presets: wall time, steps per second, simulated
     /// seconds per wall second, and the share of each phase of a step.
     Capsule {
-        /// The meshes and steps, comma-separated: draft, paper, paper-x2, standard, fine, reference.
+        /// The meshes and steps, comma-separated: draft, paper, paper-x2, standard, fine, reference; a case with
+        /// "+whole" factorises the whole coupled matrix at every step instead of the membranes' window.
         #[arg(long, value_delimiter = ',', default_value = "paper,paper-x2,standard,fine")]
         cases: Vec<String>,
         /// Simulated time of each run (s).

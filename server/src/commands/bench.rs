@@ -217,13 +217,21 @@ pub const CAPSULE_CASES: [&str; 6] = ["draft", "paper", "paper-x2", "standard", 
 /// C4 (`assets/scenes/c4.json`) on the mesh and step that `case` names.
 fn capsule_scene(case: &str, end_time_s: f64) -> anyhow::Result<Scene> {
     let mut s = Scene::from_json_str(capflow_server::assets::C4_SCENE)?;
+    let (case, whole) = match case.strip_suffix("+whole") {
+        Some(base) => (base, true),
+        None => (case, false),
+    };
+    s.numerics.whole_matrix = whole;
     match (case, Preset::from_name(case)) {
         (_, Some(preset)) => preset.apply(&mut s),
         ("paper-x2", None) => {
             Preset::Paper.apply(&mut s);
             s.numerics.mesh = MeshSpec { resolution: Some(Resolution::PaperX2), ..MeshSpec::default() };
         }
-        _ => anyhow::bail!("case {case:?}: the benchmark runs {}", CAPSULE_CASES.join(", ")),
+        _ => anyhow::bail!(
+            "case {case:?}: the benchmark runs {}, each also with \"+whole\" (the whole matrix factorised at every step)",
+            CAPSULE_CASES.join(", ")
+        ),
     }
     s.numerics.end_time_s = end_time_s;
     s.validate()?;

@@ -316,14 +316,14 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
         if from_centre + reach < size {
             continue;
         }
-        let whole = (from_centre - reach >= size).then(|| membrane.contains(centre));
+        let whole = (from_centre - reach >= size).then(|| segments.contains(centre));
         for q in qps {
             let y = q.x;
             if whole.is_none() && segments.distance(y) < size {
                 continue;
             }
             let p: f64 = (0..P1_MODES).map(|k| q.psi[k] * x[first_p + P1_MODES * e + k]).sum();
-            if whole.unwrap_or_else(|| membrane.contains(y)) {
+            if whole.unwrap_or_else(|| segments.contains(y)) {
                 pin += p * q.jxw;
                 ain += q.jxw;
             } else {
@@ -339,37 +339,151 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
-/// Distance (m) from `x` to the closed polygon `pts`.
-/// A closed polygon's segments, each as its start, direction and inverse squared length, for the distances the mean
-/// pressures ask for at every step (a division less per segment and query; the diagnostics were 6% of C4's run).
-struct Segments(Vec<([f64; 2], [f64; 2], f64)>);
+/// A closed polygon's segments, each as its start, direction and inverse squared length, grouped in runs of
+/// [`SEGMENT_RUN`] with their bounding boxes, for the distances and containment tests the mean pressures ask for
+/// at every step. A run whose box is farther than the nearest segment found so far is skipped, and so is a run
+/// whose box lies wholly above or below a containment test's ray. Brute force over every segment, the
+/// diagnostics took 13% of C4's run.
+struct Segments {
+    points: Vec<[f64; 2]>,
+    segments: Vec<([f64; 2], [f64; 2], f64)>,
+    /// Each run's first and last segment (exclusive) and the box of its end points.
+    runs: Vec<(usize, usize, [f64; 2], [f64; 2])>,
+}
+
+/// Segments per run of [`Segments`].
+const SEGMENT_RUN: usize = 8;
 
 impl Segments {
     fn new(pts: &[[f64; 2]]) -> Self {
         let n = pts.len();
-        Segments(
+        let segments = (0..n)
+            .map(|k| {
+                let (a, b) = (pts[k], pts[(k + 1) % n]);
+                let d = [b[0] - a[0], b[1] - a[1]];
+                let len2 = d[0] * d[0] + d[1] * d[1];
+                (a, d, if len2 > 0.0 { 1.0 / len2 } else { 0.0 })
+            })
+            .collect();
+        let runs = (0..n)
+            .step_by(SEGMENT_RUN)
+            .map(|start| {
+                let end = (start + SEGMENT_RUN).min(n);
+                let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+                for k in start..=end {
+                    let p = pts[k % n];
+                    for c in 0..2 {
+                        lo[c] = lo[c].min(p[c]);
+                        hi[c] = hi[c].max(p[c]);
+                    }
+                }
+                (start, end, lo, hi)
+            })
+            .collect();
+        Segments { points: pts.to_vec(), segments, runs }
+    }
+
+    /// The distance (m) from `x` to the polygon's outline.
+    fn distance(&self, x: [f64; 2]) -> f64 {
+        let bound = |&(_, _, lo, hi): &(usize, usize, [f64; 2], [f64; 2])| {
+            let dx = (lo[0] - x[0]).max(x[0] - hi[0]).max(0.0);
+            let dy = (lo[1] - x[1]).max(x[1] - hi[1]).max(0.0);
+            dx * dx + dy * dy
+        };
+        let nearest = |best: f64, (start, end): (usize, usize)| {
+            self.segments[start..end].iter().fold(best, |best, &(a, d, inv)| {
+                let w = [x[0] - a[0], x[1] - a[1]];
+                let t = ((w[0] * d[0] + w[1] * d[1]) * inv).clamp(0.0, 1.0);
+                let (ex, ey) = (w[0] - t * d[0], w[1] - t * d[1]);
+                best.min(ex * ex + ey * ey)
+            })
+        };
+        // The run whose box is nearest first, so that the others are measured against a close bound.
+        let Some((first, _)) =
+            self.runs.iter().enumerate().map(|(k, r)| (k, bound(r))).min_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            return f64::INFINITY;
+        };
+        let mut best = nearest(f64::INFINITY, (self.runs[first].0, self.runs[first].1));
+        for (k, run) in self.runs.iter().enumerate() {
+            if k != first && bound(run) < best {
+                best = nearest(best, (run.0, run.1));
+            }
+        }
+        best.sqrt()
+    }
+
+    /// Whether `x` is inside the polygon: [`crate::membrane::curve::polygon_contains`]'s crossings, counted
+    /// over the runs that reach the ray's height only.
+    fn contains(&self, x: [f64; 2]) -> bool {
+        let n = self.points.len();
+        let mut inside = false;
+        for &(start, end, lo, hi) in &self.runs {
+            // An edge crosses the ray's height only if one end is above it and the other not.
+            if lo[1] > x[1] || hi[1] <= x[1] {
+                continue;
+            }
+            for k in start..end {
+                let (a, b) = (self.points[k], self.points[(k + 1) % n]);
+                if (a[1] > x[1]) != (b[1] > x[1]) {
+                    let x_cross = a[0] + (x[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
+                    if x[0] < x_cross {
+                        inside = !inside;
+                    }
+                }
+            }
+        }
+        inside
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::membrane::curve::polygon_contains;
+
+    /// The runs' boxes only skip work: on a wobbly closed curve of 203 points (not a multiple of the run), the
+    /// distance is the smallest over every segment and the containment test is the plain crossing count, bit for
+    /// bit, at points inside, outside, near and on the curve's vertices' heights.
+    #[test]
+    fn the_segments_runs_give_the_brute_force_distance_and_containment() {
+        let n = 203;
+        let pts: Vec<[f64; 2]> = (0..n)
+            .map(|k| {
+                let t = std::f64::consts::TAU * k as f64 / n as f64;
+                let r = 1e-3 * (1.0 + 0.3 * (5.0 * t).sin());
+                [r * t.cos(), 0.6 * r * t.sin()]
+            })
+            .collect();
+        let segments = Segments::new(&pts);
+        let brute = |x: [f64; 2]| {
             (0..n)
                 .map(|k| {
                     let (a, b) = (pts[k], pts[(k + 1) % n]);
                     let d = [b[0] - a[0], b[1] - a[1]];
                     let len2 = d[0] * d[0] + d[1] * d[1];
-                    (a, d, if len2 > 0.0 { 1.0 / len2 } else { 0.0 })
+                    let inv = if len2 > 0.0 { 1.0 / len2 } else { 0.0 };
+                    let w = [x[0] - a[0], x[1] - a[1]];
+                    let t = ((w[0] * d[0] + w[1] * d[1]) * inv).clamp(0.0, 1.0);
+                    let (ex, ey) = (w[0] - t * d[0], w[1] - t * d[1]);
+                    ex * ex + ey * ey
                 })
-                .collect(),
-        )
-    }
-
-    /// The distance (m) from `x` to the polygon's outline.
-    fn distance(&self, x: [f64; 2]) -> f64 {
-        self.0
-            .iter()
-            .map(|&(a, d, inv)| {
-                let w = [x[0] - a[0], x[1] - a[1]];
-                let t = ((w[0] * d[0] + w[1] * d[1]) * inv).clamp(0.0, 1.0);
-                let (ex, ey) = (w[0] - t * d[0], w[1] - t * d[1]);
-                ex * ex + ey * ey
-            })
-            .fold(f64::INFINITY, f64::min)
-            .sqrt()
+                .fold(f64::INFINITY, f64::min)
+                .sqrt()
+        };
+        let mut inside = 0;
+        for i in 0..41 {
+            for j in 0..41 {
+                let x = [-1.6e-3 + 8e-5 * i as f64, -1.1e-3 + 5.5e-5 * j as f64];
+                assert_eq!(segments.distance(x).to_bits(), brute(x).to_bits(), "{x:?}");
+                assert_eq!(segments.contains(x), polygon_contains(&pts, x), "{x:?}");
+                inside += usize::from(segments.contains(x));
+            }
+        }
+        for p in &pts {
+            let x = [p[0] - 1e-5, p[1]];
+            assert_eq!(segments.contains(x), polygon_contains(&pts, x), "{x:?}");
+        }
+        assert!(inside > 300 && inside < 1300, "{inside} of 1681 inside");
     }
 }

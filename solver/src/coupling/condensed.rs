@@ -29,6 +29,15 @@
 //! once (the extra couplings are between neighbouring elements, which that order already keeps together),
 //! with the capsules' pressures last, so a change of pattern costs a symbolic factorisation but no new
 //! ordering.
+//!
+//! *Only the window is factorised.* Away from the membranes this matrix is the fluid's `c M + S`, the same at
+//! every step of the same size. At a fixed step ([`MembraneStep::recurring`]) the fluid's part is eliminated
+//! once, slab by slab from both ends of the channel ([`crate::linalg::slabs`]), and each step factorises only
+//! the window of element columns its membranes' points lie in, with the slabs' Schur complements on its two
+//! end columns: on the paper's mesh a fifth to a quarter of the matrix. The solution is the same to round-off
+//! (`tests/capsule.rs`, `eliminating_the_membrane_positions_solves_the_same_system`); the other steps (the
+//! first, a refused step's halves, an adaptive step) factorise the whole matrix, and so does
+//! `numerics.whole_matrix`.
 
 use super::step::{
     band, capsule_pressure_terms, grad_div_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep,
@@ -36,7 +45,7 @@ use super::step::{
 use crate::fem::element::Q2_NODES;
 use crate::fem::{SparsityPattern, SymmetricElimination};
 use crate::fluid::{FluidSolver, SolveError};
-use crate::linalg::{saddle_point_order, SparseLdlt};
+use crate::linalg::{saddle_point_order, ColumnDofs, SlabChain, SparseLdlt, Window};
 use crate::plan::add_elapsed;
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -73,7 +82,34 @@ pub struct CondensedSystem {
     /// The sizes: fluid dofs, capsules.
     sizes: (usize, usize),
     ldlt: SparseLdlt,
+    /// Set when the pattern changes, so the window made over the last one is dropped.
+    upper_changed: bool,
+    /// The slab elimination of the fluid's part ([`crate::linalg::slabs`]) and the window of the step.
+    slabs: Slabs,
 }
+
+/// The fluid's matrix eliminated slab by slab for the step sizes that recur, and the window of the membranes'
+/// element columns that each step factorises instead of the whole matrix.
+#[derive(Default)]
+struct Slabs {
+    layout: Option<ColumnDofs>,
+    /// The chain of the run's recurring step, by its `c`.
+    chain: Option<(f64, SlabChain)>,
+    /// The window of the current pattern, made for the chain.
+    window: Option<Window>,
+    /// The element columns of this step's window, when it uses one ([`MembraneStep::recurring`], membranes
+    /// within `WINDOW_SHARE` of the channel); otherwise the whole matrix is factorised.
+    active: Option<(usize, usize)>,
+    /// Whether this step has had its first solve ([`Window::solve_many`]'s `round_off`).
+    solved: bool,
+    /// The elimination order of the last window's columns ([`Window::elimination_order`]).
+    order: Option<((usize, usize), Vec<usize>)>,
+}
+/// The largest share of the channel's element columns a window may span; beyond it the whole matrix is cheaper
+/// to factorise than the window with the slabs' states.
+pub const WINDOW_SHARE: f64 = 0.6;
+/// The most memory the slabs of one step size may take (bytes); finer meshes factorise the whole matrix.
+pub const SLAB_MEMORY_BYTES: usize = 600 << 20;
 
 impl CoupledSystem for CondensedSystem {
     fn prepare(
@@ -103,11 +139,36 @@ impl CoupledSystem for CondensedSystem {
             self.fluid_positions = positions;
             self.signature = Some(signature);
             self.ldlt.forget_analysis();
+            self.upper_changed = true;
         }
         if self.linear.as_ref().is_none_or(|l| l.0 != c) {
             let lin = problem.linear_operator(c);
             let upper = elimination.values(&lin);
             self.linear = Some((c, lin, upper));
+        }
+        let slabs = &mut self.slabs;
+        slabs.solved = false;
+        if slabs.layout.is_none() {
+            slabs.layout = Some(problem.column_dofs());
+        }
+        if self.upper_changed {
+            slabs.window = None;
+            self.upper_changed = false;
+        }
+        let layout = slabs.layout.as_ref().expect("just made");
+        let columns = window_columns(step, &problem.mesh);
+        let fits = columns.is_some_and(|(a, b)| (b + 1 - a) as f64 <= WINDOW_SHARE * layout.nx() as f64);
+        // Whether a step uses the window is decided by the step alone, never by what earlier steps made, so a run
+        // resumed from a checkpoint takes the same path to the same bits.
+        let windowed = fits && step.recurring && SlabChain::estimated_bytes(layout) <= SLAB_MEMORY_BYTES;
+        if windowed && slabs.chain.as_ref().is_some_and(|(cc, _)| *cc != c) {
+            // Made in `factorize`, where it is timed as one.
+            slabs.chain = None;
+            slabs.window = None;
+        }
+        slabs.active = columns.filter(|_| windowed);
+        if slabs.window.as_ref().is_some_and(|w| Some(w.columns()) != slabs.active) {
+            slabs.window = None;
         }
         self.dirichlet = (0..n_f).map(|i| problem.is_dirichlet(i)).collect();
         self.values = self.upper.as_ref().expect("just built").zeros();
@@ -195,6 +256,38 @@ impl CoupledSystem for CondensedSystem {
         let upper = self.upper.as_ref().expect("prepared");
         let counters = &mut fluid.problem.counters;
         let times = &mut fluid.problem.times;
+        let slabs = &mut self.slabs;
+        if let Some((a, b)) = slabs.active {
+            if slabs.chain.is_none() {
+                let start = Instant::now();
+                let (c, _, fluid_upper) = self.linear.as_ref().expect("prepared");
+                let (elimination, _) = self.fluid.as_ref().expect("prepared");
+                let layout = slabs.layout.as_ref().expect("prepared");
+                slabs.chain = Some((*c, SlabChain::new(&elimination.upper, fluid_upper, layout)?));
+                counters.numeric_factorisations += 1;
+                add_elapsed(&mut times.factorisation_s, start);
+            }
+            let chain = &slabs.chain.as_ref().expect("just made").1;
+            if slabs.window.is_none() {
+                let start = Instant::now();
+                let (n_f, n_c) = self.sizes;
+                let n_vel = fluid.problem.mesh.nodes.len() * 2;
+                if slabs.order.as_ref().is_none_or(|(columns, _)| *columns != (a, b)) {
+                    let fluid_upper = &self.fluid.as_ref().expect("prepared").0.upper;
+                    slabs.order = Some(((a, b), Window::elimination_order(chain, (a, b), fluid_upper, |g| g < n_vel)?));
+                }
+                let order = &slabs.order.as_ref().expect("just made").1;
+                let window = Window::new(chain, (a, b), upper, n_f..n_f + n_c, order)?;
+                counters.symbolic_factorisations += 1;
+                slabs.window = Some(window);
+                add_elapsed(&mut times.analysis_s, start);
+            }
+            let start = Instant::now();
+            let window = slabs.window.as_mut().expect("just made");
+            window.factorize(chain, &self.values, counters)?;
+            add_elapsed(&mut times.factorisation_s, start);
+            return Ok(());
+        }
         if self.ldlt.needs_analysis() {
             let start = Instant::now();
             let (n_f, n_c) = self.sizes;
@@ -213,12 +306,38 @@ impl CoupledSystem for CondensedSystem {
         let n_f = self.sizes.0;
         let dirichlet = &self.dirichlet;
         f.iter_mut().enumerate().for_each(|(i, v)| *v = if i < n_f && dirichlet[i] { 0.0 } else { -*v });
-        self.ldlt.solve_in_place(f, &mut fluid.problem.counters)?;
+        self.solve_in_place(fluid, f)
+    }
+
+    fn solve_update_with(
+        &mut self,
+        fluid: &mut FluidSolver,
+        f: &mut [f64],
+        more: &mut [Vec<f64>],
+    ) -> Result<(), SolveError> {
+        let slabs = &mut self.slabs;
+        let (Some(_), Some(window), Some((_, chain))) = (slabs.active, slabs.window.as_mut(), slabs.chain.as_mut())
+        else {
+            self.solve_update(fluid, f)?;
+            return more.iter_mut().try_for_each(|x| self.solve_in_place(fluid, x));
+        };
+        let n_f = self.sizes.0;
+        let dirichlet = &self.dirichlet;
+        f.iter_mut().enumerate().for_each(|(i, v)| *v = if i < n_f && dirichlet[i] { 0.0 } else { -*v });
+        let mut all: Vec<&mut [f64]> = std::iter::once(f).chain(more.iter_mut().map(Vec::as_mut_slice)).collect();
+        // After the step's first solve the fluid's rows outside the window hold its round-off only.
+        window.solve_many(chain, &mut all, slabs.solved, &mut fluid.problem.counters)?;
+        slabs.solved = true;
         Ok(())
     }
 
     fn solve_in_place(&mut self, fluid: &mut FluidSolver, x: &mut [f64]) -> Result<(), SolveError> {
-        self.ldlt.solve_in_place(x, &mut fluid.problem.counters)?;
+        let counters = &mut fluid.problem.counters;
+        let slabs = &mut self.slabs;
+        match (slabs.active, slabs.window.as_mut(), slabs.chain.as_mut()) {
+            (Some(_), Some(window), Some((_, chain))) => window.solve_in_place(chain, x, counters)?,
+            _ => self.ldlt.solve_in_place(x, counters)?,
+        }
         Ok(())
     }
 
@@ -247,6 +366,12 @@ impl CoupledSystem for CondensedSystem {
     fn pressure_offset(&self) -> usize {
         self.sizes.0
     }
+}
+
+/// The first and last element columns holding membrane points, `None` without points.
+fn window_columns(step: &MembraneStep, mesh: &crate::mesh::Mesh) -> Option<(usize, usize)> {
+    let columns = step.stencils.iter().flatten().map(|s| mesh.element_position(s.element).0);
+    columns.fold(None, |acc, k| Some(acc.map_or((k, k), |(a, b): (usize, usize)| (a.min(k), b.max(k)))))
 }
 
 /// The element pairs the membranes' stiffness couples and each capsule's elements.

@@ -109,6 +109,11 @@ pub struct MembraneStep<'a> {
     /// Each capsule's pressure `p_c` (Pa) at the last accepted step, for the pressure's force on the step's
     /// midpoint polygon ([`pressure_on_the_midpoint_polygon`]); empty for none.
     pub lagged_pressures: &'a [f64],
+    /// Whether this step's fluid matrix recurs over the run (a fixed step at its size, after the first): then the
+    /// condensed system eliminates the fluid's part once and factorises only the membranes' window
+    /// ([`crate::linalg::slabs`]); the other steps factorise the whole matrix. The same solution either way,
+    /// to round-off.
+    pub recurring: bool,
 }
 
 impl MembraneStep<'_> {
@@ -196,6 +201,17 @@ pub(crate) trait CoupledSystem {
     fn solve_update(&mut self, fluid: &mut FluidSolver, f: &mut [f64]) -> Result<(), SolveError>;
     /// Replaces `x` by `J^-1 x` with the current factorisation.
     fn solve_in_place(&mut self, fluid: &mut FluidSolver, x: &mut [f64]) -> Result<(), SolveError>;
+    /// [`CoupledSystem::solve_update`] of `f`, and [`CoupledSystem::solve_in_place`] of each of `more`, which a
+    /// system may do together.
+    fn solve_update_with(
+        &mut self,
+        fluid: &mut FluidSolver,
+        f: &mut [f64],
+        more: &mut [Vec<f64>],
+    ) -> Result<(), SolveError> {
+        self.solve_update(fluid, f)?;
+        more.iter_mut().try_for_each(|x| self.solve_in_place(fluid, x))
+    }
     /// Each point's displacement (m) given by the solution `x`: an update (`kinematic` given, the iterate's
     /// kinematic residual) or a direction of the area correction (`None`).
     fn displacements(&self, step: &MembraneStep, x: &[f64], kinematic: Option<&[Vec<[f64; 2]>]>) -> Vec<Vec<[f64; 2]>>;
@@ -379,15 +395,27 @@ fn drive<S: CoupledSystem>(
             sys.factorize(fluid)?;
             area_directions = None;
         }
+        // The area-correction directions (crate::coupling::area): for each capsule with a target, the solution
+        // with a unit right-hand side in its constraint row, once per factorisation, solved with the update.
+        let targets = step.target_areas.iter().any(Option::is_some);
+        let mut units: Vec<Vec<f64>> = Vec::new();
+        if targets && area_directions.is_none() {
+            for (ci, target) in step.target_areas.iter().enumerate() {
+                if target.is_some() {
+                    let mut z = vec![0.0; n];
+                    z[p_offset + ci] = 1.0;
+                    units.push(z);
+                }
+            }
+        }
         let clock = Instant::now();
-        sys.solve_update(fluid, &mut f)?;
+        sys.solve_update_with(fluid, &mut f, &mut units)?;
         add_elapsed(&mut fluid.problem.times.solves_s, clock);
         if f.iter().any(|v| !v.is_finite()) {
             return Err(SolveError::NotFinite);
         }
-        if step.target_areas.iter().any(Option::is_some) {
-            // The exact end-of-step areas: one more solve per capsule with a target (once per factorisation),
-            // and the multipliers that meet the targets.
+        if targets {
+            // The exact end-of-step areas: the multipliers that meet the targets.
             let base: Vec<Vec<[f64; 2]>> = sys
                 .displacements(&step, &f, Some(&kinematic))
                 .into_iter()
@@ -396,14 +424,12 @@ fn drive<S: CoupledSystem>(
                 .collect();
             if area_directions.is_none() {
                 let (mut directions, mut solutions) = (Vec::with_capacity(n_c), Vec::with_capacity(n_c));
-                for (ci, target) in step.target_areas.iter().enumerate() {
-                    let mut z = vec![0.0; n];
-                    if target.is_some() {
-                        z[p_offset + ci] = 1.0;
-                        let clock = Instant::now();
-                        sys.solve_in_place(fluid, &mut z)?;
-                        add_elapsed(&mut fluid.problem.times.solves_s, clock);
-                    }
+                let mut solved = units.into_iter();
+                for target in step.target_areas {
+                    let z = match target {
+                        Some(_) => solved.next().expect("one per target"),
+                        None => vec![0.0; n],
+                    };
                     directions.push(sys.displacements(&step, &z, None));
                     solutions.push(z);
                 }

@@ -166,6 +166,35 @@ impl FluidProblem {
         2 * self.mesh.nodes.len()
     }
 
+    /// The free velocity dofs of each node column and the pressure dofs of each element column, inlet to outlet,
+    /// for the slab elimination of [`crate::linalg::slabs`]. Each element column's pressures start with the
+    /// constant mode of its middle element.
+    pub fn column_dofs(&self) -> crate::linalg::ColumnDofs {
+        let mesh = &self.mesh;
+        let nodes = (0..mesh.node_columns())
+            .map(|i| {
+                (0..mesh.node_rows())
+                    .map(|j| mesh.node_index(i, j))
+                    .flat_map(|n| [2 * n, 2 * n + 1])
+                    .filter(|&d| !self.is_dirichlet[d])
+                    .collect()
+            })
+            .collect();
+        let first_pressure = self.n_velocity_dofs();
+        let pressures = (0..mesh.nx)
+            .map(|ex| {
+                let middle = mesh.ny / 2;
+                let rows = std::iter::once(middle).chain((0..mesh.ny).filter(|&ey| ey != middle));
+                rows.flat_map(|ey| {
+                    let e = mesh.element_index(ex, ey);
+                    (0..P1_MODES).map(move |k| first_pressure + P1_MODES * e + k)
+                })
+                .collect()
+            })
+            .collect();
+        crate::linalg::ColumnDofs { nodes, pressures }
+    }
+
     /// The global dofs of element `e` in local order `[u_x(9), u_y(9), p(3)]`.
     pub fn element_dofs(&self, e: usize) -> [usize; ELEMENT_DOFS] {
         element_dofs(&self.mesh, e)
@@ -263,13 +292,16 @@ impl FluidProblem {
             Convection::Newton(u) | Convection::Oseen(u) => u,
         };
         let newton = matches!(mode, Convection::Newton(_));
+        let with_jacobian = jacobian.is_some();
         for e in 0..self.mesh.elements.len() {
             let dofs = self.element_dofs(e);
             let mut wn = [[0.0; 2]; Q2_NODES];
             for a in 0..Q2_NODES {
                 wn[a] = [w_field[dofs[a]], w_field[dofs[a + Q2_NODES]]];
             }
-            j_loc.fill(0.0);
+            if with_jacobian {
+                j_loc.fill(0.0);
+            }
             r_loc.fill(0.0);
             for (q, p) in self.element_qp(e).iter().enumerate() {
                 let phi = &self.phi[q];
@@ -286,12 +318,13 @@ impl FluidProblem {
                 let s = rho * p.jxw;
                 // w . grad phi_b at this point
                 let mut adv = [0.0; Q2_NODES];
-                for b in 0..Q2_NODES {
+                for b in (0..Q2_NODES).filter(|_| with_jacobian) {
                     adv[b] = w[0] * p.grad[b][0] + w[1] * p.grad[b][1];
                 }
                 for a in 0..Q2_NODES {
                     let sa = s * phi[a];
-                    for b in 0..Q2_NODES {
+                    // A residual alone (the semi-implicit scheme's right-hand side at every step) needs no matrix.
+                    for b in (0..Q2_NODES).filter(|_| with_jacobian) {
                         for i in 0..2 {
                             j_loc[(a + i * Q2_NODES) * N + b + i * Q2_NODES] += sa * adv[b];
                             if newton {

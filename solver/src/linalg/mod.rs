@@ -1,6 +1,8 @@
 //! The sparse direct solvers behind a small interface: faer's LU with partial pivoting for the unsymmetric
 //! matrices (Navier-Stokes Jacobians, the bordered fluid-membrane system), and [`SparseLdlt`], a symmetric
 //! `L D L^T` for the symmetric saddle-point matrices (Stokes, `c M + S`), at a third of the LU's cost.
+//! [`slabs`] eliminates the channel's fluid matrix slab by slab, so a coupled step factorises only the window
+//! its membranes cross.
 //!
 //! The symbolic analysis (fill-reducing column ordering and elimination structure) depends only on the
 //! sparsity pattern, which never changes during a run, so it is done once; each change of the matrix values
@@ -8,8 +10,10 @@
 //! [`WorkCounters`] record each of these so tests can check that no work is repeated.
 
 mod ldlt;
+pub mod slabs;
 
 pub use ldlt::{saddle_point_order, SparseLdlt};
+pub use slabs::{ColumnDofs, SlabChain, Window};
 
 use crate::fem::SparsityPattern;
 use crate::plan::WorkCounters;

@@ -146,7 +146,8 @@ pub struct WorkCounters {
     pub vector_assemblies: u64,
     /// Symbolic LU analyses (once per run).
     pub symbolic_factorisations: u64,
-    /// Numeric LU factorisations.
+    /// Numeric factorisations (LU, `L D L^T`, a coupled step's window; the slab elimination of the fluid's part
+    /// for a recurring step, `crate::linalg::slabs`, counts as one).
     pub numeric_factorisations: u64,
     /// Triangular solve pairs with an LU factorisation.
     pub solves: u64,

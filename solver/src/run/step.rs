@@ -268,6 +268,10 @@ impl Simulation {
             coupling: self.plan.coupling,
             contact: self.wall_contact(),
             lagged_pressures: &lagged,
+            // A fixed step at its size, taken after one of the same size (BDF2's a0 = 3/2).
+            recurring: matches!(self.plan.time_step, TimeStepSpec::Fixed { dt_s } if h == dt_s)
+                && (a0 - 1.5).abs() < 1e-12
+                && !self.scene.numerics.whole_matrix,
         };
         let kind = self.plan.linear_system.expect("a plan with capsules names its linear system");
         let system = trial.system(self.velocity_scale);

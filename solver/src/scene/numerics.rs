@@ -48,6 +48,12 @@ pub struct NumericsSpec {
     /// multiple of the viscosity (dimensionless, >= 0; 0 turns it off), or `"auto"` (the default) for the plan's
     /// choice, `crate::plan::scales::grad_div_pa_s`. It keeps a stiff membrane impermeable: see `crate::coupling::step`.
     pub grad_div: GradDivChoice,
+    /// Factorise the whole coupled matrix at every step (`true`) instead of eliminating the fluid's part once,
+    /// slab by slab, and factorising only the window of element columns the membranes cross (the default, for
+    /// fixed steps; `crate::linalg::slabs`). Both give the same solution to round-off; this is for comparing
+    /// their cost (`capflow bench capsule`).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub whole_matrix: bool,
 }
 
 /// The grad-div stabilisation asked for: the plan's choice, or `gamma / mu`. Written as `"auto"` or a number.
@@ -129,6 +135,7 @@ impl Default for NumericsSpec {
             wall_contact_range_um: None,
             wall_contact_range: None,
             grad_div: GradDivChoice::Auto,
+            whole_matrix: false,
         }
     }
 }
