@@ -274,7 +274,7 @@ impl CoupledSystem for CondensedSystem {
                 let n_vel = fluid.problem.mesh.nodes.len() * 2;
                 if slabs.order.as_ref().is_none_or(|(columns, _)| *columns != (a, b)) {
                     let fluid_upper = &self.fluid.as_ref().expect("prepared").0.upper;
-                    slabs.order = Some(((a, b), Window::elimination_order(chain, (a, b), fluid_upper, |g| g < n_vel)?));
+                    slabs.order = Some(((a, b), Window::elimination_order(chain, (a, b), fluid_upper, |g| g < n_vel)));
                 }
                 let order = &slabs.order.as_ref().expect("just made").1;
                 let window = Window::new(chain, (a, b), upper, n_f..n_f + n_c, order)?;

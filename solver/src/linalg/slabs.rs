@@ -26,7 +26,7 @@
 //! quarter of the matrix; the slabs cost two sweeps of dense LUs, once per step size.
 
 use crate::fem::SparsityPattern;
-use crate::linalg::{saddle_point_order, LinalgError, SparseLdlt};
+use crate::linalg::{LinalgError, SparseLdlt};
 use crate::plan::WorkCounters;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::lu::partial_pivoting::{factor as lu_factor, solve as lu_solve};
@@ -353,24 +353,37 @@ fn window_pattern(
 }
 
 impl Window {
-    /// The elimination order of the window over element columns `a..=b`, from the fluid's pattern `fluid_upper`
-    /// there and the slabs' states: minimum degree, each pressure after its velocities ([`saddle_point_order`];
-    /// `is_velocity` names the velocities). It depends on the columns alone, not on where the membranes' couplings
-    /// are this step, so a run takes the same order, and so the same round-off, whatever came before: a run
-    /// resumed from a checkpoint continues bit for bit.
-    ///
-    /// # Errors
-    /// [`LinalgError::Symbolic`] when the minimum-degree ordering fails.
+    /// The elimination order of the window over element columns `a..=b`: a band, the velocities node column after
+    /// node column, each pressure right after the last velocity it couples to in the fluid's pattern `fluid_upper`
+    /// (`is_velocity` names the velocities), so that no pivot is the zero of the pressure block (see
+    /// [`crate::linalg::saddle_point_order`]). A minimum-degree order of the fluid's pattern fills more once the
+    /// membranes' couplings are in: C4's windows averaged factors of 420k entries with it against 248k with the
+    /// band (9.5 columns, 1376 unknowns), on paper-x2 2.32M against 1.58M (4961 unknowns, the first 0.12 s),
+    /// 1.5 times the run's time. The order depends on the columns alone, not on where the membranes' couplings are
+    /// this step, so a run takes the same order, and so the same round-off, whatever came before: a run resumed
+    /// from a checkpoint continues bit for bit.
     pub fn elimination_order(
         chain: &SlabChain,
         columns: (usize, usize),
         fluid_upper: &SparsityPattern,
         is_velocity: impl Fn(usize) -> bool,
-    ) -> Result<Vec<usize>, LinalgError> {
+    ) -> Vec<usize> {
         let (dofs, left, right) = window_dofs(chain, columns);
         let (pattern, _) = window_pattern(chain, columns, &dofs, left, right, fluid_upper);
-        let signs: Vec<i8> = dofs.iter().map(|&g| if is_velocity(g) { 1 } else { -1 }).collect();
-        saddle_point_order(&pattern, &signs)
+        let n = dofs.len();
+        let mut key: Vec<usize> = (0..n).map(|k| 2 * k).collect();
+        for c in 0..n {
+            for &r in &pattern.row_idx()[pattern.col_ptr()[c]..pattern.col_ptr()[c + 1]] {
+                for (p, v) in [(r, c), (c, r)] {
+                    if !is_velocity(dofs[p]) && is_velocity(dofs[v]) {
+                        key[p] = if key[p].is_multiple_of(2) { 2 * v + 1 } else { key[p].max(2 * v + 1) };
+                    }
+                }
+            }
+        }
+        let mut band: Vec<usize> = (0..n).collect();
+        band.sort_by_key(|&k| (key[k], k));
+        band
     }
 
     /// The window over element columns `a..=b` of `chain`'s channel, of the coupled matrix with pattern `upper`
@@ -566,6 +579,7 @@ mod tests {
     use crate::fem::SymmetricElimination;
     use crate::fluid::{BoundaryData, FluidParameters, FluidProblem};
     use crate::geometry::tests::paper;
+    use crate::linalg::saddle_point_order;
     use crate::mesh::Mesh;
 
     /// The window solve against the whole matrix's `L D L^T`, on the paper's channel with `c M + S` of a 5 ms
@@ -612,7 +626,7 @@ mod tests {
             ldlt.analyze(&upper, &saddle_point_order(&upper, &signs).unwrap(), &mut counters).unwrap();
             ldlt.factorize(&upper, &values, &mut counters).unwrap();
             ldlt.solve_in_place(&mut whole, &mut counters).unwrap();
-            let order = Window::elimination_order(&chain, (a, b), &elimination.upper, is_velocity).unwrap();
+            let order = Window::elimination_order(&chain, (a, b), &elimination.upper, is_velocity);
             let mut window = Window::new(&chain, (a, b), &upper, n_f..n, &order).unwrap();
             window.factorize(&chain, &values, &mut counters).unwrap();
             let mut x = rhs.clone();
