@@ -1,7 +1,7 @@
 //! The page end to end in real headless Chromium: starts `capflow serve` on a free port with
 //! an empty data directory, runs `node tests/browser/e2e.mjs URL OUTDIR` against it and asserts that it passes.
 //!
-//! The script sets E and d in the page's form, starts a 0.5 s run on the paper mesh, waits until the membrane
+//! The script sets E and d in the page's form, starts a 1 s run on the paper mesh, waits until the membrane
 //! has moved and the dp chart has 20 points, pauses, opens a page of another origin in the same browser that
 //! tries to create, stop, resume and delete runs, open the stream and read the run list (`tests/browser/attacker.mjs`:
 //! the server must refuse every change with 403 or the browser must not send it, and nothing may reach that page;

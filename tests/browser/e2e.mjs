@@ -25,7 +25,9 @@
 // fails it: the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and
 // there must be no console error, page error, failed request or HTTP error response.
 //
-// Environment: CHROMIUM (default /usr/bin/chromium), E2E_END_TIME_S (default 0.5), E2E_TIMEOUT_S (default 300,
+// Environment: CHROMIUM (default /usr/bin/chromium), E2E_END_TIME_S (default 1: the run must still be going when
+// the page pauses it, after the checks that come first; with the membranes' window C4 runs 0.5 s in 1.5-3 s here),
+// E2E_TIMEOUT_S (default 300,
 // the whole run's budget), CAPFLOW_REQUIRE_GPU=1 (a server that draws no pictures fails the thumbnail checks).
 // --allow-static-membrane skips the "membrane moved" check (for a solver whose
 // capsule is not coupled to the flow yet); it is never the default.
@@ -52,7 +54,7 @@ if (!baseUrl || !outDir) {
   process.exit(2);
 }
 const CHROMIUM = process.env.CHROMIUM ?? "/usr/bin/chromium";
-const END_TIME_S = Number(process.env.E2E_END_TIME_S ?? 0.5);
+const END_TIME_S = Number(process.env.E2E_END_TIME_S ?? 1.0);
 const BUDGET_MS = 1000 * Number(process.env.E2E_TIMEOUT_S ?? 300);
 const MODULUS = 0.02;
 const DIAMETER = 0.6;
