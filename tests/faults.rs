@@ -26,9 +26,13 @@ fn data_dir(name: &str) -> PathBuf {
 
 /// Case C4 as a whole scene on the paper-x2 mesh (104 x 26): its first step, the no-capsule reference solve
 /// (Newton, LU) and the first factorisations, takes about 2 s of one core.
+/// C4 on paper-x2 with Newton's scheme: its first step is three Newton iterations, an LU of the bordered system
+/// each (1.4 s in all, measured with `capflow run`), long enough for a stop to land inside it. With the scene's
+/// semi-implicit scheme the first step is one symmetric factorisation and takes 0.36 s.
 fn fine_c4() -> String {
     let mut scene = common::scene_json("c4.json");
     common::set(&mut scene, "numerics.mesh", json!({"resolution": "paper-x2", "refinement": 1}));
+    common::set(&mut scene, "numerics.nonlinear.scheme", json!("newton"));
     scene.to_string()
 }
 
@@ -42,8 +46,8 @@ fn wait_for_file(path: &Path) {
 }
 
 /// Waits until the run is in its first step: the solver writes its first summary, the first frame is built
-/// (some 40 ms on paper-x2), then the first step begins, which takes about 2 s; 300 ms after the summary
-/// appeared the run is well inside it.
+/// (some 40 ms on paper-x2), then the first step begins, which takes about 1.4 s ([`fine_c4`]); 300 ms after the
+/// summary appeared the run is well inside it.
 fn wait_for_the_first_step(dir: &Path, id: &str) {
     wait_for_file(&dir.join(id).join("summary.json"));
     std::thread::sleep(Duration::from_millis(300));
@@ -64,7 +68,7 @@ fn timed() -> MutexGuard<'static, ()> {
 /// The bound on how long a stop that lands in the set-up may take. Between two iterations the solver checks
 /// the stop; what it cannot cut is one factorisation, 0.3 s for the LU of paper-x2 on this 2-core machine
 /// (docs/fluid.md); 0.6 s were measured from the request to the answer. The bound leaves room for a build
-/// sharing the cores. Without the check the stop waits for the whole first step, about 2 s, and the run
+/// sharing the cores. Without the check the stop waits for the whole first step, about 1.4 s, and the run
 /// ends with one step; the tests also assert that it ends with none.
 const STOP_BOUND: Duration = Duration::from_secs(2);
 
