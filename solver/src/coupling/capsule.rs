@@ -300,6 +300,7 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
     let (glo, ghi) = ([lo[0] - grow[0], lo[1] - grow[1]], [hi[0] + grow[0], hi[1] + grow[1]]);
     let first_p = problem.n_velocity_dofs();
     let segments = Segments::new(pts);
+    let mut near = Vec::new();
     let (mut pin, mut ain, mut pout, mut aout) = (0.0, 0.0, 0.0, 0.0);
     for e in 0..problem.mesh.elements.len() {
         let qps = problem.element_qp(e);
@@ -312,14 +313,17 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
         // centre is far from the membrane is entirely on one side of it and farther than `size` (one distance
         // and one containment test instead of nine), and one whose centre is near is entirely within `size`.
         let reach = problem.mesh.element_nodes(e).iter().map(|n| dist(*n, centre)).fold(0.0, f64::max);
-        let from_centre = segments.distance(centre);
-        if from_centre + reach < size {
+        if segments.reaches(centre, |d| d + reach < size, 0..segments.runs.len()) {
             continue;
         }
-        let whole = (from_centre - reach >= size).then(|| segments.contains(centre));
+        // Only the runs within `size + reach` of the centre can come within `size` of a quadrature point.
+        near.clear();
+        near.extend((0..segments.runs.len()).filter(|&k| segments.run_passes(k, centre, |d| d - reach < size)));
+        let whole =
+            (!segments.reaches(centre, |d| d - reach < size, near.iter().copied())).then(|| segments.contains(centre));
         for q in qps {
             let y = q.x;
-            if whole.is_none() && segments.distance(y) < size {
+            if whole.is_none() && segments.reaches(y, |d| d < size, near.iter().copied()) {
                 continue;
             }
             let p: f64 = (0..P1_MODES).map(|k| q.psi[k] * x[first_p + P1_MODES * e + k]).sum();
@@ -335,15 +339,23 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
     (if ain > 0.0 { pin / ain } else { f64::NAN }, if aout > 0.0 { pout / aout } else { f64::NAN })
 }
 
+/// The squared distance (m^2) from `x` to the segment from `a` along `d`, `inv` its inverse squared length.
+fn segment_distance2(x: [f64; 2], a: [f64; 2], d: [f64; 2], inv: f64) -> f64 {
+    let w = [x[0] - a[0], x[1] - a[1]];
+    let t = ((w[0] * d[0] + w[1] * d[1]) * inv).clamp(0.0, 1.0);
+    let (ex, ey) = (w[0] - t * d[0], w[1] - t * d[1]);
+    ex * ex + ey * ey
+}
+
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
+    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+    (dx * dx + dy * dy).sqrt()
 }
 
 /// A closed polygon's segments, each as its start, direction and inverse squared length, grouped in runs of
-/// [`SEGMENT_RUN`] with their bounding boxes, for the distances and containment tests the mean pressures ask for
-/// at every step. A run whose box is farther than the nearest segment found so far is skipped, and so is a run
-/// whose box lies wholly above or below a containment test's ray. Brute force over every segment, the
-/// diagnostics took 13% of C4's run.
+/// [`SEGMENT_RUN`] with their bounding boxes, for the nearness and containment tests the mean pressures ask for
+/// at every step. A run whose box is too far is skipped, and so is a run whose box lies wholly above or below a
+/// containment test's ray. Brute force over every segment, the diagnostics took 13% of C4's run.
 struct Segments {
     points: Vec<[f64; 2]>,
     segments: Vec<([f64; 2], [f64; 2], f64)>,
@@ -383,34 +395,24 @@ impl Segments {
         Segments { points: pts.to_vec(), segments, runs }
     }
 
-    /// The distance (m) from `x` to the polygon's outline.
-    fn distance(&self, x: [f64; 2]) -> f64 {
-        let bound = |&(_, _, lo, hi): &(usize, usize, [f64; 2], [f64; 2])| {
-            let dx = (lo[0] - x[0]).max(x[0] - hi[0]).max(0.0);
-            let dy = (lo[1] - x[1]).max(x[1] - hi[1]).max(0.0);
-            dx * dx + dy * dy
-        };
-        let nearest = |best: f64, (start, end): (usize, usize)| {
-            self.segments[start..end].iter().fold(best, |best, &(a, d, inv)| {
-                let w = [x[0] - a[0], x[1] - a[1]];
-                let t = ((w[0] * d[0] + w[1] * d[1]) * inv).clamp(0.0, 1.0);
-                let (ex, ey) = (w[0] - t * d[0], w[1] - t * d[1]);
-                best.min(ex * ex + ey * ey)
-            })
-        };
-        // The run whose box is nearest first, so that the others are measured against a close bound.
-        let Some((first, _)) =
-            self.runs.iter().enumerate().map(|(k, r)| (k, bound(r))).min_by(|a, b| a.1.total_cmp(&b.1))
-        else {
-            return f64::INFINITY;
-        };
-        let mut best = nearest(f64::INFINITY, (self.runs[first].0, self.runs[first].1));
-        for (k, run) in self.runs.iter().enumerate() {
-            if k != first && bound(run) < best {
-                best = nearest(best, (run.0, run.1));
-            }
-        }
-        best.sqrt()
+    /// Whether `near(d)` holds for the distance `d` (m) from `x` to some segment of the runs `among`, for a
+    /// `near` that holds for every distance below some bound: the same answer as `near` of the distance to those
+    /// runs, since that is the smallest and `near` is monotone, but a run whose box fails `near` is skipped and
+    /// the search stops at the first segment that passes.
+    fn reaches(&self, x: [f64; 2], near: impl Fn(f64) -> bool, mut among: impl Iterator<Item = usize>) -> bool {
+        among.any(|k| {
+            let (start, end, ..) = self.runs[k];
+            self.run_passes(k, x, &near)
+                && self.segments[start..end].iter().any(|&(a, d, inv)| near(segment_distance2(x, a, d, inv).sqrt()))
+        })
+    }
+
+    /// Whether `near` holds for the distance (m) from `x` to run `k`'s box, a lower bound of its segments'.
+    fn run_passes(&self, k: usize, x: [f64; 2], near: impl Fn(f64) -> bool) -> bool {
+        let (_, _, lo, hi) = self.runs[k];
+        let dx = (lo[0] - x[0]).max(x[0] - hi[0]).max(0.0);
+        let dy = (lo[1] - x[1]).max(x[1] - hi[1]).max(0.0);
+        near((dx * dx + dy * dy).sqrt())
     }
 
     /// Whether `x` is inside the polygon: [`crate::membrane::curve::polygon_contains`]'s crossings, counted
@@ -443,10 +445,10 @@ mod tests {
     use crate::membrane::curve::polygon_contains;
 
     /// The runs' boxes only skip work: on a wobbly closed curve of 203 points (not a multiple of the run), the
-    /// distance is the smallest over every segment and the containment test is the plain crossing count, bit for
+    /// nearness test turns exactly at the smallest distance over every segment, and the containment test is the plain crossing count, bit for
     /// bit, at points inside, outside, near and on the curve's vertices' heights.
     #[test]
-    fn the_segments_runs_give_the_brute_force_distance_and_containment() {
+    fn the_segments_runs_give_the_brute_force_nearness_and_containment() {
         let n = 203;
         let pts: Vec<[f64; 2]> = (0..n)
             .map(|k| {
@@ -475,7 +477,13 @@ mod tests {
         for i in 0..41 {
             for j in 0..41 {
                 let x = [-1.6e-3 + 8e-5 * i as f64, -1.1e-3 + 5.5e-5 * j as f64];
-                assert_eq!(segments.distance(x).to_bits(), brute(x).to_bits(), "{x:?}");
+                // The distance to the outline is the bound where the answer turns, to the bit.
+                let d = brute(x);
+                let all = || 0..segments.runs.len();
+                assert!(segments.reaches(x, |s| s <= d, all()) && !segments.reaches(x, |s| s < d, all()), "{x:?}");
+                for r in [2e-5, 1e-4, 3e-4] {
+                    assert_eq!(segments.reaches(x, |s| s < r, all()), d < r, "{x:?} within {r}");
+                }
                 assert_eq!(segments.contains(x), polygon_contains(&pts, x), "{x:?}");
                 inside += usize::from(segments.contains(x));
             }
