@@ -175,6 +175,25 @@ impl SparsityPattern {
         }
     }
 
+    /// The pattern of the nonzero entries of `values` alone, with their values: a matrix that fills a fraction of
+    /// a wider pattern (the velocity mass within the Navier-Stokes pattern) is applied by [`Self::mul_vec`] in
+    /// that fraction of the time, and to the same bits, since the entries dropped add exact zeros.
+    pub fn without_zeros(&self, values: &[f64]) -> (SparsityPattern, Vec<f64>) {
+        let mut col_ptr = Vec::with_capacity(self.n + 1);
+        let (mut row_idx, mut kept) = (Vec::new(), Vec::new());
+        col_ptr.push(0);
+        for c in 0..self.n {
+            for k in self.col_ptr[c]..self.col_ptr[c + 1] {
+                if values[k] != 0.0 {
+                    row_idx.push(self.row_idx[k]);
+                    kept.push(values[k]);
+                }
+            }
+            col_ptr.push(row_idx.len());
+        }
+        (SparsityPattern { n: self.n, col_ptr, row_idx }, kept)
+    }
+
     /// Sets every row for which `is_identity_row` holds to the corresponding identity row.
     pub fn impose_identity_rows(&self, values: &mut [f64], is_identity_row: impl Fn(usize) -> bool) {
         for c in 0..self.n {

@@ -85,6 +85,8 @@ pub struct FluidProblem {
     pub(crate) pressure_bases: Vec<PressureBasis>,
     /// The velocity mass matrix `M`, zero on Dirichlet rows.
     pub(crate) mass: Vec<f64>,
+    /// `M` over its nonzero entries only, for [`Self::add_mass_times`] (two in every time step).
+    mass_nonzeros: (SparsityPattern, Vec<f64>),
     /// The Stokes operator `S`, identity on Dirichlet rows.
     pub(crate) stokes: Vec<f64>,
     pub(crate) is_dirichlet: Vec<bool>,
@@ -141,6 +143,7 @@ impl FluidProblem {
             body_force: None,
             outlet_traction: None,
             mass: pattern.zeros(),
+            mass_nonzeros: (SparsityPattern::from_sorted_columns(0, vec![0], Vec::new()), Vec::new()),
             stokes: pattern.zeros(),
             pattern,
             counters: WorkCounters::default(),
@@ -257,6 +260,7 @@ impl FluidProblem {
         }
         let d = &self.is_dirichlet;
         self.pattern.impose_identity_rows(&mut self.stokes, |r| d[r]);
+        self.mass_nonzeros = self.pattern.without_zeros(&self.mass);
         self.counters.matrix_assemblies += 2;
     }
 
@@ -269,7 +273,8 @@ impl FluidProblem {
     /// `y += M x`, the velocity mass matrix applied to `x` (zero on Dirichlet rows).
     pub fn add_mass_times(&self, x: &[f64], scale: f64, y: &mut [f64]) {
         let mut t = vec![0.0; y.len()];
-        self.pattern.mul_vec(&self.mass, x, &mut t);
+        let (pattern, values) = &self.mass_nonzeros;
+        pattern.mul_vec(values, x, &mut t);
         y.iter_mut().zip(&t).for_each(|(y, t)| *y += scale * t);
     }
 
