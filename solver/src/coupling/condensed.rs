@@ -71,8 +71,13 @@ pub struct CondensedSystem {
     fluid: Option<(SymmetricElimination, Vec<usize>)>,
     signature: Option<Signature>,
     upper: Option<SparsityPattern>,
-    /// For each entry of the fluid's upper pattern, its position in `upper`.
-    fluid_positions: Vec<usize>,
+    /// Where each entry of the fluid's part of `upper` comes from: `(position in upper, position in the fluid's
+    /// eliminated upper pattern)`.
+    fluid_positions: Vec<(usize, usize)>,
+    /// The window `upper` was made for (`None`: the whole matrix).
+    pattern_window: Option<(usize, usize)>,
+    /// The fluid's upper pattern over the last window's dofs, with each entry's position in the whole one.
+    window_fluid: Option<((usize, usize), SparsityPattern, Vec<usize>)>,
     /// `c M + S` for the last `c`, over the fluid's pattern and over its eliminated upper pattern.
     linear: Option<(f64, Vec<f64>, Vec<f64>)>,
     /// Which fluid rows are Dirichlet rows.
@@ -82,8 +87,6 @@ pub struct CondensedSystem {
     /// The sizes: fluid dofs, capsules.
     sizes: (usize, usize),
     ldlt: SparseLdlt,
-    /// Set when the pattern changes, so the window made over the last one is dropped.
-    upper_changed: bool,
     /// The slab elimination of the fluid's part ([`crate::linalg::slabs`]) and the window of the step.
     slabs: Slabs,
 }
@@ -131,42 +134,52 @@ impl CoupledSystem for CondensedSystem {
                 none.insert((elimination, order))
             }
         };
+        let slabs = &mut self.slabs;
+        slabs.solved = false;
+        let layout = slabs.layout.get_or_insert_with(|| problem.column_dofs());
+        let columns = window_columns(step, &problem.mesh);
+        let fits = columns.is_some_and(|(a, b)| (b + 1 - a) as f64 <= WINDOW_SHARE * layout.nx() as f64);
+        // Whether a step uses the window is decided by the step alone, never by what earlier steps made, so a run
+        // resumed from a checkpoint takes the same path to the same bits.
+        let windowed = fits && step.recurring && SlabChain::estimated_bytes(layout) <= SLAB_MEMORY_BYTES;
+        let active = columns.filter(|_| windowed);
         let signature = signature(step);
-        if self.signature.as_ref() != Some(&signature) {
-            let (upper, positions) =
-                condensed_pattern(&elimination.upper, &signature, n_f, |i| problem.is_dirichlet(i));
+        if self.signature.as_ref() != Some(&signature) || self.pattern_window != active {
+            // A windowed step assembles and factorises the window only, so its pattern holds the window's dofs
+            // alone: building, filling and analysing it costs a fifth of the whole matrix's.
+            let (fluid_upper, fluid_entries) = match active {
+                Some(ab) => {
+                    if self.window_fluid.as_ref().is_none_or(|(cols, ..)| *cols != ab) {
+                        let (pattern, entries) = window_part(&elimination.upper, layout, ab);
+                        self.window_fluid = Some((ab, pattern, entries));
+                    }
+                    let (_, pattern, entries) = self.window_fluid.as_ref().expect("just made");
+                    (pattern, Some(entries))
+                }
+                None => (&elimination.upper, None),
+            };
+            let (upper, positions) = condensed_pattern(fluid_upper, &signature, n_f, |i| problem.is_dirichlet(i));
+            self.fluid_positions = match fluid_entries {
+                Some(entries) => positions.into_iter().zip(entries.iter().copied()).collect(),
+                None => positions.into_iter().enumerate().map(|(k, p)| (p, k)).collect(),
+            };
             self.upper = Some(upper);
-            self.fluid_positions = positions;
             self.signature = Some(signature);
+            self.pattern_window = active;
             self.ldlt.forget_analysis();
-            self.upper_changed = true;
+            slabs.window = None;
         }
         if self.linear.as_ref().is_none_or(|l| l.0 != c) {
             let lin = problem.linear_operator(c);
             let upper = elimination.values(&lin);
             self.linear = Some((c, lin, upper));
         }
-        let slabs = &mut self.slabs;
-        slabs.solved = false;
-        if slabs.layout.is_none() {
-            slabs.layout = Some(problem.column_dofs());
-        }
-        if self.upper_changed {
-            slabs.window = None;
-            self.upper_changed = false;
-        }
-        let layout = slabs.layout.as_ref().expect("just made");
-        let columns = window_columns(step, &problem.mesh);
-        let fits = columns.is_some_and(|(a, b)| (b + 1 - a) as f64 <= WINDOW_SHARE * layout.nx() as f64);
-        // Whether a step uses the window is decided by the step alone, never by what earlier steps made, so a run
-        // resumed from a checkpoint takes the same path to the same bits.
-        let windowed = fits && step.recurring && SlabChain::estimated_bytes(layout) <= SLAB_MEMORY_BYTES;
         if windowed && slabs.chain.as_ref().is_some_and(|(cc, _)| *cc != c) {
             // Made in `factorize`, where it is timed as one.
             slabs.chain = None;
             slabs.window = None;
         }
-        slabs.active = columns.filter(|_| windowed);
+        slabs.active = active;
         if slabs.window.as_ref().is_some_and(|w| Some(w.columns()) != slabs.active) {
             slabs.window = None;
         }
@@ -191,7 +204,7 @@ impl CoupledSystem for CondensedSystem {
         spread_forces(it, f, d);
         if it.assemble {
             values.iter_mut().for_each(|v| *v = 0.0);
-            for (k, &p) in self.fluid_positions.iter().enumerate() {
+            for &(p, k) in &self.fluid_positions {
                 values[p] = fluid_upper[k];
             }
         }
@@ -401,6 +414,31 @@ fn signature(step: &MembraneStep) -> Signature {
     pairs.sort_unstable();
     pairs.dedup();
     Signature { pairs, capsules }
+}
+
+/// The fluid's upper pattern `upper` over the dofs of element columns `a..=b` (their node columns `2a..=2b + 2`
+/// and pressures, and the pressures of column `a - 1`, one of which the forward slabs carry into the window),
+/// with each entry's position in `upper`: all of the matrix a window ([`Window::new`]) reads.
+fn window_part(upper: &SparsityPattern, layout: &ColumnDofs, (a, b): (usize, usize)) -> (SparsityPattern, Vec<usize>) {
+    let n = upper.dim();
+    let mut inside = vec![false; n];
+    let nodes = layout.nodes[2 * a..=2 * b + 2].iter().flatten();
+    let pressures = layout.pressures[a.saturating_sub(1)..=b].iter().flatten();
+    nodes.chain(pressures).for_each(|&g| inside[g] = true);
+    let (mut col_ptr, mut row_idx, mut entries) = (Vec::with_capacity(n + 1), Vec::new(), Vec::new());
+    col_ptr.push(0);
+    for c in 0..n {
+        if inside[c] {
+            for k in upper.col_ptr()[c]..upper.col_ptr()[c + 1] {
+                if inside[upper.row_idx()[k]] {
+                    row_idx.push(upper.row_idx()[k]);
+                    entries.push(k);
+                }
+            }
+        }
+        col_ptr.push(row_idx.len());
+    }
+    (SparsityPattern::from_sorted_columns(n, col_ptr, row_idx), entries)
 }
 
 /// The upper pattern of the condensed matrix and, for each entry of the fluid's upper pattern, its position in

@@ -310,38 +310,53 @@ fn window_pattern(
     let nw = dofs.len();
     let mut local = vec![usize::MAX; upper.dim()];
     dofs.iter().enumerate().for_each(|(k, &g)| local[g] = k);
-    let mut buckets: Vec<Vec<(usize, Source)>> = vec![Vec::new(); nw];
     let (col_ptr, row_idx) = (upper.col_ptr(), upper.row_idx());
-    for (lj, &j) in dofs.iter().enumerate() {
-        for p in col_ptr[j]..col_ptr[j + 1] {
-            let li = local[row_idx[p]];
-            if li != usize::MAX {
-                buckets[li.max(lj)].push((li.min(lj), Source::Matrix(p)));
+    // Every entry as its column, its row and its source: visited once to count the columns and once to place
+    // the entries, so that a window (made at almost every step) allocates three arrays, not one per column.
+    let each = |visit: &mut dyn FnMut(usize, usize, Source)| {
+        for (lj, &j) in dofs.iter().enumerate() {
+            for p in col_ptr[j]..col_ptr[j + 1] {
+                let li = local[row_idx[p]];
+                if li != usize::MAX {
+                    visit(li.max(lj), li.min(lj), Source::Matrix(p));
+                }
             }
         }
-    }
-    if a > 0 {
-        for q in 0..left {
-            for p in 0..=q {
-                buckets[q].push((p, Source::Left(p * left + q)));
+        if a > 0 {
+            for q in 0..left {
+                for p in 0..=q {
+                    visit(q, p, Source::Left(p * left + q));
+                }
             }
         }
-    }
-    if b + 1 < chain.nx() {
-        let (s, len) = right;
-        for q in 0..len {
-            for p in 0..=q {
-                buckets[s + q].push((s + p, Source::Right(p * len + q)));
+        if b + 1 < chain.nx() {
+            let (s, len) = right;
+            for q in 0..len {
+                for p in 0..=q {
+                    visit(s + q, s + p, Source::Right(p * len + q));
+                }
             }
         }
+    };
+    let mut start = vec![0usize; nw + 1];
+    each(&mut |c, _, _| start[c + 1] += 1);
+    for c in 0..nw {
+        start[c + 1] += start[c];
     }
+    let mut next = start.clone();
+    let mut placed = vec![(0usize, Source::Matrix(0)); start[nw]];
+    each(&mut |c, r, src| {
+        placed[next[c]] = (r, src);
+        next[c] += 1;
+    });
     let mut col_ptr = Vec::with_capacity(nw + 1);
-    let mut row_idx = Vec::new();
-    let mut sources = Vec::new();
+    let mut row_idx = Vec::with_capacity(start[nw]);
+    let mut sources = Vec::with_capacity(start[nw]);
     col_ptr.push(0);
-    for mut bucket in buckets {
-        bucket.sort_unstable_by_key(|e| e.0);
-        for (r, src) in bucket {
+    for c in 0..nw {
+        let column = &mut placed[start[c]..start[c + 1]];
+        column.sort_unstable_by_key(|e| e.0);
+        for &(r, src) in column.iter() {
             if row_idx.len() == *col_ptr.last().expect("pushed") || row_idx.last() != Some(&r) {
                 row_idx.push(r);
             }
