@@ -53,8 +53,9 @@ use std::time::Instant;
 /// The nodes of the element holding a point: what a stencil's dofs depend on.
 type Element = [usize; Q2_NODES];
 
-/// `B_i K_ij B_j^T` for the points of one element pair, by local dof `(2 a + r, 2 b + c)`.
-type PairBlock = [[f64; 2 * Q2_NODES]; 2 * Q2_NODES];
+/// `B_i K_ij B_j^T` for the points of one element pair, by local nodes `a`, `b` and component pair `2 r + c`:
+/// the four components of a node pair side by side, which the accumulation adds in one vector operation.
+type PairBlock = [[[f64; 4]; Q2_NODES]; Q2_NODES];
 
 /// What the pattern depends on: the element pairs coupled by the membranes' stiffness, and each capsule's
 /// elements.
@@ -228,15 +229,13 @@ impl CoupledSystem for CondensedSystem {
                     continue;
                 }
                 let (si, sj) = (&stencils[i], &stencils[j]);
-                let block = pairs.entry((si.nodes, sj.nodes)).or_insert_with(|| Box::new([[0.0; 18]; 18]));
-                for a in 0..Q2_NODES {
-                    for bb in 0..Q2_NODES {
-                        let w = si.phi[a] * sj.phi[bb];
-                        for r in 0..2 {
-                            for cc in 0..2 {
-                                block[2 * a + r][2 * bb + cc] += w * kij[r][cc];
-                            }
-                        }
+                let block: &mut PairBlock =
+                    pairs.entry((si.nodes, sj.nodes)).or_insert_with(|| Box::new([[[0.0; 4]; Q2_NODES]; Q2_NODES]));
+                let k = [kij[0][0], kij[0][1], kij[1][0], kij[1][1]];
+                for (row, &phi_a) in block.iter_mut().zip(&si.phi) {
+                    for (entry, &phi_b) in row.iter_mut().zip(&sj.phi) {
+                        let w = phi_a * phi_b;
+                        entry.iter_mut().zip(&k).for_each(|(e, k)| *e += w * k);
                     }
                 }
             }
@@ -255,7 +254,7 @@ impl CoupledSystem for CondensedSystem {
                         for cc in 0..2 {
                             let col = 2 * ej[bb] + cc;
                             if row <= col && !d(col) {
-                                values[upper.position(row, col)] -= block[2 * a + r][2 * bb + cc] / step.c;
+                                values[upper.position(row, col)] -= block[a][bb][2 * r + cc] / step.c;
                             }
                         }
                     }
@@ -452,12 +451,25 @@ fn condensed_pattern(
     let n = n_f + signature.capsules.len();
     let mut extra: Vec<Vec<usize>> = vec![Vec::new(); n];
     let dofs = |e: &Element| e.iter().flat_map(|&node| [2 * node, 2 * node + 1]).collect::<Vec<_>>();
+    // The membranes' couplings node by node, each node's lower neighbours gathered under it once: neighbouring
+    // elements share nodes, so there are far fewer node pairs than an element pair's 324 dof pairs times the pairs.
+    let mut lower: Vec<Vec<usize>> = vec![Vec::new(); n_f / 2];
     for (ei, ej) in &signature.pairs {
-        let (di, dj) = (dofs(ei), dofs(ej));
-        for &r in &di {
-            for &c in &dj {
-                if !d(r) && !d(c) {
-                    extra[r.max(c)].push(r.min(c));
+        for &a in ei {
+            for &b in ej {
+                lower[a.max(b)].push(a.min(b));
+            }
+        }
+    }
+    for (b, mut nodes) in lower.into_iter().enumerate() {
+        nodes.sort_unstable();
+        nodes.dedup();
+        for a in nodes {
+            for c in [2 * b, 2 * b + 1] {
+                for r in [2 * a, 2 * a + 1] {
+                    if r <= c && !d(r) && !d(c) {
+                        extra[c].push(r);
+                    }
                 }
             }
         }

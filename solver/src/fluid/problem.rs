@@ -494,7 +494,11 @@ impl FluidProblem {
 
     /// The largest velocity magnitude at the nodes (m/s).
     pub fn max_speed(&self, x: &[f64]) -> f64 {
-        (0..self.mesh.nodes.len()).map(|n| x[2 * n].hypot(x[2 * n + 1])).fold(0.0, f64::max)
+        // The fastest node by its squared speed, and only its speed by `hypot`: called at every iteration of every
+        // step, `hypot` at every node was 1.3% of C4's run.
+        let squared = |n: usize| x[2 * n] * x[2 * n] + x[2 * n + 1] * x[2 * n + 1];
+        let fastest = (0..self.mesh.nodes.len()).max_by(|&a, &b| squared(a).total_cmp(&squared(b)));
+        fastest.map_or(0.0, |n| x[2 * n].hypot(x[2 * n + 1]))
     }
 }
 
