@@ -43,7 +43,7 @@ use super::step::{
     band, capsule_pressure_terms, grad_div_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep,
 };
 use crate::fem::element::Q2_NODES;
-use crate::fem::{SparsityPattern, SymmetricElimination};
+use crate::fem::{RowMatrix, SparsityPattern, SymmetricElimination};
 use crate::fluid::{FluidSolver, SolveError};
 use crate::linalg::{saddle_point_order, ColumnDofs, SlabChain, SparseLdlt, Window};
 use crate::plan::add_elapsed;
@@ -80,7 +80,7 @@ pub struct CondensedSystem {
     /// The fluid's upper pattern over the last window's dofs, with each entry's position in the whole one.
     window_fluid: Option<((usize, usize), SparsityPattern, Vec<usize>)>,
     /// `c M + S` for the last `c`, over the fluid's pattern and over its eliminated upper pattern.
-    linear: Option<(f64, Vec<f64>, Vec<f64>)>,
+    linear: Option<(f64, RowMatrix, Vec<f64>)>,
     /// Which fluid rows are Dirichlet rows.
     dirichlet: Vec<bool>,
     /// The matrix the last residual assembled, over `upper`.
@@ -173,7 +173,7 @@ impl CoupledSystem for CondensedSystem {
         if self.linear.as_ref().is_none_or(|l| l.0 != c) {
             let lin = problem.linear_operator(c);
             let upper = elimination.values(&lin);
-            self.linear = Some((c, lin, upper));
+            self.linear = Some((c, RowMatrix::new(&problem.pattern, &lin), upper));
         }
         if windowed && slabs.chain.as_ref().is_some_and(|(cc, _)| *cc != c) {
             // Made in `factorize`, where it is timed as one.
@@ -200,7 +200,7 @@ impl CoupledSystem for CondensedSystem {
         let d = |i: usize| dirichlet[i];
         let values = &mut self.values;
         // Residuals: momentum f_u (free rows) and constraints f_c; the kinematic ones f_x are eliminated.
-        problem.pattern.mul_vec(lin, it.u, &mut f[..n_f]);
+        lin.mul_vec(it.u, &mut f[..n_f]);
         f[..n_f].iter_mut().zip(it.b).for_each(|(f, b)| *f -= b);
         spread_forces(it, f, d);
         if it.assemble {

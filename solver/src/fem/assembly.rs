@@ -175,25 +175,6 @@ impl SparsityPattern {
         }
     }
 
-    /// The pattern of the nonzero entries of `values` alone, with their values: a matrix that fills a fraction of
-    /// a wider pattern (the velocity mass within the Navier-Stokes pattern) is applied by [`Self::mul_vec`] in
-    /// that fraction of the time, and to the same bits, since the entries dropped add exact zeros.
-    pub fn without_zeros(&self, values: &[f64]) -> (SparsityPattern, Vec<f64>) {
-        let mut col_ptr = Vec::with_capacity(self.n + 1);
-        let (mut row_idx, mut kept) = (Vec::new(), Vec::new());
-        col_ptr.push(0);
-        for c in 0..self.n {
-            for k in self.col_ptr[c]..self.col_ptr[c + 1] {
-                if values[k] != 0.0 {
-                    row_idx.push(self.row_idx[k]);
-                    kept.push(values[k]);
-                }
-            }
-            col_ptr.push(row_idx.len());
-        }
-        (SparsityPattern { n: self.n, col_ptr, row_idx }, kept)
-    }
-
     /// Sets every row for which `is_identity_row` holds to the corresponding identity row.
     pub fn impose_identity_rows(&self, values: &mut [f64], is_identity_row: impl Fn(usize) -> bool) {
         for c in 0..self.n {
@@ -203,6 +184,57 @@ impl SparsityPattern {
                     values[k] = if r == c { 1.0 } else { 0.0 };
                 }
             }
+        }
+    }
+}
+
+/// A matrix over a [`SparsityPattern`] stored again by rows with its zero entries dropped, for the products a
+/// time step repeats with one matrix (the BDF right-hand side's mass, a step's `c M + S`): each row is one dot
+/// product in column order, with no scatter, and the same sums to the bit as [`SparsityPattern::mul_vec`],
+/// which adds the same products in the same order and only skips exact zeros.
+#[derive(Clone, Debug, Default)]
+pub struct RowMatrix {
+    row_ptr: Vec<usize>,
+    cols: Vec<u32>,
+    values: Vec<f64>,
+}
+
+impl RowMatrix {
+    /// The matrix with `values` over `pattern`.
+    pub fn new(pattern: &SparsityPattern, values: &[f64]) -> Self {
+        let n = pattern.n;
+        let mut row_ptr = vec![0usize; n + 1];
+        for (k, &r) in pattern.row_idx.iter().enumerate() {
+            if values[k] != 0.0 {
+                row_ptr[r + 1] += 1;
+            }
+        }
+        for r in 0..n {
+            row_ptr[r + 1] += row_ptr[r];
+        }
+        let mut next = row_ptr.clone();
+        let (mut cols, mut kept) = (vec![0u32; row_ptr[n]], vec![0.0; row_ptr[n]]);
+        for c in 0..n {
+            for k in pattern.col_ptr[c]..pattern.col_ptr[c + 1] {
+                if values[k] != 0.0 {
+                    let r = pattern.row_idx[k];
+                    cols[next[r]] = c as u32;
+                    kept[next[r]] = values[k];
+                    next[r] += 1;
+                }
+            }
+        }
+        RowMatrix { row_ptr, cols, values: kept }
+    }
+
+    /// `y = A x`.
+    pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
+        for (r, y) in y.iter_mut().enumerate().take(self.row_ptr.len() - 1) {
+            let range = self.row_ptr[r]..self.row_ptr[r + 1];
+            *y = self.cols[range.clone()]
+                .iter()
+                .zip(&self.values[range])
+                .fold(0.0, |acc, (&c, v)| acc + v * x[c as usize]);
         }
     }
 }
@@ -310,6 +342,36 @@ mod tests {
         p.mul_vec(&v, &[1.0, 10.0, 100.0], &mut y);
         assert_eq!(y, vec![1.0, -200.0, 503.0]);
         assert_eq!(p.position(2, 0), 1);
+    }
+
+    /// The row-wise copy gives the column-wise product to the bit: on a 40 x 40 matrix of mixed signs and
+    /// magnitudes with exact zeros in its pattern, against a vector with zeros and both signs.
+    #[test]
+    fn the_row_matrix_multiplies_to_the_same_bits() {
+        let n = 40;
+        let mut entries = Vec::new();
+        for r in 0..n {
+            for c in 0..n {
+                if (r * 7 + c * 3) % 5 < 2 || r == c {
+                    let v = if (r + c) % 6 == 0 {
+                        0.0
+                    } else {
+                        ((r * 31 + c * 17) as f64).sin() * 10f64.powi((r % 5) as i32 - 2)
+                    };
+                    entries.push((r, c, v));
+                }
+            }
+        }
+        let (p, order) = SparsityPattern::from_triplets(n, &entries);
+        let v = order(&entries.iter().map(|e| e.2).collect::<Vec<_>>());
+        let x: Vec<f64> = (0..n).map(|i| if i % 4 == 0 { 0.0 } else { (i as f64 * 1.3).cos() * 1e3 }).collect();
+        let (mut by_columns, mut by_rows) = (vec![0.0; n], vec![1.0; n]);
+        p.mul_vec(&v, &x, &mut by_columns);
+        RowMatrix::new(&p, &v).mul_vec(&x, &mut by_rows);
+        assert!(by_columns.iter().any(|&y| y != 0.0));
+        for (a, b) in by_columns.iter().zip(&by_rows) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
     }
 
     #[test]

@@ -5,6 +5,6 @@ pub mod assembly;
 pub mod element;
 pub mod quadrature;
 
-pub use assembly::{SparsityPattern, SymmetricElimination};
+pub use assembly::{RowMatrix, SparsityPattern, SymmetricElimination};
 pub use element::{map_point, MappedPoint, PressureBasis, P1_MODES, Q2_NODES};
 pub use quadrature::SquareRule;

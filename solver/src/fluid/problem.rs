@@ -18,7 +18,7 @@
 //! prescribed value, so the data can change in time without touching the matrix.
 
 use super::boundary::BoundaryData;
-use crate::fem::{map_point, MappedPoint, PressureBasis, SparsityPattern, SquareRule, P1_MODES, Q2_NODES};
+use crate::fem::{map_point, MappedPoint, PressureBasis, RowMatrix, SparsityPattern, SquareRule, P1_MODES, Q2_NODES};
 use crate::mesh::{Boundary, Mesh};
 use crate::plan::{PhaseTimes, WorkCounters};
 
@@ -85,8 +85,9 @@ pub struct FluidProblem {
     pub(crate) pressure_bases: Vec<PressureBasis>,
     /// The velocity mass matrix `M`, zero on Dirichlet rows.
     pub(crate) mass: Vec<f64>,
-    /// `M` over its nonzero entries only, for [`Self::add_mass_times`] (two in every time step).
-    mass_nonzeros: (SparsityPattern, Vec<f64>),
+    /// `M` by rows over its nonzero entries, 40% of the pattern's, for [`Self::add_mass_times`] (two in every
+    /// time step).
+    mass_rows: RowMatrix,
     /// The Stokes operator `S`, identity on Dirichlet rows.
     pub(crate) stokes: Vec<f64>,
     pub(crate) is_dirichlet: Vec<bool>,
@@ -143,7 +144,7 @@ impl FluidProblem {
             body_force: None,
             outlet_traction: None,
             mass: pattern.zeros(),
-            mass_nonzeros: (SparsityPattern::from_sorted_columns(0, vec![0], Vec::new()), Vec::new()),
+            mass_rows: RowMatrix::default(),
             stokes: pattern.zeros(),
             pattern,
             counters: WorkCounters::default(),
@@ -260,7 +261,7 @@ impl FluidProblem {
         }
         let d = &self.is_dirichlet;
         self.pattern.impose_identity_rows(&mut self.stokes, |r| d[r]);
-        self.mass_nonzeros = self.pattern.without_zeros(&self.mass);
+        self.mass_rows = RowMatrix::new(&self.pattern, &self.mass);
         self.counters.matrix_assemblies += 2;
     }
 
@@ -273,8 +274,7 @@ impl FluidProblem {
     /// `y += M x`, the velocity mass matrix applied to `x` (zero on Dirichlet rows).
     pub fn add_mass_times(&self, x: &[f64], scale: f64, y: &mut [f64]) {
         let mut t = vec![0.0; y.len()];
-        let (pattern, values) = &self.mass_nonzeros;
-        pattern.mul_vec(values, x, &mut t);
+        self.mass_rows.mul_vec(x, &mut t);
         y.iter_mut().zip(&t).for_each(|(y, t)| *y += scale * t);
     }
 
