@@ -12,6 +12,7 @@ use crate::membrane::{Membrane, MembraneDiagnostics};
 use crate::mesh::Mesh;
 use crate::scene::CapsuleSpec;
 use serde::{Deserialize, Serialize};
+use std::sync::{Mutex, PoisonError};
 
 /// One capsule and its time history (and, serialised, its part of a run's checkpoint).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -40,6 +41,27 @@ pub struct Capsule {
     restored_area_m2: f64,
     /// When the capsule left through the outlet (s), if it has.
     left_at_s: Option<f64>,
+    /// The stencils of the last points located.
+    #[serde(skip)]
+    located: Located,
+}
+
+/// The stencils of a capsule's points with the points (and the mesh's node count) they were made for: the
+/// membrane Courant cap, the coupled step and the record's through-flow each ask for them at the same points, and
+/// locating a point (a Newton walk on the isoparametric map) was 4% of C4's run.
+#[derive(Default)]
+struct Located(Mutex<Option<(usize, Vec<[f64; 2]>, Vec<Stencil>)>>);
+
+impl Clone for Located {
+    fn clone(&self) -> Self {
+        Located(Mutex::new(self.0.lock().unwrap_or_else(PoisonError::into_inner).clone()))
+    }
+}
+
+impl std::fmt::Debug for Located {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Located")
+    }
 }
 
 /// The per-step diagnostics of one capsule, as logged. SI units.
@@ -104,6 +126,7 @@ impl Capsule {
             conserve_area: false,
             restored_area_m2: 0.0,
             left_at_s: None,
+            located: Located::default(),
         }
     }
 
@@ -230,16 +253,27 @@ impl Capsule {
             pressure_outside_pa: outside,
             wall_contacts: self.wall_contacts,
             restored_area_pct: 100.0 * self.restored_area_m2 / self.initial_area_m2,
-            through_flow_m2_per_s: through_flow(problem, x, self.membrane.points()),
+            through_flow_m2_per_s: self
+                .stencils(&problem.mesh)
+                .map_or(f64::NAN, |at_points| through_flow(problem, x, self.membrane.points(), &at_points)),
         }
     }
 
-    /// The stencils of the current points.
+    /// The stencils of the current points, located once for each new set of points.
     ///
     /// # Errors
     /// [`Outside`] for a point outside the mesh.
     pub fn stencils(&self, mesh: &Mesh) -> Result<Vec<Stencil>, Outside> {
-        Stencil::of_points(mesh, self.membrane.points())
+        let points = self.membrane.points();
+        let mut located = self.located.0.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some((nodes, at, stencils)) = located.as_ref() {
+            if *nodes == mesh.nodes.len() && at.as_slice() == points {
+                return Ok(stencils.clone());
+            }
+        }
+        let stencils = Stencil::of_points(mesh, points)?;
+        *located = Some((mesh.nodes.len(), points.to_vec(), stencils.clone()));
+        Ok(stencils)
     }
 }
 
@@ -252,7 +286,8 @@ impl Capsule {
 /// entrance without the grad-div term, the flow passing through it. There the net flux across the polygon is
 /// small and this reads the velocity's oscillation along the membrane, a symptom: the flow crosses through the
 /// divergence inside the elements the membrane cuts (`crate::coupling::step::grad_div_terms`).
-pub fn through_flow(problem: &FluidProblem, x: &[f64], points: &[[f64; 2]]) -> f64 {
+/// `at_points` are the points' stencils.
+pub fn through_flow(problem: &FluidProblem, x: &[f64], points: &[[f64; 2]], at_points: &[Stencil]) -> f64 {
     let n = points.len();
     let gauss = [0.5 - 0.5 / 3f64.sqrt(), 0.5 + 0.5 / 3f64.sqrt()];
     let mut samples = Vec::with_capacity(2 * n);
@@ -262,9 +297,7 @@ pub fn through_flow(problem: &FluidProblem, x: &[f64], points: &[[f64; 2]]) -> f
             samples.push([a[0] + g * (b[0] - a[0]), a[1] + g * (b[1] - a[1])]);
         }
     }
-    let (Ok(at_points), Ok(at_samples)) =
-        (Stencil::of_points(&problem.mesh, points), Stencil::of_points(&problem.mesh, &samples))
-    else {
+    let Ok(at_samples) = Stencil::of_points(&problem.mesh, &samples) else {
         return f64::NAN;
     };
     let own: Vec<[f64; 2]> = at_points.iter().map(|s| s.interpolate(x)).collect();
