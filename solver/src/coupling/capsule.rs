@@ -50,7 +50,10 @@ pub struct Capsule {
 /// membrane Courant cap, the coupled step and the record's through-flow each ask for them at the same points, and
 /// locating a point (a Newton walk on the isoparametric map) was 4% of C4's run.
 #[derive(Default)]
-struct Located(Mutex<Option<(usize, Vec<[f64; 2]>, Vec<Stencil>)>>);
+struct Located(Mutex<Option<LocatedPoints>>);
+
+/// The mesh's node count, the points, their stencils.
+type LocatedPoints = (usize, Vec<[f64; 2]>, Vec<Stencil>);
 
 impl Clone for Located {
     fn clone(&self) -> Self {
