@@ -25,8 +25,10 @@
 // fails it: the channel, legend and chart canvases must not be uniform, the capsule's outline must be drawn, and
 // there must be no console error, page error, failed request or HTTP error response.
 //
-// Environment: CHROMIUM (default /usr/bin/chromium), E2E_END_TIME_S (default 1: the run must still be going when
-// the page pauses it, after the checks that come first; with the membranes' window C4 runs 0.5 s in 1.5-3 s here),
+// Environment: CHROMIUM (default /usr/bin/chromium), E2E_END_TIME_S (default 1.2: the run must still be going when
+// the page pauses it, after the checks that come first, and its capsule still in the channel at its end, for the
+// timeline's checks; the run covers a third to a half of a simulated second per wall second here, the page paused
+// it at t = 0.57 s (at 0.85 s of the 1 s it ran before), and the capsule's front reaches the outlet at about 1.3 s),
 // E2E_TIMEOUT_S (default 300,
 // the whole run's budget), CAPFLOW_REQUIRE_GPU=1 (a server that draws no pictures fails the thumbnail checks).
 // --allow-static-membrane skips the "membrane moved" check (for a solver whose
@@ -54,7 +56,7 @@ if (!baseUrl || !outDir) {
   process.exit(2);
 }
 const CHROMIUM = process.env.CHROMIUM ?? "/usr/bin/chromium";
-const END_TIME_S = Number(process.env.E2E_END_TIME_S ?? 1.0);
+const END_TIME_S = Number(process.env.E2E_END_TIME_S ?? 1.2);
 const BUDGET_MS = 1000 * Number(process.env.E2E_TIMEOUT_S ?? 300);
 const MODULUS = 0.02;
 const DIAMETER = 0.6;
@@ -312,21 +314,6 @@ async function main() {
     check(Math.abs(Number(steps[1]) - paced.step / paced.wallTimeS) <= 0.01 * (paced.step / paced.wallTimeS),
       `steps/s ${steps[1]} against ${paced.step / paced.wallTimeS}`);
 
-    // The page is drawn: the channel, its legend and the charts are not blank, the capsule's outline shows.
-    await page.waitForTimeout(300);
-    const channel = await canvasStats(page, "#channel", [0xc2, 0x18, 0x5b]);
-    check(channel.width > 300 && channel.height > 60, `the channel canvas is ${channel.width} x ${channel.height}`);
-    check(channel.distinct > 64, `the channel canvas looks blank (${channel.distinct} distinct colours)`);
-    check(channel.near > 30, `no capsule outline on the channel canvas (${channel.near} outline-coloured pixels)`);
-    const coverage = await colormapCoverage(page);
-    check(coverage > 0.3, `the pressure colour map covers ${(100 * coverage).toFixed(1)} % of the channel canvas`);
-    for (const sel of ["#legend", "#dp-chart", "#area-chart"]) {
-      const c = await canvasStats(page, sel);
-      check(c.distinct > 8, `${sel} looks blank (${c.distinct} distinct colours)`);
-    }
-    log(`canvases drawn: channel ${channel.width} x ${channel.height} px, ${channel.distinct} colours, ` +
-      `${(100 * coverage).toFixed(0)} % in the pressure colour map, capsule outline ${channel.near} px`);
-
     // Pause: the status says so, the buttons follow, time stops.
     const pause = page.getByRole("button", { name: "Pause" });
     const resume = page.getByRole("button", { name: "Resume" });
@@ -347,6 +334,23 @@ async function main() {
     check(serverT2 === serverT1, `the server's time advanced while paused: ${serverT1} -> ${serverT2} s`);
     log(`paused at t = ${t1} s; 1.5 s later still ${t2} s`);
 
+    // The page is drawn: the channel, its legend and the charts are not blank, the capsule's outline shows. Checked
+    // while paused, so that the run is paused early in its course: the faster the solver, the less a check made
+    // while it runs may take.
+    await page.waitForTimeout(300);
+    const channel = await canvasStats(page, "#channel", [0xc2, 0x18, 0x5b]);
+    check(channel.width > 300 && channel.height > 60, `the channel canvas is ${channel.width} x ${channel.height}`);
+    check(channel.distinct > 64, `the channel canvas looks blank (${channel.distinct} distinct colours)`);
+    check(channel.near > 30, `no capsule outline on the channel canvas (${channel.near} outline-coloured pixels)`);
+    const coverage = await colormapCoverage(page);
+    check(coverage > 0.3, `the pressure colour map covers ${(100 * coverage).toFixed(1)} % of the channel canvas`);
+    for (const sel of ["#legend", "#dp-chart", "#area-chart"]) {
+      const c = await canvasStats(page, sel);
+      check(c.distinct > 8, `${sel} looks blank (${c.distinct} distinct colours)`);
+    }
+    log(`canvases drawn: channel ${channel.width} x ${channel.height} px, ${channel.distinct} colours, ` +
+      `${(100 * coverage).toFixed(0)} % in the pressure colour map, capsule outline ${channel.near} px`);
+
     // A page of another origin in the same browser tries to create, stop, resume and delete runs, open the
     // stream and read the run list; none of it may work (attacker.mjs says what it proves).
     await attackerProbes({ context, baseUrl, runId, api, check, log });
@@ -357,7 +361,9 @@ async function main() {
 
     // Resume: time moves on.
     await resume.click();
-    await waitFor("status running after resume", async () => (await snap()).status === "running", 15000, brief);
+    // The run leaves `paused` and its time moves on; what is left of it may take less than a poll of the status,
+    // so the run may be `completed` by the first look.
+    await waitFor("status running (or completed) after resume", async () => ["running", "completed"].includes((await snap()).status), 15000, brief);
     await waitFor("time to advance after resume", async () => (await snap()).timeS > t1, 60000, brief);
     log(`resumed; t = ${(await snap()).timeS} s`);
 
