@@ -481,8 +481,8 @@ mod tests {
     use crate::membrane::curve::polygon_contains;
 
     /// The runs' boxes only skip work: on a wobbly closed curve of 203 points (not a multiple of the run), the
-    /// nearness test turns exactly at the smallest distance over every segment, and the containment test is the plain crossing count, bit for
-    /// bit, at points inside, outside, near and on the curve's vertices' heights.
+    /// nearness test turns exactly at the smallest distance over every segment, and the containment test is the
+    /// plain crossing count, bit for bit, at points inside, outside, near and on the curve's vertices' heights.
     #[test]
     fn the_segments_runs_give_the_brute_force_nearness_and_containment() {
         let n = 203;

@@ -34,7 +34,8 @@
 //! every step of the same size. At a fixed step ([`MembraneStep::recurring`]) the fluid's part is eliminated
 //! once, slab by slab from both ends of the channel ([`crate::linalg::slabs`]), and each step factorises only
 //! the window of element columns its membranes' points lie in, with the slabs' Schur complements on its two
-//! end columns: on the paper's mesh a fifth to a quarter of the matrix. The solution is the same to round-off
+//! end columns: on the paper's mesh a fifth to a quarter of the matrix. Such a step's pattern holds the window's
+//! dofs alone (`window_part`), so building and filling it costs as little. The solution is the same to round-off
 //! (`tests/capsule.rs`, `eliminating_the_membrane_positions_solves_the_same_system`); the other steps (the
 //! first, a refused step's halves, an adaptive step) factorise the whole matrix, and so does
 //! `numerics.whole_matrix`.
@@ -79,7 +80,8 @@ pub struct CondensedSystem {
     pattern_window: Option<(usize, usize)>,
     /// The fluid's upper pattern over the last window's dofs, with each entry's position in the whole one.
     window_fluid: Option<((usize, usize), SparsityPattern, Vec<usize>)>,
-    /// `c M + S` for the last `c`, over the fluid's pattern and over its eliminated upper pattern.
+    /// `c M + S` for the last `c`: by rows for the residual's product, and over the fluid's eliminated upper
+    /// pattern.
     linear: Option<(f64, RowMatrix, Vec<f64>)>,
     /// Which fluid rows are Dirichlet rows.
     dirichlet: Vec<bool>,
