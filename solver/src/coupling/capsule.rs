@@ -349,12 +349,13 @@ fn mean_pressures(problem: &FluidProblem, x: &[f64], membrane: &Membrane) -> (f6
         // centre is far from the membrane is entirely on one side of it and farther than `size` (one distance
         // and one containment test instead of nine), and one whose centre is near is entirely within `size`.
         let reach = problem.mesh.element_nodes(e).iter().map(|n| dist(*n, centre)).fold(0.0, f64::max);
-        if segments.reaches(centre, |d| d + reach < size, 0..segments.runs.len()) {
-            continue;
-        }
-        // Only the runs within `size + reach` of the centre can come within `size` of a quadrature point.
+        // Only the runs within `size + reach` of the centre can come within `size - reach` of it, or within `size`
+        // of a quadrature point.
         near.clear();
         near.extend((0..segments.runs.len()).filter(|&k| segments.run_passes(k, centre, |d| d - reach < size)));
+        if segments.reaches(centre, |d| d + reach < size, near.iter().copied()) {
+            continue;
+        }
         let whole =
             (!segments.reaches(centre, |d| d - reach < size, near.iter().copied())).then(|| segments.contains(centre));
         for q in qps {

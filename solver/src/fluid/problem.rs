@@ -495,9 +495,12 @@ impl FluidProblem {
     /// The largest velocity magnitude at the nodes (m/s).
     pub fn max_speed(&self, x: &[f64]) -> f64 {
         // The fastest node by its squared speed, and only its speed by `hypot`: called at every iteration of every
-        // step, `hypot` at every node was 1.3% of C4's run.
+        // step, `hypot` at every node was 1.3% of C4's run. A node whose speed is NaN (a NaN component and no
+        // infinite one: `hypot` of an infinite and a NaN is infinite) is passed over, as `f64::max` does.
         let squared = |n: usize| x[2 * n] * x[2 * n] + x[2 * n + 1] * x[2 * n + 1];
-        let fastest = (0..self.mesh.nodes.len()).max_by(|&a, &b| squared(a).total_cmp(&squared(b)));
+        let infinite = |n: usize| x[2 * n].is_infinite() || x[2 * n + 1].is_infinite();
+        let nodes = (0..self.mesh.nodes.len()).filter(|&n| !squared(n).is_nan() || infinite(n));
+        let fastest = nodes.max_by(|&a, &b| squared(a).total_cmp(&squared(b)));
         fastest.map_or(0.0, |n| x[2 * n].hypot(x[2 * n + 1]))
     }
 }
