@@ -34,6 +34,35 @@ fn all_finite(records: &[StepRecord]) -> bool {
 }
 
 #[test]
+fn the_membrane_courant_cap_halves_a_fixed_step_where_the_window_is_kept() {
+    // C2 (d = 0.6 mm, E = 0.1 N/m) moves its points more than half a column in 5 ms as it springs back past the
+    // throat, 0.46-0.49 s. The condensed system keeps the fluid eliminated for each repeated step size, so the
+    // cap halves the fixed step rather than cut it to the cap: every step is 5 ms halved (the last one may be
+    // the remainder to the end time), and most capped steps follow one of their own size, which is what the
+    // window needs. Cut to the cap, each capped step was a size of its own and a factorisation of the whole
+    // matrix.
+    let halving =
+        |dt: f64| (0..=capflow_solver::run::step::FIXED_STEP_HALVINGS).any(|k| dt == 5e-3 / f64::from(1u32 << k));
+    let mut v = scene_json("c2.json");
+    set(&mut v, "numerics.end_time_s", json!(0.5));
+    let (outcome, records) = run(&v);
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    let capped: Vec<&StepRecord> = records.iter().filter(|r| r.dt_s < 5e-3).collect();
+    assert!(capped.len() >= 4, "{} capped steps", capped.len());
+    let (last, taken) = records.split_last().expect("steps");
+    let odd: Vec<f64> = taken.iter().map(|r| r.dt_s).filter(|&dt| !halving(dt)).collect();
+    assert!(odd.is_empty(), "steps that are not 5 ms halved: {odd:?}");
+    assert!(last.time_s == 0.5 || halving(last.dt_s));
+    let repeated = records.windows(2).filter(|w| w[1].dt_s < 5e-3 && w[1].dt_s == w[0].dt_s).count();
+    assert!(2 * repeated > capped.len(), "{repeated} of {} capped steps repeat the size before", capped.len());
+    // With the whole matrix factorised at every step a repeated size buys nothing, and the cap cuts the step.
+    set(&mut v, "numerics.whole_matrix", json!(true));
+    let (outcome, records) = run(&v);
+    assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
+    assert!(records.iter().any(|r| r.dt_s < 5e-3 && !halving(r.dt_s)), "no step cut to the cap");
+}
+
+#[test]
 fn ten_times_c4s_flow_is_stepped_within_the_membrane_courant_cap() {
     // At ten times C4's flow rate (Re about 20) the linearised step at 5 ms once went unstable and the run
     // still ended `completed`, its peak 906 Pa from a blow-up and its capsule "through the outlet" at 0.085 s

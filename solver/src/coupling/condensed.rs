@@ -46,7 +46,7 @@ use super::step::{
 use crate::fem::element::Q2_NODES;
 use crate::fem::{RowMatrix, SparsityPattern, SymmetricElimination};
 use crate::fluid::{FluidSolver, SolveError};
-use crate::linalg::{saddle_point_order, ColumnDofs, SlabChain, SparseLdlt, Window};
+use crate::linalg::{saddle_point_order, ColumnDofs, SlabChain, SparseLdlt, Window, WindowOrder};
 use crate::plan::add_elapsed;
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -90,6 +90,8 @@ pub struct CondensedSystem {
     /// The sizes: fluid dofs, capsules.
     sizes: (usize, usize),
     ldlt: SparseLdlt,
+    /// Where the fluid's dofs lie along the channel, for the slabs.
+    layout: Option<ColumnDofs>,
     /// The slab elimination of the fluid's part ([`crate::linalg::slabs`]) and the window of the step.
     slabs: Slabs,
 }
@@ -98,11 +100,15 @@ pub struct CondensedSystem {
 /// element columns that each step factorises instead of the whole matrix.
 #[derive(Default)]
 struct Slabs {
-    layout: Option<ColumnDofs>,
-    /// The chain of the run's recurring step, by its `c`.
+    /// The chain of the recurring step size in use, by its `c`.
     chain: Option<(f64, SlabChain)>,
+    /// The chains of the other recurring sizes met (the fixed step and its halvings), the least recently used
+    /// first, all of them within [`SLAB_MEMORY_BYTES`] with `chain`.
+    kept: Vec<(f64, SlabChain)>,
     /// The window of the current pattern, made for the chain.
     window: Option<Window>,
+    /// The last window's `L D L^T`, whose buffers the next window fills.
+    solver: Option<SparseLdlt>,
     /// The element columns of this step's window, when it uses one ([`MembraneStep::recurring`], membranes
     /// within `WINDOW_SHARE` of the channel); otherwise the whole matrix is factorised.
     active: Option<(usize, usize)>,
@@ -114,8 +120,41 @@ struct Slabs {
 /// The largest share of the channel's element columns a window may span; beyond it the whole matrix is cheaper
 /// to factorise than the window with the slabs' states.
 pub const WINDOW_SHARE: f64 = 0.6;
-/// The most memory the slabs of one step size may take (bytes); finer meshes factorise the whole matrix.
+/// The window's unknowns above which it is ordered by minimum degree of its own pattern rather than as a band
+/// ([`WindowOrder`]). The band's order is made once for the window's columns, the minimum degree's at every new
+/// pattern; measured on C4's windows: on the paper mesh (about 1300 unknowns) the band's factor has 236k entries
+/// against 200k, and factorises in 1.27 ms against 1.19 plus 0.7 ms of ordering; twice as fine (4900 unknowns),
+/// 1.56M entries against 0.97M, 12.9 ms against 7.2 plus 2.0 ms, and each solve 1.36 ms against 0.64.
+pub const MINIMUM_DEGREE_UNKNOWNS: usize = 3000;
+
+/// The most memory the slabs may take (bytes), those of the step size in use and those kept for the others;
+/// a mesh whose slabs for one size exceed it factorises the whole matrix.
 pub const SLAB_MEMORY_BYTES: usize = 600 << 20;
+
+impl Slabs {
+    /// Forgets the window, keeping its solver's buffers.
+    fn drop_window(&mut self) {
+        if let Some(window) = self.window.take() {
+            self.solver = Some(window.into_solver());
+        }
+    }
+
+    /// Makes the chain for `c` the one in use: the one kept for it if there is one (otherwise none, and
+    /// `factorize` makes it), keeping the one in use for when its size comes back, as many as the memory allows.
+    fn use_chain(&mut self, c: f64, bytes_each: usize) {
+        if self.chain.as_ref().is_some_and(|(cc, _)| *cc == c) {
+            return;
+        }
+        self.drop_window();
+        self.kept.extend(self.chain.take());
+        if let Some(k) = self.kept.iter().position(|(cc, _)| *cc == c) {
+            self.chain = Some(self.kept.remove(k));
+        }
+        let room = (SLAB_MEMORY_BYTES / bytes_each.max(1)).saturating_sub(1);
+        let excess = self.kept.len().saturating_sub(room);
+        self.kept.drain(..excess);
+    }
+}
 
 impl CoupledSystem for CondensedSystem {
     fn prepare(
@@ -139,12 +178,13 @@ impl CoupledSystem for CondensedSystem {
         };
         let slabs = &mut self.slabs;
         slabs.solved = false;
-        let layout = slabs.layout.get_or_insert_with(|| problem.column_dofs());
+        let layout = self.layout.get_or_insert_with(|| problem.column_dofs());
+        let slab_bytes = SlabChain::estimated_bytes(layout);
         let columns = window_columns(step, &problem.mesh);
         let fits = columns.is_some_and(|(a, b)| (b + 1 - a) as f64 <= WINDOW_SHARE * layout.nx() as f64);
         // Whether a step uses the window is decided by the step alone, never by what earlier steps made, so a run
         // resumed from a checkpoint takes the same path to the same bits.
-        let windowed = fits && step.recurring && SlabChain::estimated_bytes(layout) <= SLAB_MEMORY_BYTES;
+        let windowed = fits && step.recurring && slab_bytes <= SLAB_MEMORY_BYTES;
         let active = columns.filter(|_| windowed);
         let signature = signature(step);
         if self.signature.as_ref() != Some(&signature) || self.pattern_window != active {
@@ -170,21 +210,20 @@ impl CoupledSystem for CondensedSystem {
             self.signature = Some(signature);
             self.pattern_window = active;
             self.ldlt.forget_analysis();
-            slabs.window = None;
+            slabs.drop_window();
         }
         if self.linear.as_ref().is_none_or(|l| l.0 != c) {
             let lin = problem.linear_operator(c);
             let upper = elimination.values(&lin);
             self.linear = Some((c, RowMatrix::new(&problem.pattern, &lin), upper));
         }
-        if windowed && slabs.chain.as_ref().is_some_and(|(cc, _)| *cc != c) {
-            // Made in `factorize`, where it is timed as one.
-            slabs.chain = None;
-            slabs.window = None;
+        if windowed {
+            // A chain not kept is made in `factorize`, where it is timed as one.
+            slabs.use_chain(c, slab_bytes);
         }
         slabs.active = active;
         if slabs.window.as_ref().is_some_and(|w| Some(w.columns()) != slabs.active) {
-            slabs.window = None;
+            slabs.drop_window();
         }
         self.dirichlet = (0..n_f).map(|i| problem.is_dirichlet(i)).collect();
         self.values = self.upper.as_ref().expect("just built").zeros();
@@ -276,7 +315,7 @@ impl CoupledSystem for CondensedSystem {
                 let start = Instant::now();
                 let (c, _, fluid_upper) = self.linear.as_ref().expect("prepared");
                 let (elimination, _) = self.fluid.as_ref().expect("prepared");
-                let layout = slabs.layout.as_ref().expect("prepared");
+                let layout = self.layout.as_ref().expect("prepared");
                 slabs.chain = Some((*c, SlabChain::new(&elimination.upper, fluid_upper, layout)?));
                 counters.numeric_factorisations += 1;
                 add_elapsed(&mut times.factorisation_s, start);
@@ -286,12 +325,19 @@ impl CoupledSystem for CondensedSystem {
                 let start = Instant::now();
                 let (n_f, n_c) = self.sizes;
                 let n_vel = fluid.problem.mesh.nodes.len() * 2;
-                if slabs.order.as_ref().is_none_or(|(columns, _)| *columns != (a, b)) {
-                    let fluid_upper = &self.fluid.as_ref().expect("prepared").0.upper;
-                    slabs.order = Some(((a, b), Window::elimination_order(chain, (a, b), fluid_upper, |g| g < n_vel)));
-                }
-                let order = &slabs.order.as_ref().expect("just made").1;
-                let window = Window::new(chain, (a, b), upper, n_f..n_f + n_c, order)?;
+                let is_velocity = |g: usize| g < n_vel;
+                let order = if chain.window_len((a, b)) > MINIMUM_DEGREE_UNKNOWNS {
+                    WindowOrder::MinimumDegree(&is_velocity)
+                } else {
+                    if slabs.order.as_ref().is_none_or(|(columns, _)| *columns != (a, b)) {
+                        let fluid_upper = &self.fluid.as_ref().expect("prepared").0.upper;
+                        slabs.order =
+                            Some(((a, b), Window::elimination_order(chain, (a, b), fluid_upper, is_velocity)));
+                    }
+                    WindowOrder::Band(&slabs.order.as_ref().expect("just made").1)
+                };
+                let solver = slabs.solver.take().unwrap_or_default();
+                let window = Window::new(chain, (a, b), upper, n_f..n_f + n_c, order, solver)?;
                 counters.symbolic_factorisations += 1;
                 slabs.window = Some(window);
                 add_elapsed(&mut times.analysis_s, start);

@@ -13,7 +13,7 @@ mod ldlt;
 pub mod slabs;
 
 pub use ldlt::{saddle_point_order, SparseLdlt};
-pub use slabs::{ColumnDofs, SlabChain, Window};
+pub use slabs::{ColumnDofs, SlabChain, Window, WindowOrder};
 
 use crate::fem::SparsityPattern;
 use crate::plan::WorkCounters;

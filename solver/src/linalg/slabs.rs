@@ -237,6 +237,11 @@ impl SlabChain {
             .sum()
     }
 
+    /// The unknowns of a window over element columns `columns`, its capsules' pressures left out.
+    pub fn window_len(&self, columns: (usize, usize)) -> usize {
+        window_dofs(self, columns).0.len()
+    }
+
     /// The bytes the slabs hold.
     pub fn bytes(&self) -> usize {
         self.forward.iter().chain(&self.backward).map(Slab::bytes).sum()
@@ -277,6 +282,17 @@ pub struct Window {
     ldlt: SparseLdlt,
     /// Forward and backward intermediate vectors of the slabs outside the window.
     work: Vec<Mat<f64>>,
+}
+
+/// How a window's unknowns are ordered for elimination ([`Window::new`]).
+#[derive(Clone, Copy)]
+pub enum WindowOrder<'a> {
+    /// [`Window::elimination_order`] of the window's columns: a band, the same for every window over them.
+    Band(&'a [usize]),
+    /// The minimum-degree order of the window's own pattern, the membranes' couplings in it, with each pressure
+    /// after its velocities ([`crate::linalg::saddle_point_order`]); the function names the velocities among the
+    /// coupled matrix's dofs.
+    MinimumDegree(&'a dyn Fn(usize) -> bool),
 }
 
 /// The window's unknowns over element columns `a..=b` (its first column with the carried pressure first, its
@@ -403,8 +419,11 @@ impl Window {
 
     /// The window over element columns `a..=b` of `chain`'s channel, of the coupled matrix with pattern `upper`
     /// (the fluid's dofs then `extra`, the capsules' pressures, which lie in the window), analysed for
-    /// elimination in `order` ([`Window::elimination_order`] of the same columns) with the extra dofs last:
-    /// their neighbours are the membranes' elements, and they must come after every velocity they couple to.
+    /// elimination in `order`. A band order puts the extra dofs last: their neighbours are the membranes'
+    /// elements, and they must come after every velocity they couple to.
+    ///
+    /// `solver` is the `L D L^T` of an earlier window (or a new one): its buffers, the factor's 12 MB on the paper
+    /// mesh twice as fine, are filled again rather than allocated and paged in anew at each step.
     ///
     /// # Errors
     /// [`LinalgError::Symbolic`] when the analysis fails or `order` is not the columns'.
@@ -413,24 +432,39 @@ impl Window {
         (a, b): (usize, usize),
         upper: &SparsityPattern,
         extra: std::ops::Range<usize>,
-        order: &[usize],
+        order: WindowOrder,
+        solver: SparseLdlt,
     ) -> Result<Self, LinalgError> {
         let (mut dofs, left, right) = window_dofs(chain, (a, b));
         let first_extra = dofs.len();
-        if order.len() != first_extra {
-            return Err(LinalgError::Symbolic(format!(
-                "an order of {} unknowns for a window of {first_extra}",
-                order.len()
-            )));
+        if let WindowOrder::Band(band) = order {
+            if band.len() != first_extra {
+                return Err(LinalgError::Symbolic(format!(
+                    "an order of {} unknowns for a window of {first_extra}",
+                    band.len()
+                )));
+            }
         }
         dofs.extend(extra);
         let nw = dofs.len();
         let (upper, sources) = window_pattern(chain, (a, b), &dofs, left, right, upper);
-        let order: Vec<usize> = order.iter().copied().chain(first_extra..nw).collect();
-        let mut ldlt = SparseLdlt::new();
+        let order: Vec<usize> = match order {
+            WindowOrder::Band(band) => band.iter().copied().chain(first_extra..nw).collect(),
+            WindowOrder::MinimumDegree(is_velocity) => {
+                let signs: Vec<i8> = dofs.iter().map(|&g| if is_velocity(g) { 1 } else { -1 }).collect();
+                crate::linalg::saddle_point_order(&upper, &signs)?
+            }
+        };
+        let mut ldlt = solver;
+        ldlt.forget_analysis();
         ldlt.analyze(&upper, &order, &mut WorkCounters::default())?;
         let values = upper.zeros();
         Ok(Window { a, b, dofs, left, right, upper, sources, values, ldlt, work: Vec::new() })
+    }
+
+    /// The window's `L D L^T`, for the next window ([`Window::new`]).
+    pub fn into_solver(self) -> SparseLdlt {
+        self.ldlt
     }
 
     /// The element columns the window spans.
@@ -642,13 +676,22 @@ mod tests {
             ldlt.factorize(&upper, &values, &mut counters).unwrap();
             ldlt.solve_in_place(&mut whole, &mut counters).unwrap();
             let order = Window::elimination_order(&chain, (a, b), &elimination.upper, is_velocity);
-            let mut window = Window::new(&chain, (a, b), &upper, n_f..n, &order).unwrap();
+            let mut window =
+                Window::new(&chain, (a, b), &upper, n_f..n, WindowOrder::Band(&order), SparseLdlt::new()).unwrap();
             window.factorize(&chain, &values, &mut counters).unwrap();
             let mut x = rhs.clone();
             window.solve_in_place(&mut chain, &mut x, &mut counters).unwrap();
             let scale = whole.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             let worst = x.iter().zip(&whole).fold(0.0f64, |m, (x, w)| m.max((x - w).abs()));
             assert!(worst < 1e-10 * scale, "window {a}..={b}: {worst:.3e} of {scale:.3e}");
+            // Ordered by minimum degree of its own pattern instead: the same solution.
+            let order_md = WindowOrder::MinimumDegree(&is_velocity);
+            let mut by_degree = Window::new(&chain, (a, b), &upper, n_f..n, order_md, SparseLdlt::new()).unwrap();
+            by_degree.factorize(&chain, &values, &mut counters).unwrap();
+            let mut y = rhs.clone();
+            by_degree.solve_in_place(&mut chain, &mut y, &mut counters).unwrap();
+            let worst = y.iter().zip(&whole).fold(0.0f64, |m, (y, w)| m.max((y - w).abs()));
+            assert!(worst < 1e-10 * scale, "window {a}..={b} by minimum degree: {worst:.3e} of {scale:.3e}");
             // Two right-hand sides at once: each the solution it has alone.
             let (mut first, mut second) = (rhs.clone(), rhs.iter().map(|v| 2.0 * v + 1e-3).collect::<Vec<_>>());
             let mut alone = second.clone();

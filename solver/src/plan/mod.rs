@@ -38,8 +38,9 @@ pub struct Plan {
     /// The time step of a time loop: fixed, or adaptive with its controller's tolerance and bounds.
     pub time_step: TimeStepSpec,
     /// With capsules, the largest fraction of a column a membrane point may move in one step
-    /// ([`scales::MEMBRANE_COURANT`]): each step is shortened to it from the points' speed where it starts, so
-    /// the scene's step (fixed, or the controller's) is an upper bound; `None` without capsules.
+    /// ([`scales::MEMBRANE_COURANT`]): each step is shortened to it from the points' speed where it starts (a
+    /// fixed step halved until within it, an adaptive one cut to it), so the scene's step (fixed, or the
+    /// controller's) is an upper bound; `None` without capsules.
     #[serde(default)]
     pub membrane_courant: Option<f64>,
     /// Simulated time the run ends at (s).

@@ -15,7 +15,7 @@
 
 use super::{RunError, Simulation, StepRecord};
 use crate::coupling::location::element_of;
-use crate::coupling::{Capsule, CapsuleDiagnostics, MembraneStep, Stencil, WallContact};
+use crate::coupling::{Capsule, CapsuleDiagnostics, LinearSystem, MembraneStep, Stencil, WallContact};
 use crate::fluid::time::History;
 use crate::fluid::{BoundaryData, SolveError, SolveReport, StepSystem};
 use crate::plan::add_elapsed;
@@ -151,11 +151,32 @@ impl Simulation {
     }
 
     /// Stage 1: the size of the next step (s): the fixed or the controller's, at most the membrane Courant cap's
-    /// ([`Simulation::courant_step`]). Stretched slightly rather than leave a sliver before the end time; a
-    /// remainder equal to the step up to round-off keeps the step, so a fixed-step run never refactorises for its
-    /// last step.
+    /// ([`Simulation::courant_step`]). Where the coupled step keeps the fluid's part eliminated for a repeated
+    /// size (the condensed system's window, [`crate::linalg::slabs`]), a fixed step is halved until it is within
+    /// the cap (down to [`FIXED_STEP_HALVINGS`] halvings, then the cap itself) rather than shortened to it: the
+    /// capped steps then come in a few sizes, each repeated step after step. Shortened to the cap, each was a
+    /// size of its own and cost a factorisation of the whole matrix: on the paper mesh twice as fine, C4's 66
+    /// capped steps of 212 took 70% of its second. A step longer than the last must be within the cap by
+    /// [`DOUBLING_MARGIN`]. Elsewhere (the bordered system, the whole matrix asked for, an adaptive step) the
+    /// step is cut to the cap: halving would only take more steps. Stretched slightly rather than leave a sliver
+    /// before the end time; a remainder equal to the step up to round-off keeps the step, so a fixed-step run
+    /// never refactorises for its last step.
     fn step_size(&self) -> f64 {
-        let h = self.dt_s.min(self.courant_step());
+        let cap = self.courant_step();
+        let windowed = self.plan.linear_system == Some(LinearSystem::Condensed) && !self.scene.numerics.whole_matrix;
+        let h = match (self.controller, &self.plan.time_step) {
+            (None, TimeStepSpec::Fixed { dt_s: fixed }) if windowed => {
+                let smallest = fixed / f64::from(1u32 << FIXED_STEP_HALVINGS);
+                let last = self.history.last_step();
+                let longer = |h: f64| last.is_some_and(|l| h > l);
+                let mut h = self.dt_s;
+                while 0.5 * h >= smallest && (h > cap || (longer(h) && DOUBLING_MARGIN * h > cap)) {
+                    h *= 0.5;
+                }
+                h.min(cap)
+            }
+            _ => self.dt_s.min(cap),
+        };
         let remaining = self.end_time() - self.time();
         let keep = remaining > 1.05 * h || (remaining - h).abs() <= 1e-6 * h;
         if keep {
@@ -268,8 +289,8 @@ impl Simulation {
             coupling: self.plan.coupling,
             contact: self.wall_contact(),
             lagged_pressures: &lagged,
-            // A fixed step at its size, taken after one of the same size (BDF2's a0 = 3/2).
-            recurring: matches!(self.plan.time_step, TimeStepSpec::Fixed { dt_s } if h == dt_s)
+            // A fixed step at its size or one of its halvings, taken after one of the same size (BDF2's a0 = 3/2).
+            recurring: matches!(self.plan.time_step, TimeStepSpec::Fixed { dt_s } if is_halved(dt_s, h))
                 && (a0 - 1.5).abs() < 1e-12
                 && !self.scene.numerics.whole_matrix,
         };
@@ -612,4 +633,17 @@ impl Simulation {
     fn limit_hints(&self) -> String {
         crate::plan::Scales::of(&self.scene, &self.plan).warnings(&self.plan).iter().map(|w| format!("; {w}")).collect()
     }
+}
+
+/// How far within the membrane Courant cap a fixed step halved by it must be before it grows back. A cap that
+/// hovers about the longer size would halve it again at the next step, and each change of size is a step whose
+/// BDF coefficients are its own, a factorisation of the whole matrix: on the paper mesh twice as fine C4's
+/// steps changed size 8 times without a margin, twice with this one (`capflow run` of `c4.json` with
+/// `numerics.mesh.resolution` `paper-x2`).
+pub const DOUBLING_MARGIN: f64 = 1.25;
+
+/// Whether `h` is the fixed step `fixed` halved at most [`FIXED_STEP_HALVINGS`] times (exactly: halving is exact
+/// in binary floating point).
+fn is_halved(fixed: f64, h: f64) -> bool {
+    (0..=FIXED_STEP_HALVINGS).any(|k| h == fixed / f64::from(1u32 << k))
 }
