@@ -150,6 +150,28 @@ fn a_resumed_run_writes_the_log_of_the_uninterrupted_run_to_the_last_digit() {
 }
 
 #[test]
+fn a_run_resumed_among_the_steps_the_courant_cap_halved_writes_the_uninterrupted_log() {
+    // C2 springs back past the throat at 0.46-0.49 s in steps of 2.5 ms, its fixed 5 ms halved by the membrane
+    // Courant cap. Whether a step there may grow back depends on the last step's size, which the checkpoint
+    // keeps: resumed at 0.465 s, among the halved steps, the run steps as it did uninterrupted.
+    let dir = temp_dir("capped");
+    let (full, half) = (dir.join("full"), dir.join("half"));
+    let path = |p: &Path| p.display().to_string();
+    let c2 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/scenes/c2.json").display().to_string();
+    succeeds(&["run", &c2, "--end-time-s", "0.48", "--out", &path(&full), "--quiet"]);
+    let expected = log_cells(&full);
+    let dt_at = |t: f64| {
+        let row = expected.iter().find(|r| (r[0].parse::<f64>().unwrap() - t).abs() < 1e-9).expect("a step ends there");
+        row[2].parse::<f64>().unwrap()
+    };
+    assert_eq!((dt_at(0.465), dt_at(0.4675)), (2.5e-3, 2.5e-3), "the cap halves the steps about 0.465 s");
+    succeeds(&["run", &c2, "--end-time-s", "0.465", "--out", &path(&half), "--quiet"]);
+    succeeds(&["run", "--resume", &path(&half), "--end-time-s", "0.48", "--quiet"]);
+    assert_same_log(&half, &expected);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn a_resume_is_refused_with_the_file_and_the_reason() {
     let dir = temp_dir("refused");
     let run = dir.join("run");
