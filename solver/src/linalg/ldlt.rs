@@ -135,12 +135,30 @@ impl SparseLdlt {
     /// # Errors
     /// [`LinalgError::NotFactorised`] before the first factorisation.
     pub fn solve_in_place(&mut self, x: &mut [f64], counters: &mut WorkCounters) -> Result<(), LinalgError> {
-        let symbolic = self.symbolic.as_ref().filter(|_| self.factorised).ok_or(LinalgError::NotFactorised)?;
-        let scratch = &mut self.scratch.as_mut().ok_or(LinalgError::NotFactorised)?.0;
         let n = x.len();
-        let rhs = faer::MatMut::from_column_major_slice_mut(x, n, 1);
-        LdltRef::new(symbolic, &self.factor).solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(scratch));
-        counters.solves += 1;
+        self.solve_columns(faer::MatMut::from_column_major_slice_mut(x, n, 1), counters)
+    }
+
+    /// Overwrites each column of `x` (right-hand sides) with its solution: the factor is read once for all of
+    /// them, which is most of a solve's time.
+    ///
+    /// # Errors
+    /// [`LinalgError::NotFactorised`] before the first factorisation.
+    pub fn solve_columns(&mut self, x: faer::MatMut<'_, f64>, counters: &mut WorkCounters) -> Result<(), LinalgError> {
+        let symbolic = self.symbolic.as_ref().filter(|_| self.factorised).ok_or(LinalgError::NotFactorised)?;
+        let scratch = self.scratch.as_mut().ok_or(LinalgError::NotFactorised)?;
+        let req = symbolic.solve_in_place_scratch::<f64>(x.ncols(), Par::Seq);
+        if scratch.1 < req.unaligned_bytes_required() {
+            *scratch = (MemBuffer::new(req), req.unaligned_bytes_required());
+        }
+        let columns = x.ncols();
+        LdltRef::new(symbolic, &self.factor).solve_in_place_with_conj(
+            Conj::No,
+            x,
+            Par::Seq,
+            MemStack::new(&mut scratch.0),
+        );
+        counters.solves += columns as u64;
         Ok(())
     }
 }

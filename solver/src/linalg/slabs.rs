@@ -581,13 +581,14 @@ impl Window {
             right = sweep(&chain.backward[k - 1], &mut self.work[k], &right, xs, mem);
         }
         let (s, _) = self.right;
-        let mut xw = vec![0.0; self.dofs.len()];
+        let mut xw = Mat::from_fn(self.dofs.len(), m, |i, j| xs[j][self.dofs[i]]);
+        for j in 0..m {
+            (0..left.nrows()).for_each(|i| xw[(i, j)] += left[(i, j)]);
+            (0..right.nrows()).for_each(|i| xw[(s + i, j)] += right[(i, j)]);
+        }
+        self.ldlt.solve_columns(xw.as_mut(), counters)?;
         for (j, x) in xs.iter_mut().enumerate() {
-            xw.iter_mut().zip(&self.dofs).for_each(|(v, &g)| *v = x[g]);
-            (0..left.nrows()).for_each(|i| xw[i] += left[(i, j)]);
-            (0..right.nrows()).for_each(|i| xw[s + i] += right[(i, j)]);
-            self.ldlt.solve_in_place(&mut xw, counters)?;
-            self.dofs.iter().zip(&xw).for_each(|(&g, v)| x[g] = *v);
+            self.dofs.iter().enumerate().for_each(|(i, &g)| x[g] = xw[(i, j)]);
         }
         // Back through the slabs: x = D^-1 (rhs - C x_next) = y - W x_next.
         for k in (0..a).rev() {
