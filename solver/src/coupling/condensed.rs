@@ -45,7 +45,7 @@ use super::step::{
 };
 use crate::fem::element::Q2_NODES;
 use crate::fem::{RowMatrix, SparsityPattern, SymmetricElimination};
-use crate::fluid::{FluidSolver, SolveError};
+use crate::fluid::{FluidProblem, FluidSolver, SolveError};
 use crate::linalg::{saddle_point_order, ColumnDofs, SlabChain, SparseLdlt, Window, WindowOrder};
 use crate::plan::add_elapsed;
 use std::collections::BTreeMap;
@@ -130,6 +130,12 @@ pub const MINIMUM_DEGREE_UNKNOWNS: usize = 3000;
 /// The most memory the slabs may take (bytes), those of the step size in use and those kept for the others;
 /// a mesh whose slabs for one size exceed it factorises the whole matrix.
 pub const SLAB_MEMORY_BYTES: usize = 600 << 20;
+
+/// Whether a channel's slabs for one step size fit in [`SLAB_MEMORY_BYTES`], so that its repeated steps factorise
+/// only their membranes' window.
+pub fn slabs_fit(problem: &FluidProblem) -> bool {
+    SlabChain::estimated_bytes(&problem.column_dofs()) <= SLAB_MEMORY_BYTES
+}
 
 impl Slabs {
     /// Forgets the window, keeping its solver's buffers.

@@ -22,7 +22,7 @@ pub use checkpoint::{Checkpoint, CheckpointError, CheckpointHead, CHECKPOINT_FIL
 pub use outcome::{through_flow_warnings, CapsuleSummary, Observer, RunError, RunOutcome, RunStatus, StepRecord};
 pub use statistics::{Refusal, RunStatistics, REFUSALS_KEPT, TRAIL_WINDOW_S};
 
-use crate::coupling::{Capsule, CapsuleDiagnostics, CoupledStep};
+use crate::coupling::{Capsule, CapsuleDiagnostics, CoupledStep, LinearSystem};
 use crate::fluid::time::{History, StepController};
 use crate::fluid::{
     BoundaryData, ChannelFlow, FluidParameters, FluidProblem, FluidSolver, NonlinearSettings, SolveError, StepSystem,
@@ -71,6 +71,10 @@ pub struct Simulation {
     coupled: CoupledStep,
     /// Each capsule's own pressure `p_c` at the last accepted step (Pa).
     capsule_pressures: Vec<f64>,
+    /// Whether the coupled steps of a repeated size factorise only their membranes' window (the condensed system,
+    /// the slabs within their memory, the whole matrix not asked for): then the membrane Courant cap halves a
+    /// fixed step rather than cut it ([`step`]).
+    windowed: bool,
     /// Steps accepted in a row without a refusal (for a shortened fixed step's recovery,
     /// [`step::FIXED_STEP_RECOVERY`]).
     calm_steps: u32,
@@ -108,6 +112,10 @@ impl Simulation {
             .max(1e-12);
         let problem = FluidProblem::new(mesh.clone(), params, BoundaryData::Channel(flow));
         let n = problem.n_dofs();
+        let windowed = plan.linear_system == Some(LinearSystem::Condensed)
+            && !scene.numerics.whole_matrix
+            && !scene.capsules.is_empty()
+            && crate::coupling::condensed::slabs_fit(&problem);
         let capsules: Vec<Capsule> = scene.capsules.iter().map(|c| Capsule::from_spec(c, &mesh)).collect();
         let (controller, dt_s) = match plan.time_step {
             TimeStepSpec::Fixed { dt_s } => (None, dt_s),
@@ -126,6 +134,7 @@ impl Simulation {
             speed_scale: speed_scale(&scene, &plan),
             coupled: CoupledStep::new(),
             capsule_pressures: vec![0.0; capsules.len()],
+            windowed,
             calm_steps: 0,
             stats: RunStatistics::new(capsules.len()),
             capsules,

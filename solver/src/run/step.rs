@@ -15,7 +15,7 @@
 
 use super::{RunError, Simulation, StepRecord};
 use crate::coupling::location::element_of;
-use crate::coupling::{Capsule, CapsuleDiagnostics, LinearSystem, MembraneStep, Stencil, WallContact};
+use crate::coupling::{Capsule, CapsuleDiagnostics, MembraneStep, Stencil, WallContact};
 use crate::fluid::time::History;
 use crate::fluid::{BoundaryData, SolveError, SolveReport, StepSystem};
 use crate::plan::add_elapsed;
@@ -157,15 +157,14 @@ impl Simulation {
     /// capped steps then come in a few sizes, each repeated step after step. Shortened to the cap, each was a
     /// size of its own and cost a factorisation of the whole matrix: on the paper mesh twice as fine, C4's 66
     /// capped steps of 212 took 70% of its second. A step longer than the last must be within the cap by
-    /// [`DOUBLING_MARGIN`]. Elsewhere (the bordered system, the whole matrix asked for, an adaptive step) the
-    /// step is cut to the cap: halving would only take more steps. Stretched slightly rather than leave a sliver
+    /// [`DOUBLING_MARGIN`]. Elsewhere (the bordered system, the whole matrix asked for or slabs too large for
+    /// their memory, an adaptive step) the step is cut to the cap: halving would only take more steps. Stretched slightly rather than leave a sliver
     /// before the end time; a remainder equal to the step up to round-off keeps the step, so a fixed-step run
     /// never refactorises for its last step.
     fn step_size(&self) -> f64 {
         let cap = self.courant_step();
-        let windowed = self.plan.linear_system == Some(LinearSystem::Condensed) && !self.scene.numerics.whole_matrix;
         let h = match (self.controller, &self.plan.time_step) {
-            (None, TimeStepSpec::Fixed { dt_s: fixed }) if windowed => {
+            (None, TimeStepSpec::Fixed { dt_s: fixed }) if self.windowed => {
                 let smallest = fixed / f64::from(1u32 << FIXED_STEP_HALVINGS);
                 let last = self.history.last_step();
                 let longer = |h: f64| last.is_some_and(|l| h > l);
