@@ -31,14 +31,16 @@
 //! ordering.
 //!
 //! *Only the window is factorised.* Away from the membranes this matrix is the fluid's `c M + S`, the same at
-//! every step of the same size. At a fixed step ([`MembraneStep::recurring`]) the fluid's part is eliminated
-//! once, slab by slab from both ends of the channel ([`crate::linalg::slabs`]), and each step factorises only
+//! every step of the same size. At a fixed step or one of its halvings ([`MembraneStep::recurring`]) the fluid's
+//! part is eliminated once for that size, slab by slab from both ends of the channel ([`crate::linalg::slabs`];
+//! each size's slabs kept while they fit `SLAB_MEMORY_BYTES`), and each step factorises only
 //! the window of element columns its membranes' points lie in, with the slabs' Schur complements on its two
 //! end columns: on the paper's mesh a fifth to a quarter of the matrix. Such a step's pattern holds the window's
 //! dofs alone (`window_part`), so building and filling it costs as little. The solution is the same to round-off
 //! (`tests/capsule.rs`, `eliminating_the_membrane_positions_solves_the_same_system`); the other steps (the
-//! first, a refused step's halves, an adaptive step) factorise the whole matrix, and so does
-//! `numerics.whole_matrix`.
+//! first, one whose size differs from the last, an adaptive step) factorise the whole matrix, and so does
+//! `numerics.whole_matrix`. Windows above [`MINIMUM_DEGREE_UNKNOWNS`] are ordered by minimum degree of their own
+//! pattern instead of the band.
 
 use super::step::{
     band, capsule_pressure_terms, grad_div_terms, spread_forces, CoupledSystem, Flux, Iterate, MembraneStep,

@@ -109,7 +109,8 @@ pub struct MembraneStep<'a> {
     /// Each capsule's pressure `p_c` (Pa) at the last accepted step, for the pressure's force on the step's
     /// midpoint polygon ([`pressure_on_the_midpoint_polygon`]); empty for none.
     pub lagged_pressures: &'a [f64],
-    /// Whether this step's fluid matrix recurs over the run (a fixed step at its size, after the first): then the
+    /// Whether this step's fluid matrix recurs over the run (a fixed step at its size or one of its halvings, after
+    /// a step of the same size): then the
     /// condensed system eliminates the fluid's part once and factorises only the membranes' window
     /// ([`crate::linalg::slabs`]); the other steps factorise the whole matrix. The same solution either way,
     /// to round-off.
