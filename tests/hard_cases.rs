@@ -35,12 +35,13 @@ fn all_finite(records: &[StepRecord]) -> bool {
 
 #[test]
 fn the_membrane_courant_cap_halves_a_fixed_step_where_the_window_is_kept() {
-    // C2 (d = 0.6 mm, E = 0.1 N/m) moves its points more than half a column in 5 ms as it springs back past the
-    // throat, 0.46-0.49 s. The condensed system keeps the fluid eliminated for each repeated step size, so the
-    // cap halves the fixed step rather than cut it to the cap: every step is 5 ms halved (the last one may be
-    // the remainder to the end time), and most capped steps follow one of their own size, which is what the
-    // window needs. Cut to the cap, each capped step was a size of its own and a factorisation of the whole
-    // matrix.
+    // C2 (d = 0.6 mm, E = 0.1 N/m) moves its points more than half a column in 5 ms twice where its front enters
+    // the throat and for a run of steps as it springs back past it, 0.46-0.49 s. The condensed system keeps the
+    // fluid eliminated for each repeated step size, so a run of capped steps is halved rather than cut to the
+    // cap: every step is 5 ms halved, but for a first capped step after a 5 ms one (cut to the cap: a lone
+    // short step costs a whole factorisation either way) and the last (the remainder to the end time); a capped
+    // step after a capped one is halved, and the halved size repeats, which is what the window needs. Cut to the
+    // cap, each capped step was a size of its own and a factorisation of the whole matrix.
     let halving =
         |dt: f64| (0..=capflow_solver::run::step::FIXED_STEP_HALVINGS).any(|k| dt == 5e-3 / f64::from(1u32 << k));
     let mut v = scene_json("c2.json");
@@ -49,17 +50,26 @@ fn the_membrane_courant_cap_halves_a_fixed_step_where_the_window_is_kept() {
     assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
     let capped: Vec<&StepRecord> = records.iter().filter(|r| r.dt_s < 5e-3).collect();
     assert!(capped.len() >= 4, "{} capped steps", capped.len());
-    let (last, taken) = records.split_last().expect("steps");
-    let odd: Vec<f64> = taken.iter().map(|r| r.dt_s).filter(|&dt| !halving(dt)).collect();
-    assert!(odd.is_empty(), "steps that are not 5 ms halved: {odd:?}");
-    assert!(last.time_s == 0.5 || halving(last.dt_s));
-    let repeated = records.windows(2).filter(|w| w[1].dt_s < 5e-3 && w[1].dt_s == w[0].dt_s).count();
-    assert!(2 * repeated > capped.len(), "{repeated} of {} capped steps repeat the size before", capped.len());
-    // With the whole matrix factorised at every step a repeated size buys nothing, and the cap cuts the step.
+    let steps = &records[..records.len() - 1];
+    assert!(halving(steps[0].dt_s), "first step {} s", steps[0].dt_s);
+    let odd: Vec<(f64, f64)> = steps
+        .windows(2)
+        .filter(|w| !halving(w[1].dt_s) && w[0].dt_s != 5e-3)
+        .map(|w| (w[1].time_s, w[1].dt_s))
+        .collect();
+    assert!(odd.is_empty(), "steps neither 5 ms halved nor the first cut to the cap: {odd:?}");
+    // A capped step after a capped one is a halving, and a halved size repeats.
+    let again: Vec<(f64, f64)> =
+        steps.windows(2).filter(|w| w[0].dt_s < 5e-3 && w[1].dt_s < 5e-3).map(|w| (w[0].dt_s, w[1].dt_s)).collect();
+    assert!(again.iter().all(|&(_, dt)| halving(dt)), "{again:?}");
+    let repeated = again.iter().filter(|(a, b)| a == b).count();
+    assert!(repeated >= 4, "{again:?}");
+    // With the whole matrix factorised at every step a repeated size buys nothing, and the cap cuts the steps.
     set(&mut v, "numerics.whole_matrix", json!(true));
     let (outcome, records) = run(&v);
     assert_eq!(outcome.status, RunStatus::Completed, "{}", outcome.reason);
-    assert!(records.iter().any(|r| r.dt_s < 5e-3 && !halving(r.dt_s)), "no step cut to the cap");
+    let cut = records.windows(2).filter(|w| w[0].dt_s < 5e-3 && w[1].dt_s < 5e-3 && !halving(w[1].dt_s)).count();
+    assert!(cut > 0, "no run of steps cut to the cap");
 }
 
 #[test]

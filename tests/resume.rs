@@ -151,22 +151,25 @@ fn a_resumed_run_writes_the_log_of_the_uninterrupted_run_to_the_last_digit() {
 
 #[test]
 fn a_run_resumed_among_the_steps_the_courant_cap_halved_writes_the_uninterrupted_log() {
-    // C2 springs back past the throat at 0.46-0.49 s in steps of 2.5 ms, its fixed 5 ms halved by the membrane
-    // Courant cap. Whether a step there may grow back depends on the last step's size, which the checkpoint
-    // keeps: resumed at 0.465 s, among the halved steps, the run steps as it did uninterrupted.
+    // C2 springs back past the throat at 0.47-0.49 s in steps of 2.5 ms, its fixed 5 ms halved by the membrane
+    // Courant cap. Whether a step there is halved, and whether it may grow back, depends on the last step's size,
+    // which the checkpoint keeps: resumed among the halved steps, the run steps as it did uninterrupted.
     let dir = temp_dir("capped");
     let (full, half) = (dir.join("full"), dir.join("half"));
     let path = |p: &Path| p.display().to_string();
     let c2 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/scenes/c2.json").display().to_string();
-    succeeds(&["run", &c2, "--end-time-s", "0.48", "--out", &path(&full), "--quiet"]);
+    succeeds(&["run", &c2, "--end-time-s", "0.5", "--out", &path(&full), "--quiet"]);
     let expected = log_cells(&full);
-    let dt_at = |t: f64| {
-        let row = expected.iter().find(|r| (r[0].parse::<f64>().unwrap() - t).abs() < 1e-9).expect("a step ends there");
-        row[2].parse::<f64>().unwrap()
-    };
-    assert_eq!((dt_at(0.465), dt_at(0.4675)), (2.5e-3, 2.5e-3), "the cap halves the steps about 0.465 s");
-    succeeds(&["run", &c2, "--end-time-s", "0.465", "--out", &path(&half), "--quiet"]);
-    succeeds(&["run", "--resume", &path(&half), "--end-time-s", "0.48", "--quiet"]);
+    let dt = |row: &[String]| row[2].parse::<f64>().unwrap();
+    // The end of the second 2.5 ms step in a row: the run is cut there, the next step halved again.
+    let k = (1..expected.len())
+        .find(|&k| dt(&expected[k]) == 2.5e-3 && dt(&expected[k - 1]) == 2.5e-3)
+        .expect("two halved steps in a row");
+    assert_eq!(dt(&expected[k + 1]), 2.5e-3, "the step after the cut is halved too");
+    let cut = expected[k][0].clone();
+    succeeds(&["run", &c2, "--end-time-s", &cut, "--out", &path(&half), "--quiet"]);
+    assert_eq!(log_cells(&half), expected[..=k], "cut at {cut} s");
+    succeeds(&["run", "--resume", &path(&half), "--end-time-s", "0.5", "--quiet"]);
     assert_same_log(&half, &expected);
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -70,9 +70,9 @@ pub const IMPLICIT_CONVECTION_STIFFNESS: f64 = 5e4;
 /// points move 0.09 to 0.17 mm a step against columns of 0.087 mm, and 56 of its steps were refused before this
 /// cap, each costing a solve. Half a column leaves a factor of two for the points' acceleration over the step.
 /// At C4's flow rate the throat's centreline speed moves points 0.42 of a column in 5 ms: C1 and C4 are not
-/// capped, while the stiffer C2 and C5 take steps of 2.5 ms (a fixed step is halved to within the cap,
-/// `crate::run::step`) where their fronts enter the throat and where they spring back past it (207 and 209 steps
-/// for the second instead of 200).
+/// capped, while the stiffer C2 and C5 take a few steps cut to the cap where their fronts enter the throat and
+/// runs of 2.5 ms steps (a run of capped fixed steps is halved, `crate::run::step`) as they spring back past it
+/// (204 and 208 steps for the second instead of 200).
 pub const MEMBRANE_COURANT: f64 = 0.5;
 
 /// The largest `dt U^2 / nu` accepted without a warning for the semi-implicit scheme.

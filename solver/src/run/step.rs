@@ -151,28 +151,36 @@ impl Simulation {
     }
 
     /// Stage 1: the size of the next step (s): the fixed or the controller's, at most the membrane Courant cap's
-    /// ([`Simulation::courant_step`]). Where the coupled step keeps the fluid's part eliminated for a repeated
-    /// size (the condensed system's window, [`crate::linalg::slabs`]), a fixed step is halved until it is within
-    /// the cap (down to [`FIXED_STEP_HALVINGS`] halvings, then the cap itself) rather than shortened to it: the
-    /// capped steps then come in a few sizes, each repeated step after step. Shortened to the cap, each was a
-    /// size of its own and cost a factorisation of the whole matrix: on the paper mesh twice as fine, C4's 66
-    /// capped steps of 212 took 70% of its second. A step longer than the last must be within the cap by
-    /// [`DOUBLING_MARGIN`]. Elsewhere (the bordered system, the whole matrix asked for or slabs too large for
-    /// their memory, an adaptive step) the step is cut to the cap: halving would only take more steps. Stretched slightly rather than leave a sliver
-    /// before the end time; a remainder equal to the step up to round-off keeps the step, so a fixed-step run
-    /// never refactorises for its last step.
+    /// ([`Simulation::courant_step`]). Stretched slightly rather than leave a sliver before the end time; a
+    /// remainder equal to the step up to round-off keeps the step, so a fixed-step run never refactorises for its
+    /// last step.
+    ///
+    /// *Capped fixed steps.* A step of a new size factorises the whole matrix; a repeated one, where the coupled
+    /// step keeps the fluid's part eliminated for it (the condensed system's window, [`crate::linalg::slabs`]),
+    /// only its membranes' window. So a fixed step the cap shortens after a step of full size is cut to the cap,
+    /// as a lone short step costs one whole factorisation either way; if the next one must be shortened too, the
+    /// fixed step is halved until it is within the cap (down to [`FIXED_STEP_HALVINGS`] halvings, then the cap
+    /// itself), and the halved size repeats until the cap allows the longer one by [`DOUBLING_MARGIN`]. Cut to
+    /// the cap, each of a run of capped steps was a size of its own: on the paper mesh twice as fine, C4's 66
+    /// capped steps of 212 took 70% of its second. Where no window is kept (the bordered system, the whole
+    /// matrix asked for or slabs too large for their memory) and for an adaptive step, the step is cut to the
+    /// cap: halving would only take more steps.
     fn step_size(&self) -> f64 {
         let cap = self.courant_step();
         let h = match (self.controller, &self.plan.time_step) {
             (None, TimeStepSpec::Fixed { dt_s: fixed }) if self.windowed => {
-                let smallest = fixed / f64::from(1u32 << FIXED_STEP_HALVINGS);
                 let last = self.history.last_step();
-                let longer = |h: f64| last.is_some_and(|l| h > l);
-                let mut h = self.dt_s;
-                while 0.5 * h >= smallest && (h > cap || (longer(h) && DOUBLING_MARGIN * h > cap)) {
-                    h *= 0.5;
+                if self.dt_s > cap && last.is_none_or(|l| l >= self.dt_s) {
+                    cap
+                } else {
+                    let smallest = fixed / f64::from(1u32 << FIXED_STEP_HALVINGS);
+                    let grows = |h: f64| last.is_some_and(|l| h > l && is_halved(*fixed, l));
+                    let mut h = self.dt_s;
+                    while 0.5 * h >= smallest && (h > cap || (grows(h) && DOUBLING_MARGIN * h > cap)) {
+                        h *= 0.5;
+                    }
+                    h.min(cap)
                 }
-                h.min(cap)
             }
             _ => self.dt_s.min(cap),
         };
