@@ -72,8 +72,8 @@ pub struct Simulation {
     /// Each capsule's own pressure `p_c` at the last accepted step (Pa).
     capsule_pressures: Vec<f64>,
     /// Whether the coupled steps of a repeated size factorise only their membranes' window (the condensed system,
-    /// the slabs within their memory, the whole matrix not asked for): then the membrane Courant cap halves a
-    /// fixed step rather than cut it ([`step`]).
+    /// the slabs within their memory, the whole matrix not asked for): then a run of fixed steps the membrane
+    /// Courant cap shortens is halved rather than cut to it (`Simulation::step_size`).
     windowed: bool,
     /// Steps accepted in a row without a refusal (for a shortened fixed step's recovery,
     /// [`step::FIXED_STEP_RECOVERY`]).
@@ -114,7 +114,6 @@ impl Simulation {
         let n = problem.n_dofs();
         let windowed = plan.linear_system == Some(LinearSystem::Condensed)
             && !scene.numerics.whole_matrix
-            && !scene.capsules.is_empty()
             && crate::coupling::condensed::slabs_fit(&problem);
         let capsules: Vec<Capsule> = scene.capsules.iter().map(|c| Capsule::from_spec(c, &mesh)).collect();
         let (controller, dt_s) = match plan.time_step {
