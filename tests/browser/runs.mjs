@@ -47,11 +47,13 @@ export async function runsChecks({ page, snap, check, log, waitFor, api, baseUrl
   log(`edit copy of ${runId}: the form has its scene's ${JSON.stringify(want)}; "${(await page.locator("#form-copy-note").textContent()).trim()}"`);
   await page.locator("#runs-filter").fill("");
 
-  // More runs than a page: 21 plus the long name, created and stopped.
+  // More runs than a page: 21 plus the long name, created and stopped. Each is a second of flow, so that the
+  // queue behind the two running ones lasts while the page's list catches up: runs of 0.05 s (0.2 s of wall time
+  // each) drained the queue before the page showed five of them waiting.
   const created = [];
   for (let k = 1; k <= 22; k++) {
     const name = k === 22 ? LONG_NAME : `table-check ${String(k).padStart(2, "0")}`;
-    const r = await post("/api/runs", { name, end_time_s: 0.05 });
+    const r = await post("/api/runs", { name, end_time_s: 1 });
     check(r.status === 201, `POST /api/runs for ${name}: ${r.status} ${JSON.stringify(r.json)}`);
     created.push(r.json.id);
   }
