@@ -173,7 +173,7 @@ impl Simulation {
                 if self.dt_s > cap && last.is_none_or(|l| l >= self.dt_s) {
                     cap
                 } else {
-                    let smallest = fixed / f64::from(1u32 << FIXED_STEP_HALVINGS);
+                    let smallest = halved(*fixed, FIXED_STEP_HALVINGS);
                     let grows = |h: f64| last.is_some_and(|l| h > l && is_halved(*fixed, l));
                     let mut h = self.dt_s;
                     while 0.5 * h >= smallest && (h > cap || (grows(h) && DOUBLING_MARGIN * h > cap)) {
@@ -321,7 +321,7 @@ impl Simulation {
             (Some(ctrl), _) if next < ctrl.min_step_s => {
                 Err(RunError::StepTooSmall { t_s: trial.t, dt_s: next, min_dt_s: ctrl.min_step_s, cause })
             }
-            (None, TimeStepSpec::Fixed { dt_s }) if next < dt_s / f64::from(1u32 << FIXED_STEP_HALVINGS) => {
+            (None, TimeStepSpec::Fixed { dt_s }) if next < halved(dt_s, FIXED_STEP_HALVINGS) => {
                 Err(RunError::FixedStepFailed { t_s: trial.t, dt_s, smallest_s: trial.h, cause })
             }
             _ => {
@@ -645,12 +645,18 @@ impl Simulation {
 /// How far within the membrane Courant cap a fixed step halved by it must be before it grows back. A cap that
 /// hovers about the longer size would halve it again at the next step, and each change of size is a step whose
 /// BDF coefficients are its own, a factorisation of the whole matrix: on the paper mesh twice as fine C4's
-/// steps changed size 8 times without a margin, twice with this one (`capflow run` of `c4.json` with
+/// steps changed size 8 times without a margin and twice with this one, when every capped step was halved; three
+/// times now that the first is cut to the cap (cut, halved, grown back; `capflow run` of `c4.json` with
 /// `numerics.mesh.resolution` `paper-x2`).
 pub const DOUBLING_MARGIN: f64 = 1.25;
 
 /// Whether `h` is the fixed step `fixed` halved at most [`FIXED_STEP_HALVINGS`] times (exactly: halving is exact
 /// in binary floating point).
 fn is_halved(fixed: f64, h: f64) -> bool {
-    (0..=FIXED_STEP_HALVINGS).any(|k| h == fixed / f64::from(1u32 << k))
+    (0..=FIXED_STEP_HALVINGS).any(|k| h == halved(fixed, k))
+}
+
+/// The fixed step `fixed` halved `k` times (s).
+fn halved(fixed: f64, k: u32) -> f64 {
+    fixed / f64::from(1u32 << k)
 }
